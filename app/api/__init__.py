@@ -1,0 +1,1 @@
+"""Thin HTTP adapter over ``app.core``: routes, schemas, dependencies and the error mapping."""

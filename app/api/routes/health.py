@@ -1,0 +1,32 @@
+"""Liveness and readiness."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from fastapi.responses import JSONResponse
+
+from app import __version__
+from app.api.deps import ServiceStateDep
+from app.api.schemas import HealthResponse, ReadyResponse
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/health", response_model=HealthResponse, summary="Liveness: the process answers")
+def health() -> HealthResponse:
+    """Answers at once, whatever the model's state."""
+    return HealthResponse(status="ok", version=__version__)
+
+
+@router.get(
+    "/ready",
+    response_model=ReadyResponse,
+    summary="Readiness: a model is loaded",
+    responses={503: {"model": ReadyResponse, "description": "No model loaded (the reason says why)"}},
+)
+def ready(state: ServiceStateDep) -> ReadyResponse | JSONResponse:
+    """200 once a model is loaded; 503 with the reason until then."""
+    if state.ready:
+        return ReadyResponse(ready=True, reason=None)
+    body = ReadyResponse(ready=False, reason=state.not_ready_reason)
+    return JSONResponse(status_code=503, content=body.model_dump())

@@ -1,0 +1,1 @@
+"""Pure domain code: geometry, frames, features, search, learning. Never imports FastAPI."""

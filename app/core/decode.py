@@ -1,0 +1,141 @@
+"""Decode RGB, depth and mask images from bytes, raising a specific :class:`InvalidFrameError` on bad input.
+
+Supported encodings (sniffed from the leading bytes, never from a file name):
+
+* RGB: PNG or JPEG, 8-bit; greyscale is replicated to three channels, an alpha channel is dropped.
+* Depth: 16-bit (or 8-bit) PNG of integer units × ``depth_scale`` metres per unit (0.001 — millimetres — is what
+  RealSense and Kinect drivers write); TIFF, float32 metres or integer units × ``depth_scale``; NumPy ``.npy``,
+  float metres or integer units × ``depth_scale``. Zero, negative and non-finite values mean "missing".
+* Mask: PNG, non-zero = object.
+"""
+
+from __future__ import annotations
+
+import io
+from enum import StrEnum
+from typing import Literal
+
+import cv2
+import numpy as np
+import tifffile
+from numpy.typing import NDArray
+
+from app.core.rgbd import CameraIntrinsics, range_to_depth
+from app.errors import FrameDtypeError, FrameShapeError, ImageDecodeError, IntrinsicsError
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+JPEG_MAGIC = b"\xff\xd8\xff"
+TIFF_MAGICS = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
+NPY_MAGIC = b"\x93NUMPY"
+
+
+class DepthKind(StrEnum):
+    """What a depth image's values measure."""
+
+    Z = "z"  # camera z (distance to the image plane), what most RGB-D drivers publish
+    RANGE = "range"  # Euclidean distance along each pixel's ray
+
+
+def sniff_format(data: bytes) -> Literal["png", "jpeg", "tiff", "npy"]:
+    """Name the encoding of ``data`` from its magic bytes."""
+    if data.startswith(PNG_MAGIC):
+        return "png"
+    if data.startswith(JPEG_MAGIC):
+        return "jpeg"
+    if data.startswith(TIFF_MAGICS):
+        return "tiff"
+    if data.startswith(NPY_MAGIC):
+        return "npy"
+    raise ImageDecodeError(f"unrecognised image encoding (first bytes {data[:8]!r}); expected PNG, JPEG, TIFF or .npy")
+
+
+def _imdecode(data: bytes, flags: int, what: str) -> NDArray:
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
+    if image is None:
+        raise ImageDecodeError(f"{what}: the bytes look like an image but could not be decoded (truncated?)")
+    return image
+
+
+def decode_rgb(data: bytes) -> NDArray[np.uint8]:
+    """PNG/JPEG bytes → uint8 (H, W, 3) in RGB order."""
+    fmt = sniff_format(data)
+    if fmt not in ("png", "jpeg"):
+        raise ImageDecodeError(f"rgb must be PNG or JPEG, got {fmt}")
+    image = _imdecode(data, cv2.IMREAD_UNCHANGED, "rgb")
+    if image.dtype != np.uint8:
+        raise FrameDtypeError(f"rgb must be an 8-bit image, got {image.dtype}")
+    if image.ndim == 2:
+        return np.ascontiguousarray(np.repeat(image[:, :, None], 3, axis=2))
+    if image.ndim != 3 or image.shape[2] not in (3, 4):
+        raise FrameShapeError(f"rgb must have 1, 3 or 4 channels, got shape {image.shape}")
+    code = cv2.COLOR_BGRA2RGB if image.shape[2] == 4 else cv2.COLOR_BGR2RGB
+    return cv2.cvtColor(image, code)
+
+
+def _read_tiff(data: bytes) -> NDArray:
+    try:
+        return tifffile.imread(io.BytesIO(data))
+    except Exception as exc:  # tifffile raises many types (ValueError, TiffFileError, codec errors)
+        raise ImageDecodeError(f"depth TIFF could not be decoded: {exc}") from exc
+
+
+def _read_npy(data: bytes) -> NDArray:
+    try:
+        return np.load(io.BytesIO(data), allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise ImageDecodeError(f"depth .npy could not be decoded: {exc}") from exc
+
+
+def _to_metres(raw: NDArray, depth_scale: float) -> NDArray[np.float32]:
+    if raw.ndim == 3 and raw.shape[2] == 1:
+        raw = raw[:, :, 0]
+    if raw.ndim != 2:
+        raise FrameShapeError(f"depth must be a single-channel H x W image, got shape {raw.shape}")
+    if np.issubdtype(raw.dtype, np.floating):
+        return raw.astype(np.float32)
+    if np.issubdtype(raw.dtype, np.integer) or raw.dtype == np.bool_:
+        metres = raw.astype(np.float32) * np.float32(depth_scale)
+        metres[raw == 0] = np.nan  # drivers write 0 for "no measurement"
+        return metres
+    raise FrameDtypeError(f"depth must be integer units or floating metres, got {raw.dtype}")
+
+
+def decode_depth(
+    data: bytes,
+    *,
+    depth_scale: float = 0.001,
+    kind: DepthKind | str = DepthKind.Z,
+    intrinsics: CameraIntrinsics | None = None,
+) -> NDArray[np.float32]:
+    """Depth bytes (PNG / TIFF / .npy) → camera-z depth (H, W) float32 metres; NaN = missing.
+
+    ``depth_scale`` (metres per unit) applies to integer encodings only. ``kind="range"`` converts a range image
+    to camera z and needs ``intrinsics``.
+    """
+    if not (np.isfinite(depth_scale) and depth_scale > 0):
+        raise FrameDtypeError(f"depth_scale must be a positive number of metres per unit, got {depth_scale}")
+    kind = DepthKind(kind)
+    fmt = sniff_format(data)
+    if fmt == "png":
+        raw = _imdecode(data, cv2.IMREAD_UNCHANGED, "depth PNG")
+    elif fmt == "tiff":
+        raw = _read_tiff(data)
+    elif fmt == "npy":
+        raw = _read_npy(data)
+    else:
+        raise ImageDecodeError(f"depth must be PNG, TIFF or .npy, got {fmt}")
+    depth = _to_metres(np.asarray(raw), depth_scale)
+    depth[~(np.isfinite(depth) & (depth > 0))] = np.nan
+    if kind is DepthKind.RANGE:
+        if intrinsics is None:
+            raise IntrinsicsError("a range image needs camera intrinsics to be converted to camera z")
+        depth = range_to_depth(depth, intrinsics)
+    return depth
+
+
+def decode_mask(data: bytes) -> NDArray[np.bool_]:
+    """PNG bytes → bool (H, W), True where the pixel is non-zero in any channel."""
+    if sniff_format(data) != "png":
+        raise ImageDecodeError("mask must be a PNG")
+    image = _imdecode(data, cv2.IMREAD_UNCHANGED, "mask")
+    return image.any(axis=2) if image.ndim == 3 else image != 0

@@ -1,0 +1,75 @@
+"""Grasp-detection metrics: is a predicted rectangle right, given the labelled ones?
+
+* **Rectangle metric** (Jiang et al. 2011): the closing axes differ by at most ``max_angle_deg`` and the Jaccard
+  index (IoU) is at least ``min_iou``, against *any* labelled positive. The common Cornell setting is 30° / 0.25;
+  the thesis (Iqbal 2014) uses a stricter 20° / 0.30.
+* **Point metric**: the predicted centre lies within ``max_distance_px`` pixels of a labelled positive's centre.
+
+Boundaries are inclusive (an angle of exactly 30° or an IoU of exactly 0.25 counts as a match).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.rectangles import GraspRectangle, angle_difference, iou_many, rectangles_to_array
+
+
+@dataclass(frozen=True, slots=True)
+class RectangleMetric:
+    """Angle-and-overlap criterion; see the module docstring."""
+
+    max_angle_deg: float = 30.0
+    min_iou: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.max_angle_deg <= 90.0:
+            raise ValueError(f"max_angle_deg must be in [0, 90], got {self.max_angle_deg}")
+        if not 0.0 < self.min_iou <= 1.0:
+            raise ValueError(f"min_iou must be in (0, 1], got {self.min_iou}")
+
+    def match_mask(self, prediction: GraspRectangle, truths: Sequence[GraspRectangle]) -> NDArray[np.bool_]:
+        """For each truth, whether ``prediction`` matches it → (n,) bool."""
+        if not truths:
+            return np.zeros(0, dtype=bool)
+        params = rectangles_to_array(truths)
+        close_axis = np.degrees(angle_difference(prediction.angle, params[:, 2])) <= self.max_angle_deg
+        mask = np.zeros(len(truths), dtype=bool)
+        if close_axis.any():
+            mask[close_axis] = iou_many(prediction, params[close_axis]) >= self.min_iou
+        return mask
+
+    def matches_any(self, prediction: GraspRectangle, truths: Sequence[GraspRectangle]) -> bool:
+        """Whether ``prediction`` matches at least one truth."""
+        return bool(self.match_mask(prediction, truths).any())
+
+
+@dataclass(frozen=True, slots=True)
+class PointMetric:
+    """Centre-distance criterion; see the module docstring."""
+
+    max_distance_px: float = 20.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_distance_px) and self.max_distance_px > 0):
+            raise ValueError(f"max_distance_px must be a positive number, got {self.max_distance_px}")
+
+    def distances_px(self, prediction: GraspRectangle, truths: Sequence[GraspRectangle]) -> NDArray[np.float64]:
+        """Centre distance (pixels) from the prediction to each truth → (n,)."""
+        params = rectangles_to_array(truths)
+        return np.hypot(params[:, 0] - prediction.x, params[:, 1] - prediction.y)
+
+    def matches_any(self, prediction: GraspRectangle, truths: Sequence[GraspRectangle]) -> bool:
+        """Whether the prediction's centre is close enough to some truth's centre."""
+        return bool((self.distances_px(prediction, truths) <= self.max_distance_px).any())
+
+
+#: The standard Cornell rectangle metric (30°, IoU 0.25).
+CORNELL_METRIC = RectangleMetric(30.0, 0.25)
+#: The thesis's stricter rectangle metric (20°, IoU 0.30).
+THESIS_METRIC = RectangleMetric(20.0, 0.30)

@@ -1,0 +1,195 @@
+"""RGB-D frames and pinhole cameras.
+
+Frames and units:
+
+* Image frame: pixel (u, v) = (x, y), x to the right, y down, origin at the centre of the top-left pixel.
+* Camera optical frame (REP-103 ``*_optical``): x right, y down, z forward along the optical axis, metres.
+* ``depth_m`` is the camera **z** of each pixel's surface point, metres; NaN marks a missing measurement.
+  A *range* image instead holds the Euclidean distance along each pixel's ray; :func:`range_to_depth` converts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from app.errors import (
+    EmptyDepthError,
+    FrameDtypeError,
+    FrameShapeError,
+    FrameSizeError,
+    IntrinsicsError,
+)
+
+#: Accepted image sizes, pixels per side: below, no grasp rectangle fits; above, it is not a depth camera frame.
+MIN_SIDE_PX = 16
+MAX_SIDE_PX = 8192
+
+
+@dataclass(frozen=True, slots=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics in pixels: focal lengths ``fx, fy`` and principal point ``cx, cy`` (no distortion)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    PRESETS: ClassVar[dict[str, tuple[float, float, float, float]]] = {
+        # Microsoft Kinect v1 colour camera at 640x480, the values GG-CNN-style work uses for Cornell.
+        "kinect_v1": (525.0, 525.0, 319.5, 239.5),
+    }
+
+    def __post_init__(self) -> None:
+        values = np.array([self.fx, self.fy, self.cx, self.cy], dtype=np.float64)
+        if not np.isfinite(values).all():
+            raise IntrinsicsError(f"intrinsics must be finite, got fx={self.fx} fy={self.fy} cx={self.cx} cy={self.cy}")
+        if self.fx <= 0 or self.fy <= 0:
+            raise IntrinsicsError(f"focal lengths must be positive pixels, got fx={self.fx}, fy={self.fy}")
+        for name in ("fx", "fy", "cx", "cy"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+    @classmethod
+    def from_matrix(cls, k: ArrayLike) -> CameraIntrinsics:
+        """From a 3×3 camera matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` (skew must be zero)."""
+        m = np.asarray(k, dtype=np.float64)
+        if m.shape != (3, 3):
+            raise IntrinsicsError(f"camera matrix must be 3x3, got shape {m.shape}")
+        expected_last_row = np.array([0.0, 0.0, 1.0])
+        if not np.allclose(m[2], expected_last_row) or abs(m[1, 0]) > 1e-9:
+            raise IntrinsicsError(f"not a pinhole camera matrix (last row {m[2].tolist()}, K[1,0]={m[1, 0]})")
+        if abs(m[0, 1]) > 1e-9:
+            raise IntrinsicsError(f"skewed camera matrices are not supported (K[0,1]={m[0, 1]})")
+        return cls(fx=m[0, 0], fy=m[1, 1], cx=m[0, 2], cy=m[1, 2])
+
+    @classmethod
+    def preset(cls, name: str) -> CameraIntrinsics:
+        """A named camera model, e.g. ``"kinect_v1"`` (Cornell); unknown names raise :class:`IntrinsicsError`."""
+        try:
+            return cls(*cls.PRESETS[name])
+        except KeyError:
+            known = ", ".join(sorted(cls.PRESETS))
+            raise IntrinsicsError(f"unknown camera preset {name!r}; known presets: {known}") from None
+
+    def matrix(self) -> NDArray[np.float64]:
+        """The 3×3 camera matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def ray_directions(self, height: int, width: int) -> NDArray[np.float64]:
+        """Per-pixel ray directions (H, W, 3) scaled to z = 1, camera optical frame."""
+        u = (np.arange(width, dtype=np.float64) - self.cx) / self.fx
+        v = (np.arange(height, dtype=np.float64) - self.cy) / self.fy
+        rays = np.empty((height, width, 3), dtype=np.float64)
+        rays[..., 0] = u[None, :]
+        rays[..., 1] = v[:, None]
+        rays[..., 2] = 1.0
+        return rays
+
+    def project(self, points_m: ArrayLike) -> NDArray[np.float64]:
+        """Camera-frame points (..., 3) in metres → pixel coordinates (..., 2) as (x, y)."""
+        p = np.asarray(points_m, dtype=np.float64)
+        z = p[..., 2]
+        return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+
+
+def range_to_depth(range_m: NDArray[np.floating], intrinsics: CameraIntrinsics) -> NDArray[np.float32]:
+    """Euclidean range along each pixel's ray (H, W) metres → camera z (H, W) metres; NaN stays NaN."""
+    rays = intrinsics.ray_directions(*range_m.shape)
+    return (range_m / np.linalg.norm(rays, axis=-1)).astype(np.float32)
+
+
+def depth_to_range(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics) -> NDArray[np.float32]:
+    """Camera z (H, W) metres → Euclidean range along each ray (H, W) metres; the inverse of range_to_depth."""
+    rays = intrinsics.ray_directions(*depth_m.shape)
+    return (depth_m * np.linalg.norm(rays, axis=-1)).astype(np.float32)
+
+
+def backproject(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics) -> NDArray[np.float32]:
+    """Organised point cloud (H, W, 3) in the camera optical frame, metres; NaN where depth is missing."""
+    rays = intrinsics.ray_directions(*depth_m.shape)
+    return (rays * depth_m[..., None]).astype(np.float32)
+
+
+def _check_size(shape: tuple[int, ...], what: str) -> None:
+    h, w = shape[:2]
+    if not (MIN_SIDE_PX <= h <= MAX_SIDE_PX and MIN_SIDE_PX <= w <= MAX_SIDE_PX):
+        raise FrameSizeError(f"{what} is {h}x{w} px; each side must be in [{MIN_SIDE_PX}, {MAX_SIDE_PX}]")
+
+
+def _check_rgb(rgb: NDArray, what: str) -> None:
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise FrameShapeError(f"{what} must be H x W x 3, got shape {rgb.shape}")
+    if rgb.dtype != np.uint8:
+        raise FrameDtypeError(f"{what} must be uint8, got {rgb.dtype}")
+    _check_size(rgb.shape, what)
+
+
+@dataclass(frozen=True, eq=False)
+class RGBDFrame:
+    """One aligned RGB-D frame.
+
+    Attributes:
+        rgb: colour image, uint8 (H, W, 3), RGB channel order.
+        depth_m: camera z per pixel, float32 (H, W), metres; NaN = missing. ``None`` for an RGB-only frame.
+        intrinsics: the camera model of both images; ``None`` when unknown (no 3-D pose then).
+        background_rgb: optional image of the empty scene, uint8 (H, W, 3), for background subtraction.
+
+    Non-positive or non-finite depth values are turned into NaN on construction.
+    """
+
+    rgb: NDArray[np.uint8]
+    depth_m: NDArray[np.float32] | None = None
+    intrinsics: CameraIntrinsics | None = None
+    background_rgb: NDArray[np.uint8] | None = None
+    valid_depth: NDArray[np.bool_] | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        _check_rgb(self.rgb, "rgb")
+        if self.depth_m is not None:
+            self._set_depth(self.depth_m)
+        if self.background_rgb is not None:
+            _check_rgb(self.background_rgb, "background")
+            if self.background_rgb.shape != self.rgb.shape:
+                raise FrameShapeError(
+                    f"background shape {self.background_rgb.shape[:2]} != rgb shape {self.rgb.shape[:2]}"
+                )
+        if self.intrinsics is not None and not isinstance(self.intrinsics, CameraIntrinsics):
+            raise FrameDtypeError(f"intrinsics must be CameraIntrinsics, got {type(self.intrinsics).__name__}")
+
+    def _set_depth(self, depth: NDArray) -> None:
+        if depth.ndim != 2:
+            raise FrameShapeError(f"depth must be H x W, got shape {depth.shape}")
+        if depth.shape != self.rgb.shape[:2]:
+            raise FrameShapeError(f"depth shape {depth.shape} != rgb shape {self.rgb.shape[:2]}")
+        if not np.issubdtype(depth.dtype, np.floating):
+            raise FrameDtypeError(f"depth must be floating-point metres, got {depth.dtype}")
+        depth = depth.astype(np.float32, copy=True)
+        valid = np.isfinite(depth) & (depth > 0)
+        if not valid.any():
+            raise EmptyDepthError("depth has no valid pixel (all missing, zero or negative)")
+        depth[~valid] = np.nan
+        depth.setflags(write=False)
+        valid.setflags(write=False)
+        object.__setattr__(self, "depth_m", depth)
+        object.__setattr__(self, "valid_depth", valid)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(height, width) in pixels."""
+        return (int(self.rgb.shape[0]), int(self.rgb.shape[1]))
+
+    @property
+    def has_depth(self) -> bool:
+        """Whether the frame carries a depth map."""
+        return self.depth_m is not None
+
+    def point_cloud(self) -> NDArray[np.float32]:
+        """Organised cloud (H, W, 3), camera optical frame, metres; needs depth and intrinsics."""
+        if self.depth_m is None:
+            raise EmptyDepthError("this frame has no depth map, so it has no point cloud")
+        if self.intrinsics is None:
+            raise IntrinsicsError("camera intrinsics are needed to back-project depth into a point cloud")
+        return backproject(self.depth_m, self.intrinsics)

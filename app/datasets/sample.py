@@ -1,0 +1,46 @@
+"""One labelled frame of a grasp dataset."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.rectangles import GraspRectangle
+from app.core.rgbd import RGBDFrame
+
+
+@dataclass(frozen=True, eq=False)
+class GraspSample:
+    """A frame with its labelled grasp rectangles (image pixels, see ``app.core.rectangles``).
+
+    Attributes:
+        sample_id: the dataset's name for the frame, e.g. ``"pcd0100"``.
+        frame: the RGB-D frame (depth as camera z, metres).
+        positives: rectangles labelled graspable.
+        negatives: rectangles labelled not graspable (empty when the dataset has none, e.g. Jacquard).
+        object_id: which physical object the frame shows, when known (for object-wise folds).
+        mask: object mask (H, W) bool, True on the object, when the dataset ships one (Jacquard).
+        skipped_positives / skipped_negatives: labels dropped while reading (non-finite or degenerate vertices).
+    """
+
+    sample_id: str
+    frame: RGBDFrame
+    positives: tuple[GraspRectangle, ...]
+    negatives: tuple[GraspRectangle, ...] = ()
+    object_id: str | None = None
+    mask: NDArray[np.bool_] | None = None
+    skipped_positives: int = 0
+    skipped_negatives: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.sample_id:
+            raise ValueError("sample_id must not be empty")
+        for name in ("positives", "negatives"):
+            rects = getattr(self, name)
+            if not all(isinstance(r, GraspRectangle) for r in rects):
+                raise TypeError(f"{name} must hold GraspRectangle instances")
+            object.__setattr__(self, name, tuple(rects))
+        if self.mask is not None and self.mask.shape != self.frame.shape:
+            raise ValueError(f"mask shape {self.mask.shape} != frame shape {self.frame.shape}")

@@ -1,0 +1,115 @@
+"""Exceptions of the grasp-rectangle service, one documented hierarchy.
+
+Every error the domain raises on purpose is a :class:`GraspError`; ``app/api/errors.py`` maps each family to an
+HTTP status in one place, and each class carries the machine-readable ``code`` sent to clients::
+
+    GraspError                          code
+    ├── InvalidFrameError               invalid_frame        (the RGB-D input is unusable)
+    │   ├── ImageDecodeError            image_decode         (bytes are not a readable image / array)
+    │   ├── FrameShapeError             frame_shape          (wrong dimensions, or RGB and depth disagree)
+    │   ├── FrameDtypeError             frame_dtype          (wrong element type)
+    │   ├── FrameSizeError              frame_size           (absurdly small or large image)
+    │   ├── EmptyDepthError             empty_depth          (no valid depth pixel at all)
+    │   └── IntrinsicsError             invalid_intrinsics   (missing, unknown or implausible camera model)
+    ├── InvalidRectangleError           invalid_rectangle    (degenerate or malformed grasp rectangle)
+    ├── DatasetError                    dataset_error        (a dataset on disk cannot be read)
+    │   ├── DatasetNotFoundError        dataset_not_found
+    │   └── AnnotationFormatError       annotation_format    (a rectangle / grasp / PCD file is malformed)
+    ├── NoObjectFound                   no_object_found      (nothing to grasp in the frame)
+    ├── ModelNotLoaded                  model_not_loaded     (the service has no model yet)
+    └── ModelStoreError                 model_store_error    (the model store is missing, corrupt or incompatible)
+
+Later capabilities add leaves under these families rather than new roots.
+"""
+
+from __future__ import annotations
+
+
+class GraspError(Exception):
+    """Root of every deliberate error of the service."""
+
+    code: str = "grasp_error"
+
+
+class InvalidFrameError(GraspError, ValueError):
+    """The RGB-D frame (or one of its parts) cannot be used."""
+
+    code = "invalid_frame"
+
+
+class ImageDecodeError(InvalidFrameError):
+    """Bytes could not be decoded as the image or array they claim to be."""
+
+    code = "image_decode"
+
+
+class FrameShapeError(InvalidFrameError):
+    """An array has the wrong number of dimensions/channels, or two arrays disagree in shape."""
+
+    code = "frame_shape"
+
+
+class FrameDtypeError(InvalidFrameError):
+    """An array has an element type the frame does not accept."""
+
+    code = "frame_dtype"
+
+
+class FrameSizeError(InvalidFrameError):
+    """The image is implausibly small or large."""
+
+    code = "frame_size"
+
+
+class EmptyDepthError(InvalidFrameError):
+    """The depth map has no valid (finite, positive) pixel."""
+
+    code = "empty_depth"
+
+
+class IntrinsicsError(InvalidFrameError):
+    """Camera intrinsics are missing, unknown or implausible."""
+
+    code = "invalid_intrinsics"
+
+
+class InvalidRectangleError(GraspError, ValueError):
+    """A grasp rectangle is degenerate (zero size, non-finite) or malformed."""
+
+    code = "invalid_rectangle"
+
+
+class DatasetError(GraspError):
+    """A dataset on disk cannot be read."""
+
+    code = "dataset_error"
+
+
+class DatasetNotFoundError(DatasetError, FileNotFoundError):
+    """The dataset path does not exist or holds no samples."""
+
+    code = "dataset_not_found"
+
+
+class AnnotationFormatError(DatasetError, ValueError):
+    """A rectangle, grasp or point-cloud file does not follow its format."""
+
+    code = "annotation_format"
+
+
+class NoObjectFound(GraspError):  # noqa: N818 - the domain's name for the condition, not an "Error" suffix
+    """The frame shows nothing that could be grasped."""
+
+    code = "no_object_found"
+
+
+class ModelNotLoaded(GraspError):  # noqa: N818
+    """The service has no model loaded."""
+
+    code = "model_not_loaded"
+
+
+class ModelStoreError(GraspError):
+    """The model store is missing, corrupt or holds an incompatible artefact."""
+
+    code = "model_store_error"

@@ -1,0 +1,49 @@
+"""The FastAPI application: ``create_app()`` builds it; ``uvicorn --factory app.main:create_app`` serves it."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from app import __version__
+from app.api.errors import install_error_handlers
+from app.api.routes import health
+from app.api.state import ServiceState
+from app.config import Settings, get_settings
+
+logger = logging.getLogger(__name__)
+
+
+def _load_model(settings: Settings) -> ServiceState:
+    """The model named by the settings, or a state that says why there is none (the store lands in issue #4)."""
+    model_dir = settings.model_store_dir / settings.model_name
+    if not model_dir.is_dir():
+        return ServiceState(model=None, not_ready_reason=f"no model in {model_dir}")
+    return ServiceState(model=None, not_ready_reason=f"{model_dir} exists but this build cannot load models yet")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the application; the model is loaded in the lifespan, never at import."""
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        logging.basicConfig(level=settings.log_level)
+        app.state.service = _load_model(settings)
+        if not app.state.service.ready:
+            logger.warning("service not ready: %s", app.state.service.not_ready_reason)
+        yield
+
+    app = FastAPI(
+        title="Grasp-rectangle service",
+        version=__version__,
+        description="Oriented grasp rectangles and 7-D gripper poses from one RGB-D frame.",
+        lifespan=lifespan,
+    )
+    app.state.service = ServiceState(not_ready_reason="starting")
+    install_error_handlers(app)
+    app.include_router(health.router)
+    return app

@@ -1,0 +1,62 @@
+from __future__ import annotations
+
+import math
+from contextlib import nullcontext
+
+import pytest
+
+from app.core.metrics import CORNELL_METRIC, THESIS_METRIC, PointMetric, RectangleMetric
+from app.core.rectangles import GraspRectangle
+
+PRED = GraspRectangle(100.0, 100.0, 0.0, 40.0, 20.0)
+
+
+@pytest.mark.parametrize(
+    ("truth", "cornell", "thesis"),
+    [
+        pytest.param(PRED, True, True, id="identical"),
+        pytest.param(GraspRectangle(100, 100, math.radians(25), 40, 20), True, False, id="25-deg"),
+        pytest.param(GraspRectangle(100, 100, math.radians(35), 40, 20), False, False, id="35-deg"),
+        # Shifted 14 px along the 40 px axis: IoU = 26/54 ≈ 0.48 → both. 26 px: IoU = 14/66 ≈ 0.21 → neither.
+        pytest.param(GraspRectangle(114, 100, 0.0, 40, 20), True, True, id="shift-14"),
+        pytest.param(GraspRectangle(126, 100, 0.0, 40, 20), False, False, id="shift-26"),
+        # 22 px: IoU = 18/62 ≈ 0.29 → Cornell (≥ 0.25) but not the thesis (≥ 0.30).
+        pytest.param(GraspRectangle(122, 100, 0.0, 40, 20), True, False, id="shift-22"),
+    ],
+)
+def test_rectangle_metrics(truth: GraspRectangle, cornell: bool, thesis: bool) -> None:
+    assert CORNELL_METRIC.matches_any(PRED, [truth]) is cornell
+    assert THESIS_METRIC.matches_any(PRED, [truth]) is thesis
+
+
+def test_match_mask_against_many() -> None:
+    truths = [GraspRectangle(300, 300, 0, 40, 20), PRED, GraspRectangle(100, 100, 1.2, 40, 20)]
+    assert CORNELL_METRIC.match_mask(PRED, truths).tolist() == [False, True, False]
+    assert CORNELL_METRIC.matches_any(PRED, truths)
+    assert not CORNELL_METRIC.matches_any(PRED, [])
+
+
+@pytest.mark.parametrize(
+    ("truth", "threshold", "expected"),
+    [
+        pytest.param(GraspRectangle(110, 100, 1.0, 5, 5), 10.0, True, id="at-threshold"),
+        pytest.param(GraspRectangle(110, 100.5, 1.0, 5, 5), 10.0, False, id="just-beyond"),
+        pytest.param(GraspRectangle(103, 104, -1.0, 80, 5), 5.0, True, id="angle-ignored"),
+    ],
+)
+def test_point_metric(truth: GraspRectangle, threshold: float, expected: bool) -> None:
+    assert PointMetric(threshold).matches_any(PRED, [truth]) is expected
+
+
+@pytest.mark.parametrize(
+    ("build", "outcome"),
+    [
+        pytest.param(lambda: RectangleMetric(30, 0.25), nullcontext(), id="valid"),
+        pytest.param(lambda: RectangleMetric(95, 0.25), pytest.raises(ValueError, match="max_angle"), id="angle"),
+        pytest.param(lambda: RectangleMetric(30, 0.0), pytest.raises(ValueError, match="min_iou"), id="iou"),
+        pytest.param(lambda: PointMetric(-1.0), pytest.raises(ValueError, match="positive"), id="point"),
+    ],
+)
+def test_metric_validation(build, outcome) -> None:
+    with outcome:
+        build()
