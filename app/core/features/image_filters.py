@@ -94,15 +94,15 @@ class FilterMaps:
         return filter_names()
 
 
-def ycbcr(rgb: NDArray[np.uint8]) -> NDArray[np.float32]:
-    """uint8 RGB (H, W, 3) → float32 (3, H, W): Y, Cb, Cr each in [0, 1] (BT.601, as OpenCV computes it)."""
-    ycrcb = cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb).astype(np.float32) / 255.0
-    return np.stack([ycrcb[..., 0], ycrcb[..., 2], ycrcb[..., 1]])
+def ycbcr(rgb: NDArray[np.uint8]) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """uint8 RGB (H, W, 3) → float32 Y, Cb, Cr (H, W) each in [0, 1] (BT.601, as OpenCV computes it)."""
+    y, cr, cb = cv2.split(cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb))
+    return tuple(channel.astype(np.float32) * np.float32(1.0 / 255.0) for channel in (y, cb, cr))  # type: ignore[return-value]
 
 
 def to_bins(energy: NDArray[np.floating], n_bins: int = N_BINS) -> NDArray[np.uint8]:
     """Energies in [0, 1] → bin indices 0 … n_bins-1 (1.0 falls in the last bin)."""
-    return np.minimum((energy * n_bins).astype(np.int32), n_bins - 1).astype(np.uint8)
+    return np.minimum((energy * np.float32(n_bins)).astype(np.uint8), np.uint8(n_bins - 1))
 
 
 def filter_maps(rgb: NDArray[np.uint8]) -> FilterMaps:
@@ -110,11 +110,14 @@ def filter_maps(rgb: NDArray[np.uint8]) -> FilterMaps:
     y, cb, cr = ycbcr(rgb)
     h, w = y.shape
     energy = np.empty((17, h, w), dtype=np.float32)
-    energy[0] = cv2.filter2D(cb, cv2.CV_32F, _AVERAGE)
-    energy[1] = cv2.filter2D(cr, cv2.CV_32F, _AVERAGE)
+    # Filter straight into the output planes and finish each in place: the element-wise passes, not the
+    # convolutions, dominated a first version (measured: 7.5 ms of filtering in ~30 ms).
+    cv2.filter2D(cb, cv2.CV_32F, _AVERAGE, dst=energy[0])
+    cv2.filter2D(cr, cv2.CV_32F, _AVERAGE, dst=energy[1])
     for k, (kernel, scale) in enumerate(_KERNELS, start=2):
-        response = cv2.filter2D(y, cv2.CV_32F, kernel)
-        np.abs(response, out=response)
-        energy[k] = response * np.float32(1.0 / scale)
+        plane = energy[k]
+        cv2.filter2D(y, cv2.CV_32F, kernel, dst=plane)
+        np.abs(plane, out=plane)
+        plane *= np.float32(1.0 / scale)
     np.clip(energy, 0.0, 1.0, out=energy)
     return FilterMaps(energy=energy, bins=to_bins(energy))
