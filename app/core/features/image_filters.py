@@ -78,7 +78,7 @@ def _energy_kernels() -> list[tuple[NDArray[np.float32], float]]:
 
 
 _KERNELS = _energy_kernels()
-_AVERAGE = (np.outer(_LAWS_1D["L3"], _LAWS_1D["L3"]) / 16.0).astype(np.float32)
+_AVERAGE = (laws_masks()["L3L3"] / 16.0).astype(np.float32)  # L3ᵀL3 normalised to a weighted mean
 
 
 @dataclass(frozen=True, eq=False)

@@ -102,7 +102,7 @@ def surface_maps(cloud_m: NDArray[np.floating], window_px: int = WINDOW_PX) -> S
     eigenvalues = np.maximum(eigenvalues, 0.0)
     total = eigenvalues.sum(axis=-1)
     curvature = np.where(total > 0, eigenvalues[..., 0] / np.where(total > 0, total, 1.0), 0.0)
-    facing_away = (normal * np.where(valid[..., None], cloud_m, 0.0)).sum(axis=-1) > 0
+    facing_away = (normal * points).sum(axis=-1) > 0
     normal[facing_away] *= -1.0
     normal[~enough] = np.nan
     curvature[~enough] = np.nan

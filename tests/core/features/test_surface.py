@@ -53,7 +53,7 @@ def test_cylinder_curvature_band() -> None:
     half_width_m = 3 * (axis_depth - radius) / SMALL_KINECT.fx
     expected = half_width_m**2 / (30 * radius**2)
     assert np.nanmedian(band) == pytest.approx(expected, rel=0.3)
-    # Normals on the top line face the camera; curvature is far above a plane's.
+    # Normals on the top line face the camera.
     np.testing.assert_allclose(maps.normals[top_row, 20:-20, 2], -1.0, atol=1e-3)
 
 
