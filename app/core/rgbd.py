@@ -78,10 +78,11 @@ class CameraIntrinsics:
         """The 3×3 camera matrix K."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def ray_directions(self, height: int, width: int) -> NDArray[np.float64]:
-        """Per-pixel ray directions (H, W, 3) scaled to z = 1, camera optical frame."""
-        u = (np.arange(width, dtype=np.float64) - self.cx) / self.fx
-        v = (np.arange(height, dtype=np.float64) - self.cy) / self.fy
+    def ray_directions(self, height: int, width: int, x0: int = 0, y0: int = 0) -> NDArray[np.float64]:
+        """Per-pixel ray directions (H, W, 3) scaled to z = 1, camera optical frame, for the ``height``×``width``
+        window whose top-left pixel is (``x0``, ``y0``)."""
+        u = (np.arange(x0, x0 + width, dtype=np.float64) - self.cx) / self.fx
+        v = (np.arange(y0, y0 + height, dtype=np.float64) - self.cy) / self.fy
         rays = np.empty((height, width, 3), dtype=np.float64)
         rays[..., 0] = u[None, :]
         rays[..., 1] = v[:, None]
@@ -188,8 +189,15 @@ class RGBDFrame:
 
     def point_cloud(self) -> NDArray[np.float32]:
         """Organised cloud (H, W, 3), camera optical frame, metres; needs depth and intrinsics."""
+        h, w = self.shape
+        return self.point_cloud_window(0, 0, w, h)
+
+    def point_cloud_window(self, x0: int, y0: int, x1: int, y1: int) -> NDArray[np.float32]:
+        """Organised cloud of the pixels ``[x0, x1) × [y0, y1)``, (y1−y0, x1−x0, 3), camera optical frame, metres."""
         if self.depth_m is None:
             raise EmptyDepthError("this frame has no depth map, so it has no point cloud")
         if self.intrinsics is None:
             raise IntrinsicsError("camera intrinsics are needed to back-project depth into a point cloud")
-        return backproject(self.depth_m, self.intrinsics)
+        depth = self.depth_m[y0:y1, x0:x1]
+        rays = self.intrinsics.ray_directions(depth.shape[0], depth.shape[1], x0, y0)
+        return (rays * depth[..., None]).astype(np.float32)

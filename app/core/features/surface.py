@@ -51,34 +51,47 @@ def _box_sum(values: NDArray[np.float64], window_px: int) -> NDArray[np.float64]
     return cv2.boxFilter(values, cv2.CV_64F, (window_px, window_px), normalize=False, borderType=cv2.BORDER_CONSTANT)
 
 
-def _smallest_eigenpairs(cov: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Eigenvalues (..., 3) ascending and the smallest eigenvalue's unit eigenvector (..., 3) of symmetric 3×3
-    matrices, in closed form (Smith 1961: the trigonometric solution of the characteristic cubic)."""
-    a00, a11, a22 = cov[..., 0, 0], cov[..., 1, 1], cov[..., 2, 2]
-    a01, a02, a12 = cov[..., 0, 1], cov[..., 0, 2], cov[..., 1, 2]
+def _smallest_eigenpairs(
+    a00: NDArray[np.floating],
+    a11: NDArray[np.floating],
+    a22: NDArray[np.floating],
+    a01: NDArray[np.floating],
+    a02: NDArray[np.floating],
+    a12: NDArray[np.floating],
+) -> tuple[NDArray[np.floating], NDArray[np.floating], NDArray[np.floating]]:
+    """Closed-form eigen-solution of symmetric 3×3 matrices given as six element arrays (any equal shapes).
+
+    Returns the smallest eigenvalue λ₀, the eigenvalue sum λ₀ + λ₁ + λ₂ (the trace) and λ₀'s unit eigenvector
+    stacked on the last axis. λ₀ comes from the trigonometric solution of the characteristic cubic (Smith 1961).
+    Element planes instead of an (…, 3, 3) array: the stacked version spent most of its time in ``np.cross``,
+    ``np.stack`` and ``take_along_axis`` (profiled: 15 of 22 ms on a 200×200 crop).
+    """
     q = (a00 + a11 + a22) / 3.0
-    p1 = a01**2 + a02**2 + a12**2
-    p2 = (a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2.0 * p1
-    p = np.sqrt(np.maximum(p2, 0.0) / 6.0)
-    safe_p = np.where(p > 0, p, 1.0)
-    b00, b11, b22 = (a00 - q) / safe_p, (a11 - q) / safe_p, (a22 - q) / safe_p
-    b01, b02, b12 = a01 / safe_p, a02 / safe_p, a12 / safe_p
-    det_b = b00 * (b11 * b22 - b12**2) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    d0, d1, d2 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt(np.maximum(d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1, 0.0) / 6.0)
+    inv_p = 1.0 / np.where(p > 0, p, 1.0)
+    b00, b11, b22, b01, b02, b12 = d0 * inv_p, d1 * inv_p, d2 * inv_p, a01 * inv_p, a02 * inv_p, a12 * inv_p
+    det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
     phi = np.arccos(np.clip(det_b / 2.0, -1.0, 1.0)) / 3.0
-    largest = q + 2.0 * p * np.cos(phi)
     smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    middle = 3.0 * q - largest - smallest
-    eigenvalues = np.stack([smallest, middle, largest], axis=-1)
-    # The eigenvector of λ₀ is orthogonal to the rows of (C − λ₀ I): take the largest cross product of two rows.
-    shifted = cov - smallest[..., None, None] * np.eye(3)
-    r0, r1, r2 = shifted[..., 0, :], shifted[..., 1, :], shifted[..., 2, :]
-    crosses = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=-2)
-    norms = np.linalg.norm(crosses, axis=-1)
-    best = np.argmax(norms, axis=-1)
-    vector = np.take_along_axis(crosses, best[..., None, None], axis=-2)[..., 0, :]
-    length = np.take_along_axis(norms, best[..., None], axis=-1)
-    vector = vector / np.where(length > 0, length, 1.0)
-    return eigenvalues, vector
+    # λ₀'s eigenvector is orthogonal to the rows of (C − λ₀ I); the longest of their three cross products is the
+    # best conditioned.
+    r00, r11, r22 = a00 - smallest, a11 - smallest, a22 - smallest
+    c01 = (a01 * a12 - a02 * r11, a02 * a01 - r00 * a12, r00 * r11 - a01 * a01)  # row0 × row1
+    c02 = (a01 * r22 - a02 * a12, a02 * a02 - r00 * r22, r00 * a12 - a01 * a02)  # row0 × row2
+    c12 = (r11 * r22 - a12 * a12, a12 * a02 - a01 * r22, a01 * a12 - r11 * a02)  # row1 × row2
+    n01 = c01[0] ** 2 + c01[1] ** 2 + c01[2] ** 2
+    n02 = c02[0] ** 2 + c02[1] ** 2 + c02[2] ** 2
+    n12 = c12[0] ** 2 + c12[1] ** 2 + c12[2] ** 2
+    use02 = n02 > n01
+    best = [np.where(use02, u, v) for u, v in zip(c02, c01, strict=True)]
+    best_norm = np.where(use02, n02, n01)
+    use12 = n12 > best_norm
+    best = [np.where(use12, u, v) for u, v in zip(c12, best, strict=True)]
+    best_norm = np.sqrt(np.where(use12, n12, best_norm))
+    vector = np.stack(best, axis=-1) / np.where(best_norm > 0, best_norm, 1.0)[..., None]
+    return smallest, 3.0 * q, vector
 
 
 def surface_maps(cloud_m: NDArray[np.floating], window_px: int = WINDOW_PX) -> SurfaceMaps:
@@ -93,17 +106,20 @@ def surface_maps(cloud_m: NDArray[np.floating], window_px: int = WINDOW_PX) -> S
     enough = valid & (count >= MIN_NEIGHBOURS)
     n = np.where(enough, count, 1.0)
     mean = np.stack([_box_sum(points[..., i], window_px) for i in range(3)], axis=-1) / n[..., None]
-    cov = np.empty((*points.shape[:2], 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            second = _box_sum(points[..., i] * points[..., j], window_px) / n
-            cov[..., i, j] = cov[..., j, i] = second - mean[..., i] * mean[..., j]
-    eigenvalues, normal = _smallest_eigenpairs(cov)
-    eigenvalues = np.maximum(eigenvalues, 0.0)
-    total = eigenvalues.sum(axis=-1)
-    curvature = np.where(total > 0, eigenvalues[..., 0] / np.where(total > 0, total, 1.0), 0.0)
-    facing_away = (normal * points).sum(axis=-1) > 0
+    cov = {
+        f"{i}{j}": _box_sum(points[..., i] * points[..., j], window_px) / n - mean[..., i] * mean[..., j]
+        for i in range(3)
+        for j in range(i, 3)
+    }
+    # Scale each matrix to unit trace (eigenvectors and λ₀/Σλ do not change), which makes float32 enough for the
+    # eigen step: it is then the cancellation-free part, and half the cost in float32.
+    trace = cov["00"] + cov["11"] + cov["22"]
+    inv_trace = 1.0 / np.where(trace > 0, trace, 1.0)
+    elements = (cov[k] * inv_trace for k in ("00", "11", "22", "01", "02", "12"))
+    smallest, total, normal = _smallest_eigenpairs(*(e.astype(np.float32) for e in elements))
+    curvature = np.where((trace > 0) & (total > 0), np.maximum(smallest, 0.0) / np.where(total > 0, total, 1.0), 0.0)
+    facing_away = (normal * cloud_m).sum(axis=-1) > 0
     normal[facing_away] *= -1.0
     normal[~enough] = np.nan
     curvature[~enough] = np.nan
-    return SurfaceMaps(normals=normal.astype(np.float32), curvature=curvature.astype(np.float32))
+    return SurfaceMaps(normals=normal.astype(np.float32, copy=False), curvature=curvature.astype(np.float32))

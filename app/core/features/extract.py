@@ -1,0 +1,87 @@
+"""Full feature vectors for a batch of rectangles: ``extract(frame, rectangles) -> (n, 2110)``.
+
+The layout is fixed by the feature set (:mod:`app.core.features.registry`). Every value is finite: histograms of
+strips with no valid sample are zeros, ratio features are kept finite by their epsilon, and the cloud descriptor is
+all zeros for an RGB-only frame or a rectangle without enough valid points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.features.fpfh import FPFH_LENGTH, fpfh
+from app.core.features.maps import N_IMAGE_CHANNELS, FrameMaps, Region, frame_maps
+from app.core.features.registry import DEFAULT_FEATURE_SET, feature_set
+from app.core.features.strips import StripSamples, ratio_features, strip_histograms, strip_samples
+from app.core.features.vfh import VFH_LENGTH, vfh
+from app.core.rectangles import GraspRectangle, corners_many, rectangles_to_array
+from app.core.rgbd import RGBDFrame
+
+#: Pixels of context around the rectangles when :func:`extract` computes the maps itself.
+REGION_MARGIN_PX = 2
+
+
+def rectangle_params(rectangles: Sequence[GraspRectangle] | NDArray[np.floating]) -> NDArray[np.float64]:
+    """Rectangles as an (n, 5) array ``x, y, angle, opening_px, jaw_px`` (pixels, radians)."""
+    if isinstance(rectangles, np.ndarray):
+        params = np.asarray(rectangles, dtype=np.float64)
+        if params.ndim != 2 or params.shape[1] != 5:
+            raise ValueError(f"rectangle parameters must be (n, 5), got shape {params.shape}")
+        return params
+    return rectangles_to_array(rectangles).reshape(-1, 5)
+
+
+def maps_for(frame: RGBDFrame, params: NDArray[np.float64]) -> FrameMaps:
+    """Feature maps over the region the rectangles (n ≥ 1, 5) cover."""
+    return frame_maps(frame, Region.around(corners_many(params), frame.shape, REGION_MARGIN_PX))
+
+
+def _cloud_descriptor(maps: FrameMaps, samples: StripSamples, kind: str) -> NDArray[np.float64]:
+    n = samples.rows.shape[0]
+    length = VFH_LENGTH if kind == "vfh" else FPFH_LENGTH
+    surface = maps.surface
+    if maps.points_m is None or surface is None:
+        return np.zeros((n, length))
+    points = maps.points_m[samples.rows, samples.cols]
+    normals = surface.normals[samples.rows, samples.cols]
+    if kind == "vfh":
+        return vfh(points, normals, samples.inside)
+    return fpfh(points, normals, samples.inside)
+
+
+def extract(
+    frame: RGBDFrame,
+    rectangles: Sequence[GraspRectangle] | NDArray[np.floating],
+    *,
+    feature_set_name: str = DEFAULT_FEATURE_SET,
+    maps: FrameMaps | None = None,
+) -> NDArray[np.float32]:
+    """Feature vectors (n, D) float32 of rectangles in ``frame``, D = the feature set's size (2110 for thesis-v1).
+
+    ``maps`` may be passed when the caller already has them (the search does); otherwise they are computed over
+    the rectangles' bounding region. Deterministic: the same inputs give the same bits.
+    """
+    layout = feature_set(feature_set_name)
+    params = rectangle_params(rectangles)
+    n = params.shape[0]
+    if n == 0:
+        return np.zeros((0, layout.size), dtype=np.float32)
+    maps = maps_for(frame, params) if maps is None else maps
+    samples = strip_samples(params, maps.region)
+    histograms = strip_histograms(maps, params, samples)  # (n, 20, 3, 15)
+    ratios = ratio_features(histograms)
+    blocks = [
+        histograms[:, :N_IMAGE_CHANNELS].reshape(n, -1),
+        ratios[:, :N_IMAGE_CHANNELS].reshape(n, -1),
+        histograms[:, N_IMAGE_CHANNELS:].reshape(n, -1),
+        ratios[:, N_IMAGE_CHANNELS:].reshape(n, -1),
+        _cloud_descriptor(maps, samples, layout.cloud_descriptor),
+        params[:, 3:5],
+    ]
+    features = np.concatenate([b.astype(np.float32) for b in blocks], axis=1)
+    if features.shape[1] != layout.size:
+        raise AssertionError(f"feature layout {layout.name} expects {layout.size} values, built {features.shape[1]}")
+    return features
