@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 N_BINS = 15
 SATURATION = 0.25
+BIN_EDGE_NUDGE = 1e-4
 EDGE_ANGLES_DEG: tuple[int, ...] = (0, 30, 60, 90, 120, 150)
 
 _LAWS_1D = {"L3": np.array([1.0, 2.0, 1.0]), "E3": np.array([-1.0, 0.0, 1.0]), "S3": np.array([-1.0, 2.0, -1.0])}
@@ -101,8 +102,14 @@ def ycbcr(rgb: NDArray[np.uint8]) -> tuple[NDArray[np.float32], NDArray[np.float
 
 
 def to_bins(energy: NDArray[np.floating], n_bins: int = N_BINS) -> NDArray[np.uint8]:
-    """Energies in [0, 1] → bin indices 0 … n_bins-1 (1.0 falls in the last bin)."""
-    return np.minimum((energy * np.float32(n_bins)).astype(np.uint8), np.uint8(n_bins - 1))
+    """Energies in [0, 1] → bin indices 0 … n_bins-1 (1.0 falls in the last bin).
+
+    Filter energies of 8-bit images often fall exactly on a bin edge (e.g. 17/255 · 15 = 1), where the last bit
+    of the convolution's rounding — which changes with the summation order, e.g. for a turned image — would pick
+    the bin. A nudge of ``BIN_EDGE_NUDGE`` (10⁻⁴ of a bin) puts such values in the upper bin whatever the rounding.
+    """
+    scaled = energy * np.float32(n_bins) + np.float32(BIN_EDGE_NUDGE)
+    return np.minimum(scaled.astype(np.uint8), np.uint8(n_bins - 1))
 
 
 def filter_maps(rgb: NDArray[np.uint8]) -> FilterMaps:

@@ -22,24 +22,36 @@ from app.core.features.image_filters import EDGE_ANGLES_DEG, filter_names
 from app.core.features.maps import N_CHANNELS
 
 _NAMES = filter_names()
-_EDGE_FIRST = _NAMES.index("edge.000")
-_TRANSPOSED = np.array(
+_EDGE_STEP_DEG = EDGE_ANGLES_DEG[1] - EDGE_ANGLES_DEG[0]
+#: Channel indices of the six edge filters, in angle order.
+EDGE_CHANNELS: tuple[int, ...] = tuple(_NAMES.index(f"edge.{a:03d}") for a in EDGE_ANGLES_DEG)
+#: For each image channel, its transpose under a quarter turn (itself for all but the asymmetric textures).
+TRANSPOSED: NDArray[np.intp] = np.array(
     [_NAMES.index(f"texture.{n[10:12]}{n[8:10]}") if n.startswith("texture.") else i for i, n in enumerate(_NAMES)]
 )
-_EDGE_STEP_DEG = EDGE_ANGLES_DEG[1] - EDGE_ANGLES_DEG[0]
+#: The texture channels that a quarter turn exchanges (L3E3, E3L3, …).
+TURNING_TEXTURES: tuple[int, ...] = tuple(int(i) for i in np.flatnonzero(np.arange(len(_NAMES)) != TRANSPOSED))
+
+
+def edge_shift(angle_rad: ArrayLike) -> NDArray[np.intp]:
+    """The cyclic shift k (0…5) such that rectangle-frame edge j reads image edge (j + k) mod 6."""
+    phi_deg = np.degrees(np.asarray(angle_rad, dtype=np.float64)) - 90.0
+    return np.rint(phi_deg / _EDGE_STEP_DEG).astype(np.intp) % len(EDGE_CHANNELS)
+
+
+def quarter_turned(angle_rad: ArrayLike) -> NDArray[np.bool_]:
+    """Whether the rectangle frame is nearer a quarter turn of the image than no turn (textures transpose)."""
+    phi_deg = np.degrees(np.asarray(angle_rad, dtype=np.float64)) - 90.0
+    return np.abs(((phi_deg + 90.0) % 180.0) - 90.0) > 45.0
 
 
 def rectangle_channels(angle_rad: ArrayLike) -> NDArray[np.intp]:
     """For rectangle angles (n,) radians: (n, 20) indices of the image-frame channel read as each rectangle-frame
     channel (:func:`app.core.features.maps.channel_names` order)."""
     angles = np.atleast_1d(np.asarray(angle_rad, dtype=np.float64))
-    phi_deg = np.degrees(angles) - 90.0
     channels = np.broadcast_to(np.arange(N_CHANNELS), (angles.size, N_CHANNELS)).copy()
-    quarter_turned = np.abs(((phi_deg + 90.0) % 180.0) - 90.0) > 45.0
-    channels[quarter_turned, : len(_NAMES)] = _TRANSPOSED
-    shift = np.rint(phi_deg / _EDGE_STEP_DEG).astype(np.intp)
-    n_edges = len(EDGE_ANGLES_DEG)
-    channels[:, _EDGE_FIRST : _EDGE_FIRST + n_edges] = (
-        _EDGE_FIRST + (np.arange(n_edges)[None, :] + shift[:, None]) % n_edges
-    )
+    channels[quarter_turned(angles), : len(_NAMES)] = TRANSPOSED
+    n_edges = len(EDGE_CHANNELS)
+    first = EDGE_CHANNELS[0]
+    channels[:, first : first + n_edges] = first + (np.arange(n_edges)[None, :] + edge_shift(angles)[:, None]) % n_edges
     return channels

@@ -1,0 +1,1 @@
+"""Offline jobs: feature reports, training, model selection and evaluation (``python -m app.training …``)."""
