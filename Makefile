@@ -43,5 +43,9 @@ format: $(BIN)/.installed-dev
 test: lint
 	$(BIN)/python -m pytest
 
+# Benchmarks write JSON under reports/ (they use ../shared/data when present, a synthetic frame otherwise).
+bench: $(BIN)/.installed-dev
+	$(BIN)/python -m benchmarks.features
+
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

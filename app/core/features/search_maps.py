@@ -25,7 +25,6 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.features.cloud_cues import MISSING_BIN
 from app.core.features.image_filters import N_BINS
 from app.core.features.maps import N_CHANNELS, FrameMaps, Region
 from app.core.features.orientation import EDGE_CHANNELS, TRANSPOSED, TURNING_TEXTURES, edge_shift, quarter_turned
@@ -36,12 +35,14 @@ _N_EDGES = len(EDGE_CHANNELS)
 
 @dataclass(frozen=True, eq=False)
 class ScoreComponents:
-    """Per-frame partial score maps over ``region``, each (3 strips, h, w) float32.
+    """Per-frame partial score maps over ``region``, channel-last (h, w, 4) float32: the three strips' scores
+    and a fourth plane that is 1 in ``fixed`` and 0 elsewhere, so that every angle's sum carries the region's
+    inside mask along (channel-last so the sum feeds ``cv2.warpAffine`` without a transposing copy).
 
     Attributes:
         fixed: the channels whose meaning does not turn (colour, cloud cues, and the symmetric textures).
-        texture: (2, 3, h, w) the turning textures read straight (0) or transposed (1).
-        edges: (6, 3, h, w) the edge channels for each cyclic shift of the six orientations.
+        texture: (2, h, w, 4) the turning textures read straight (0) or transposed (1).
+        edges: (6, h, w, 4) the edge channels for each cyclic shift of the six orientations.
     """
 
     region: Region
@@ -66,20 +67,14 @@ class RotatedIntegrals:
     to_image: NDArray[np.float64]
 
 
-def _lookup(bins: NDArray[np.uint8], table: NDArray[np.float32]) -> NDArray[np.float32]:
-    """Per-pixel ``table[bin]`` with 0 for :data:`MISSING_BIN` (table: (N_BINS,))."""
-    padded = np.zeros(256, dtype=np.float32)
-    padded[:N_BINS] = table
-    padded[MISSING_BIN] = 0.0
-    return np.take(padded, bins)
-
-
 def _strip_score(maps: FrameMaps, weights: NDArray[np.float32], image_to_rect: dict[int, int]) -> NDArray[np.float32]:
-    """(3, h, w) Σ over the given image channels k of W[rect channel, s, bin_k]."""
-    out = np.zeros((len(STRIPS), *maps.region.shape), dtype=np.float32)
+    """(h, w, 4): Σ over the given image channels k of W[rect channel, s, bin_k] in planes 0…2, zeros in 3."""
+    out = np.zeros((*maps.region.shape, len(STRIPS) + 1), dtype=np.float32)
+    table = np.zeros((256, len(STRIPS) + 1), dtype=np.float32)  # row = bin; MISSING_BIN's row stays 0
     for image_channel, rect_channel in image_to_rect.items():
-        for s in range(len(STRIPS)):
-            out[s] += _lookup(maps.bins[image_channel], weights[rect_channel, s])
+        table[:N_BINS, : len(STRIPS)] = weights[rect_channel].T
+        # One row gather gives all three strips' values channel-last: a third of the per-strip look-ups.
+        out += np.take(table, maps.bins[image_channel], axis=0)
     return out
 
 
@@ -103,13 +98,17 @@ def score_components(maps: FrameMaps, weights: NDArray[np.floating]) -> ScoreCom
             for k in range(_N_EDGES)
         ]
     )
-    return ScoreComponents(
-        region=maps.region, fixed=_strip_score(maps, w, {c: c for c in fixed}), texture=texture, edges=edges
-    )
+    fixed_scores = _strip_score(maps, w, {c: c for c in fixed})
+    fixed_scores[..., len(STRIPS)] = 1.0
+    return ScoreComponents(region=maps.region, fixed=fixed_scores, texture=texture, edges=edges)
 
 
 def angle_score_maps(components: ScoreComponents, angle_rad: float) -> NDArray[np.float32]:
     """(3, h, w) per-pixel strip scores, image frame over the region, for rectangles at ``angle_rad``."""
+    return _angle_planes(components, angle_rad)[..., : len(STRIPS)].transpose(2, 0, 1)
+
+
+def _angle_planes(components: ScoreComponents, angle_rad: float) -> NDArray[np.float32]:
     transposed = int(quarter_turned(angle_rad))
     shift = int(edge_shift(angle_rad))
     return components.fixed + components.texture[transposed] + components.edges[shift]
@@ -135,9 +134,7 @@ def rotated_integrals(components: ScoreComponents, angle_rad: float) -> RotatedI
     """Score maps for ``angle_rad`` turned into the rectangle frame, with integral images."""
     region = components.region
     affine, size = rotation_to_image(region, angle_rad)
-    scores = angle_score_maps(components, angle_rad)
-    planes = np.concatenate([scores, np.ones((1, *region.shape), dtype=np.float32)])
-    stacked = np.ascontiguousarray(planes.transpose(1, 2, 0))
+    stacked = _angle_planes(components, angle_rad)
     flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
     rotated = cv2.warpAffine(stacked, affine, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     integrals = cv2.integral(rotated, sdepth=cv2.CV_64F).transpose(2, 0, 1)

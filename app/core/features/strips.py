@@ -88,12 +88,13 @@ def strip_histograms(maps: FrameMaps, params: NDArray[np.float64], samples: Stri
     n_channels, h, w = maps.bins.shape
     channels = rectangle_channels(np.asarray(params, dtype=np.float64).reshape(-1, 5)[:, 2]).astype(np.int32)
     # One flat gather (np.take) instead of 3-array fancy indexing: measured 1.4 ms against 2.7 ms for 100
-    # rectangles. Samples outside the region read an appended MISSING_BIN cell.
-    flat_bins = np.append(maps.bins.reshape(-1), MISSING_BIN)
-    pixel = (samples.rows * w + samples.cols).astype(np.int32)
-    flat = channels[:, :, None] * np.int32(h * w) + pixel[:, None, :]
-    flat[np.broadcast_to(~samples.inside[:, None, :], flat.shape)] = flat_bins.size - 1
-    values = np.take(flat_bins, flat)  # (n, 20, S)
+    # rectangles. Each channel's plane gets one extra MISSING_BIN cell, which samples outside the region read.
+    plane = h * w + 1
+    padded = np.empty((n_channels, plane), dtype=np.uint8)
+    padded[:, :-1] = maps.bins.reshape(n_channels, -1)
+    padded[:, -1] = MISSING_BIN
+    pixel = np.where(samples.inside, samples.rows * w + samples.cols, h * w).astype(np.int32)
+    values = np.take(padded, channels[:, :, None] * np.int32(plane) + pixel[:, None, :])  # (n, 20, S)
     slots = N_BINS + 1  # the extra slot collects missing samples and is dropped
     base = (np.arange(n * n_channels, dtype=np.int32).reshape(n, n_channels, 1) * len(STRIPS) + samples.strip) * slots
     key = base + np.minimum(values, np.uint8(N_BINS))

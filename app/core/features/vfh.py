@@ -37,15 +37,25 @@ VFH_LENGTH = len(SHAPE_COMPONENTS) * SHAPE_BINS + VIEWPOINT_BINS
 MIN_POINTS = 3
 
 
-def _dot(a: NDArray[np.floating], b: NDArray[np.floating]) -> NDArray[np.floating]:
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+Vec = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]
 
 
-def _cross(a: NDArray[np.floating], b: NDArray[np.floating]) -> NDArray[np.floating]:
-    # Written out: np.cross on (n, S, 3) float32 arrays was a third of the descriptor's time (profiled).
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+def _dot(a: Vec, b: Vec) -> NDArray[np.float32]:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _select(mask: NDArray[np.bool_], a: Vec, b: Vec) -> Vec:
+    return (np.where(mask, a[0], b[0]), np.where(mask, a[1], b[1]), np.where(mask, a[2], b[2]))
+
+
+def _planes(values: NDArray[np.float32]) -> Vec:
+    """(…, 3) → three contiguous (…) component planes: strided ``[..., k]`` reads were the descriptor's main cost."""
+    x, y, z = np.moveaxis(values, -1, 0).copy()
+    return x, y, z
 
 
 def _bin(values: NDArray[np.floating], low: float, high: float, n_bins: int) -> NDArray[np.intp]:
@@ -85,39 +95,41 @@ def vfh(
     count = use.sum(axis=1)
     enough = count >= MIN_POINTS
     use &= enough[:, None]
-    p = np.where(use[..., None], p, np.float32(0.0))
-    nrm = np.where(use[..., None], nrm, np.float32(0.0))
-    safe_count = np.maximum(count, 1)[:, None].astype(np.float32)
-    centroid = p.sum(axis=1, dtype=np.float64).astype(np.float32) / safe_count
-    mean_normal = nrm.sum(axis=1)
-    mean_normal /= np.maximum(np.sqrt(_dot(mean_normal, mean_normal))[:, None], np.float32(1e-12))
+    zero = np.float32(0.0)
+    p = _planes(np.where(use[..., None], p, zero))
+    nrm = _planes(np.where(use[..., None], nrm, zero))
+    safe_count = np.maximum(count, 1).astype(np.float32)
+    centroid = tuple((c.sum(axis=1, dtype=np.float64) / safe_count).astype(np.float32)[:, None] for c in p)
+    mean = tuple(c.sum(axis=1)[:, None] for c in nrm)
+    mean_norm = np.maximum(np.sqrt(_dot(mean, mean)), np.float32(1e-12))  # type: ignore[arg-type]
+    n_c = tuple(np.broadcast_to(c / mean_norm, p[0].shape) for c in mean)
 
-    d = p - centroid[:, None, :]
+    d = (p[0] - centroid[0], p[1] - centroid[1], p[2] - centroid[2])
     f4 = np.sqrt(_dot(d, d))
     safe_f4 = np.where(f4 > 0, f4, np.float32(1.0))
-    n_c = np.broadcast_to(mean_normal[:, None, :], d.shape)
-    angle1 = _dot(n_c, d) / safe_f4
+    angle1 = _dot(n_c, d) / safe_f4  # type: ignore[arg-type]
     angle2 = _dot(nrm, d) / safe_f4
-    swap = (np.abs(angle1) < np.abs(angle2))[..., None]
-    u = np.where(swap, nrm, n_c)
-    target = np.where(swap, n_c, nrm)
-    d_src = np.where(swap, -d, d)
-    phi = np.where(swap[..., 0], -angle2, angle1)
+    swap = np.abs(angle1) < np.abs(angle2)
+    u = _select(swap, nrm, n_c)  # type: ignore[arg-type]
+    target = _select(swap, n_c, nrm)  # type: ignore[arg-type]
+    d_src = _select(swap, (-d[0], -d[1], -d[2]), d)
+    phi = np.where(swap, -angle2, angle1)
     v = _cross(d_src, u)
     v_norm = np.sqrt(_dot(v, v))
     # d ∥ u leaves no Darboux frame; the threshold is relative to f₄ (|d × u| = f₄ sin∠(d, u)).
     has_frame = v_norm > np.float32(1e-6) * f4
     shape_votes = use & (f4 > 0) & has_frame
-    v = v / np.where(has_frame, v_norm, np.float32(1.0))[..., None]
+    inv_v = 1.0 / np.where(has_frame, v_norm, np.float32(1.0))
+    v = (v[0] * inv_v, v[1] * inv_v, v[2] * inv_v)
     w = _cross(u, v)
     theta = np.arctan2(_dot(w, target), _dot(u, target))
     alpha = _dot(v, target)
-    max_f4 = np.where(shape_votes, f4, np.float32(0.0)).max(axis=1, keepdims=True)
+    max_f4 = np.where(shape_votes, f4, zero).max(axis=1, keepdims=True)
     distance = f4 / np.where(max_f4 > 0, max_f4, np.float32(1.0))
 
-    view = np.asarray(viewpoint_m, dtype=np.float32)[None, :] - centroid
-    view /= np.maximum(np.sqrt(_dot(view, view))[:, None], np.float32(1e-12))
-    cos_view = _dot(nrm, view[:, None, :])
+    view = tuple(np.float32(vp) - c for vp, c in zip(viewpoint_m, centroid, strict=True))
+    view_norm = np.maximum(np.sqrt(_dot(view, view)), np.float32(1e-12))  # type: ignore[arg-type]
+    cos_view = _dot(nrm, tuple(c / view_norm for c in view))  # type: ignore[arg-type]
 
     parts = [
         _histograms(_bin(theta, -np.pi, np.pi, SHAPE_BINS), shape_votes, SHAPE_BINS),

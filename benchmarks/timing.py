@@ -1,0 +1,62 @@
+"""Timing helpers shared by the benchmarks: medians over repeated runs, and a short cProfile summary."""
+
+from __future__ import annotations
+
+import cProfile
+import platform
+import pstats
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def time_ms(run: Callable[[], Any], repeats: int = 30, warmup: int = 3) -> dict[str, float | int]:
+    """Median, 10th and 90th percentile wall time of ``run()`` in milliseconds over ``repeats`` runs."""
+    for _ in range(warmup):
+        run()
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run()
+        samples.append((time.perf_counter() - start) * 1e3)
+    p10, p50, p90 = np.percentile(samples, [10, 50, 90])
+    return {
+        "median_ms": round(float(p50), 3),
+        "p10_ms": round(float(p10), 3),
+        "p90_ms": round(float(p90), 3),
+        "runs": repeats,
+    }
+
+
+def top_functions(run: Callable[[], Any], repeats: int = 10, limit: int = 8) -> list[dict[str, float | str]]:
+    """The functions with the most own time while running ``run()`` ``repeats`` times (cProfile)."""
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for _ in range(repeats):
+        run()
+    profiler.disable()
+    stats = pstats.Stats(profiler)
+    rows = []
+    for (filename, line, name), (_, _, own, cumulative, _) in stats.stats.items():  # type: ignore[attr-defined]
+        rows.append((own, cumulative, f"{Path(filename).name}:{line}({name})"))
+    rows.sort(reverse=True)
+    return [
+        {
+            "function": where,
+            "own_ms_per_run": round(own / repeats * 1e3, 3),
+            "cumulative_ms_per_run": round(cum / repeats * 1e3, 3),
+        }
+        for own, cum, where in rows[:limit]
+    ]
+
+
+def machine() -> dict[str, str | int]:
+    """Where the numbers were measured."""
+    import os
+
+    return {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count() or 0}
