@@ -1,0 +1,108 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.datasets import make_classification
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from app.core.forest import WeightedRandomForestClassifier
+
+
+def _expected_failures(estimator) -> dict[str, str]:
+    # The one skipped check, for the reason scikit-learn gives for its own RandomForestClassifier: the validation
+    # split, the bootstrap and the trees' feature draws are random per row, so weighting a row by 2 is not the same
+    # random experiment as repeating it.
+    return {
+        "check_sample_weight_equivalence_on_dense_data": (
+            "row-level randomness (validation split, bootstrap) makes sample_weight=2 differ from a repeated row"
+        )
+    }
+
+
+@parametrize_with_checks(
+    [
+        WeightedRandomForestClassifier(n_estimators=8, random_state=0),
+        WeightedRandomForestClassifier(n_estimators=8, weighting="accuracy", bootstrap=True, random_state=0),
+        WeightedRandomForestClassifier(n_estimators=8, weighting="none", random_state=0),
+    ],
+    expected_failed_checks=_expected_failures,
+)
+def test_scikit_learn_contract(estimator, check) -> None:
+    check(estimator)
+
+
+@pytest.fixture(scope="module")
+def data() -> tuple[np.ndarray, np.ndarray]:
+    return make_classification(n_samples=600, n_features=40, n_informative=8, random_state=0)
+
+
+def test_unweighted_forest_matches_a_plain_forest_in_accuracy(data) -> None:
+    X, y = data
+    ours = WeightedRandomForestClassifier(n_estimators=64, weighting="none", random_state=0).fit(X[:400], y[:400])
+    plain = RandomForestClassifier(n_estimators=64, max_features="log2", bootstrap=False, random_state=0)
+    plain.fit(X[:400], y[:400])
+    assert abs(ours.score(X[400:], y[400:]) - plain.score(X[400:], y[400:])) < 0.05
+    np.testing.assert_allclose(ours.tree_weights_, 1 / 64)
+
+
+@pytest.mark.parametrize(
+    ("weighting", "bootstrap"), [("accuracy", False), ("accuracy", True), ("thesis", False), ("thesis", True)]
+)
+def test_weights_are_normalised_and_follow_the_held_out_accuracy(data, weighting: str, bootstrap: bool) -> None:
+    X, y = data
+    forest = WeightedRandomForestClassifier(
+        n_estimators=32, weighting=weighting, bootstrap=bootstrap, random_state=1
+    ).fit(X, y)
+    assert forest.tree_weights_.sum() == pytest.approx(1.0)
+    assert (forest.tree_weights_ >= 0).all()
+    assert forest.tree_scores_.min() > 0.5  # held-out accuracy of each tree on an easy problem
+    assert forest.tree_weights_.std() > 0  # the trees do not all weigh the same
+    raw = forest.tree_scores_.copy()
+    if weighting == "thesis":
+        importance = forest.feature_importances_ / forest.feature_importances_.max()
+        raw *= [importance[np.unique(t.tree_.feature[t.tree_.feature >= 0])].mean() for t in forest.estimators_]
+    np.testing.assert_allclose(forest.tree_weights_, raw / raw.sum())
+    proba = forest.predict_proba(X[:5])
+    manual = sum(
+        w * t.predict_proba(X[:5].astype(np.float32))
+        for w, t in zip(forest.tree_weights_, forest.estimators_, strict=True)
+    )
+    np.testing.assert_allclose(proba, manual)
+
+
+def test_a_useless_tree_gets_less_weight_than_a_good_one() -> None:
+    """Stumps on a random single feature: under accuracy weighting, those that split on the signal weigh more than
+    the 1/n of no weighting, those that split on noise less. (Under the thesis weighting this is not so: impurity
+    importance averaged over the forest rewards features many stumps use, and here 125 of 128 use noise.)"""
+    rng = np.random.default_rng(0)
+    informative = rng.normal(size=(800, 1))
+    y = (informative[:, 0] > 0).astype(int)
+    X = np.hstack([informative, rng.normal(size=(800, 15))])
+    forest = WeightedRandomForestClassifier(
+        n_estimators=128, max_features=1, max_depth=1, weighting="accuracy", random_state=0
+    ).fit(X, y)
+    uses_signal = np.array([0 in t.tree_.feature for t in forest.estimators_])
+    assert 0 < uses_signal.sum() < 128
+    assert forest.tree_weights_[uses_signal].mean() > 1.0 / 128 > forest.tree_weights_[~uses_signal].mean()
+
+
+def test_deterministic_for_a_seed(data) -> None:
+    X, y = data
+    a = WeightedRandomForestClassifier(n_estimators=16, random_state=3).fit(X, y).predict_proba(X)
+    b = WeightedRandomForestClassifier(n_estimators=16, random_state=3, n_jobs=2).fit(X, y).predict_proba(X)
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    ("params", "match"),
+    [
+        ({"weighting": "votes"}, "weighting must be"),
+        ({"n_estimators": 0}, "n_estimators must be"),
+        ({"validation_fraction": 1.0}, "validation_fraction"),
+    ],
+)
+def test_bad_parameters(data, params: dict, match: str) -> None:
+    X, y = data
+    with pytest.raises(ValueError, match=match):
+        WeightedRandomForestClassifier(**params).fit(X, y)
