@@ -18,6 +18,9 @@ HTTP status in one place, and each class carries the machine-readable ``code`` s
     ├── NoObjectFound                   no_object_found      (nothing to grasp in the frame)
     ├── ModelNotLoaded                  model_not_loaded     (the service has no model yet)
     └── ModelStoreError                 model_store_error    (the model store is missing, corrupt or incompatible)
+        ├── ModelNotFoundError          model_not_found      (no such model name or version)
+        ├── ModelIntegrityError         model_integrity      (artefact altered, truncated or of untrusted types)
+        └── ModelIncompatibleError      model_incompatible   (made by other library or feature-set versions)
 
 Later capabilities add leaves under these families rather than new roots.
 """
@@ -113,3 +116,21 @@ class ModelStoreError(GraspError):
     """The model store is missing, corrupt or holds an incompatible artefact."""
 
     code = "model_store_error"
+
+
+class ModelNotFoundError(ModelStoreError):
+    """No model of that name, or no such version, in the store."""
+
+    code = "model_not_found"
+
+
+class ModelIntegrityError(ModelStoreError):
+    """The artefact does not match its recorded digest, cannot be parsed, or holds types we do not trust."""
+
+    code = "model_integrity"
+
+
+class ModelIncompatibleError(ModelStoreError):
+    """The artefact was made with library or feature-set versions this build cannot vouch for."""
+
+    code = "model_incompatible"

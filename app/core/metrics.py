@@ -15,9 +15,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from app.core.rectangles import GraspRectangle, angle_difference, iou_many, rectangles_to_array
+from app.core.rectangles import GraspRectangle, angle_difference, iou_many, iou_matrix, rectangles_to_array
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +47,17 @@ class RectangleMetric:
     def matches_any(self, prediction: GraspRectangle, truths: Sequence[GraspRectangle]) -> bool:
         """Whether ``prediction`` matches at least one truth."""
         return bool(self.match_mask(prediction, truths).any())
+
+    def match_matrix(self, predictions: ArrayLike, truths: ArrayLike) -> NDArray[np.bool_]:
+        """(n, m) whether each prediction (n, 5) matches each truth (m, 5); IoU only where the angles agree."""
+        p = np.asarray(predictions, dtype=np.float64).reshape(-1, 5)
+        t = np.asarray(truths, dtype=np.float64).reshape(-1, 5)
+        close = np.degrees(angle_difference(p[:, None, 2], t[None, :, 2])) <= self.max_angle_deg
+        mask = np.zeros(close.shape, dtype=bool)
+        rows = np.flatnonzero(close.any(axis=1))
+        if rows.size:
+            mask[rows] = close[rows] & (iou_matrix(p[rows], t) >= self.min_iou)
+        return mask
 
 
 @dataclass(frozen=True, slots=True)

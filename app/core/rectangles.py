@@ -186,3 +186,13 @@ def iou_many(prediction: GraspRectangle, truths: Sequence[GraspRectangle] | Arra
     inter = shapely.area(shapely.intersection(pred_poly, truth_polys))
     union = pred_poly.area + shapely.area(truth_polys) - inter
     return np.asarray(inter / union, dtype=np.float64)
+
+
+def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """Exact polygon IoU of every rectangle of ``a`` (n, 5) against every one of ``b`` (m, 5) → (n, m)."""
+    polys_a, polys_b = _polygons(a), _polygons(b)
+    if polys_a.size == 0 or polys_b.size == 0:
+        return np.zeros((polys_a.size, polys_b.size), dtype=np.float64)
+    inter = shapely.area(shapely.intersection(polys_a[:, None], polys_b[None, :]))
+    union = shapely.area(polys_a)[:, None] + shapely.area(polys_b)[None, :] - inter
+    return np.asarray(inter / union, dtype=np.float64)

@@ -1,51 +1,102 @@
-"""Feature matrices of a dataset's labelled rectangles: the rows every offline job starts from."""
+"""Feature matrices of a dataset's rectangles: the rows every offline job starts from."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from tqdm import tqdm
 
 from app.core.features.extract import extract
 from app.core.features.registry import DEFAULT_FEATURE_SET
 from app.datasets.sample import GraspSample
+from app.training.augment import mirror_sample
+from app.training.examples import CandidateSource, ExampleConfig, image_examples
 
 
 @dataclass(frozen=True, eq=False)
 class LabelledFeatures:
-    """One row per labelled rectangle.
+    """One row per rectangle.
 
     Attributes:
         features: (n, D) float32 feature vectors.
-        labels: (n,) int8, 1 = graspable (``cpos``), 0 = not (``cneg``).
-        sample_ids: (n,) the image each row comes from (for image-wise folds).
+        labels: (n,) int8, 1 = graspable, 0 = not.
+        sample_ids: (n,) the image each row comes from (for image-wise folds; a mirrored copy keeps its image's id).
         object_ids: (n,) the object each image shows, ``""`` when unknown (for object-wise folds).
+        params: (n, 5) the rectangles (x, y, angle, opening_px, jaw_px) in their (possibly mirrored) frame.
+        kinds: (n,) where each row comes from (see :data:`app.training.examples.KINDS`), ``"labelled"`` for labels.
+        mirrored: (n,) bool, whether the row comes from a mirrored copy of its image.
     """
 
     features: NDArray[np.float32]
     labels: NDArray[np.int8]
     sample_ids: NDArray[np.str_]
     object_ids: NDArray[np.str_]
+    params: NDArray[np.float64]
+    kinds: NDArray[np.str_]
+    mirrored: NDArray[np.bool_]
+
+    def subset(self, rows: NDArray[np.bool_] | NDArray[np.intp]) -> LabelledFeatures:
+        """The rows selected by a mask or index array."""
+        return LabelledFeatures(**{name: getattr(self, name)[rows] for name in self.__dataclass_fields__})
+
+
+def _stack(parts: list[dict[str, NDArray]]) -> LabelledFeatures:
+    if not parts:
+        raise ValueError("no labelled rectangles in the samples")
+    return LabelledFeatures(**{name: np.concatenate([p[name] for p in parts]) for name in parts[0]})
+
+
+def _rows(sample: GraspSample, params: NDArray, labels: NDArray, kinds: NDArray, mirrored: bool, feature_set_name: str):
+    n = len(labels)
+    return {
+        "features": extract(sample.frame, params, feature_set_name=feature_set_name),
+        "labels": labels.astype(np.int8),
+        "sample_ids": np.full(n, sample.sample_id),
+        "object_ids": np.full(n, sample.object_id or ""),
+        "params": params,
+        "kinds": kinds,
+        "mirrored": np.full(n, mirrored),
+    }
 
 
 def labelled_features(samples: Iterable[GraspSample], feature_set_name: str = DEFAULT_FEATURE_SET) -> LabelledFeatures:
-    """Extract features for every positive and negative rectangle of ``samples``."""
-    features, labels, sample_ids, object_ids = [], [], [], []
+    """Features of every labelled positive and negative rectangle of ``samples`` (no mining, no mirroring)."""
+    parts = []
     for sample in samples:
-        rectangles = list(sample.positives) + list(sample.negatives)
-        if not rectangles:
+        rects = list(sample.positives) + list(sample.negatives)
+        if not rects:
             continue
-        features.append(extract(sample.frame, rectangles, feature_set_name=feature_set_name))
-        labels += [1] * len(sample.positives) + [0] * len(sample.negatives)
-        sample_ids += [sample.sample_id] * len(rectangles)
-        object_ids += [sample.object_id or ""] * len(rectangles)
-    if not features:
-        raise ValueError("no labelled rectangles in the samples")
-    return LabelledFeatures(
-        features=np.concatenate(features),
-        labels=np.array(labels, dtype=np.int8),
-        sample_ids=np.array(sample_ids),
-        object_ids=np.array(object_ids),
-    )
+        params = np.array([r.as_array() for r in rects])
+        labels = np.array([1] * len(sample.positives) + [0] * len(sample.negatives))
+        parts.append(_rows(sample, params, labels, np.full(len(rects), "labelled"), False, feature_set_name))
+    return _stack(parts)
+
+
+def training_rows(
+    samples: Sequence[GraspSample],
+    *,
+    seed: int,
+    config: ExampleConfig | None = None,
+    mirror: bool = True,
+    candidate_source: CandidateSource | None = None,
+    feature_set_name: str = DEFAULT_FEATURE_SET,
+    progress: bool = False,
+) -> LabelledFeatures:
+    """Labelled and mined rectangles of every sample (and of its mirror image), with features.
+
+    Deterministic for a ``seed``: each image's draws come from its own generator seeded by (seed, image index).
+    """
+    parts = []
+    for index, sample in enumerate(tqdm(samples, desc="features", unit="image", disable=not progress)):
+        if not sample.positives:
+            continue
+        copies = [(sample, False), (mirror_sample(sample), True)] if mirror else [(sample, False)]
+        for copy_index, (copy, mirrored) in enumerate(copies):
+            rng = np.random.default_rng([seed, index, copy_index])
+            candidates = candidate_source(copy) if candidate_source is not None else None
+            examples = image_examples(copy, rng, config, candidates)
+            parts.append(_rows(copy, examples.params, examples.labels, examples.kinds, mirrored, feature_set_name))
+    return _stack(parts)

@@ -3,10 +3,11 @@ from __future__ import annotations
 import math
 from contextlib import nullcontext
 
+import numpy as np
 import pytest
 
 from app.core.metrics import CORNELL_METRIC, THESIS_METRIC, PointMetric, RectangleMetric
-from app.core.rectangles import GraspRectangle
+from app.core.rectangles import GraspRectangle, rectangles_to_array
 
 PRED = GraspRectangle(100.0, 100.0, 0.0, 40.0, 20.0)
 
@@ -60,3 +61,24 @@ def test_point_metric(truth: GraspRectangle, threshold: float, expected: bool) -
 def test_metric_validation(build, outcome) -> None:
     with outcome:
         build()
+
+
+def test_match_matrix_agrees_with_one_by_one_matching() -> None:
+    rng = np.random.default_rng(7)
+    truths = [GraspRectangle(100 + 20 * k, 100.0, 0.3 * k, 40.0, 20.0) for k in range(4)]
+    preds = [
+        GraspRectangle(float(x), float(y), float(a), float(o), float(j))
+        for x, y, a, o, j in zip(
+            rng.uniform(90, 170, 40),
+            rng.uniform(90, 110, 40),
+            rng.uniform(-1.5, 1.5, 40),
+            rng.uniform(20, 60, 40),
+            rng.uniform(10, 30, 40),
+            strict=True,
+        )
+    ]
+    matrix = CORNELL_METRIC.match_matrix(rectangles_to_array(preds), rectangles_to_array(truths))
+    expected = np.array([CORNELL_METRIC.match_mask(p, truths) for p in preds])
+    np.testing.assert_array_equal(matrix, expected)
+    assert 0 < matrix.sum() < matrix.size  # both outcomes occur
+    assert CORNELL_METRIC.match_matrix(np.empty((0, 5)), rectangles_to_array(truths)).shape == (0, 4)

@@ -1,0 +1,58 @@
+"""The trained model the detector runs: selected features, the weighted forest, the first-step scorer, and the
+grasp sizes seen in training."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.features.registry import feature_set
+from app.core.forest import WeightedRandomForestClassifier
+from app.core.linear_scorer import StripLinearScorer
+
+
+@dataclass(eq=False)
+class GraspModel:
+    """Everything detection needs from training.
+
+    Attributes:
+        feature_set_name: layout of the full vectors the model reads (e.g. ``thesis-v1``).
+        selected_columns: (k,) indices into that layout of the features the forest uses, ascending.
+        forest: classifier over the selected features; class 1 = graspable.
+        scorer: the search's linear first step over the additive strip histograms.
+        positive_sizes_px: (m, 2) opening and jaw length (pixels) of the training positives, for the search's sizes.
+    """
+
+    feature_set_name: str
+    selected_columns: NDArray[np.intp]
+    forest: WeightedRandomForestClassifier
+    scorer: StripLinearScorer
+    positive_sizes_px: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        size = feature_set(self.feature_set_name).size
+        cols = np.asarray(self.selected_columns)
+        if cols.ndim != 1 or cols.size == 0 or cols.min() < 0 or cols.max() >= size or (np.diff(cols) <= 0).any():
+            raise ValueError(f"selected_columns must be ascending indices into the {size} features")
+        if self.forest.n_features_in_ != cols.size:
+            raise ValueError(f"forest reads {self.forest.n_features_in_} features, {cols.size} are selected")
+        if 1 not in self.forest.classes_:
+            raise ValueError(f"forest classes {self.forest.classes_.tolist()} lack the graspable class 1")
+
+    @property
+    def selected_names(self) -> list[str]:
+        """Names of the selected features."""
+        names = feature_set(self.feature_set_name).names
+        return [names[i] for i in self.selected_columns]
+
+    def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:
+        """P(graspable) (n,) for full feature vectors (n, D) of the model's feature set."""
+        size = feature_set(self.feature_set_name).size
+        if features.ndim != 2 or features.shape[1] != size:
+            raise ValueError(f"expected (n, {size}) {self.feature_set_name} vectors, got shape {features.shape}")
+        if features.shape[0] == 0:
+            return np.zeros(0)
+        proba = self.forest.predict_proba(features[:, self.selected_columns])
+        return proba[:, int(np.flatnonzero(self.forest.classes_ == 1)[0])]
