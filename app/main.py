@@ -13,16 +13,24 @@ from app.api.errors import install_error_handlers
 from app.api.routes import health
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
+from app.errors import ModelStoreError
+from app.store import ModelStore
 
 logger = logging.getLogger(__name__)
 
 
 def _load_model(settings: Settings) -> ServiceState:
-    """The model named by the settings, or a state that says why there is none (the store lands in issue #4)."""
+    """The model named by the settings, or a state that says why there is none (the service still starts, and
+    ``/ready`` reports the reason, e.g. a tampered or incompatible artefact)."""
     model_dir = settings.model_store_dir / settings.model_name
     if not model_dir.is_dir():
         return ServiceState(model=None, not_ready_reason=f"no model in {model_dir}")
-    return ServiceState(model=None, not_ready_reason=f"{model_dir} exists but this build cannot load models yet")
+    try:
+        stored = ModelStore(settings.model_store_dir).load(settings.model_name, settings.model_version)
+    except ModelStoreError as error:
+        return ServiceState(model=None, not_ready_reason=f"{error.code}: {error}")
+    logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
+    return ServiceState(model=stored, not_ready_reason="")
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

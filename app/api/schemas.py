@@ -17,6 +17,9 @@ class ReadyResponse(BaseModel):
 
     ready: bool
     reason: str | None = Field(default=None, examples=["no model in model_store/grasp-forest"])
+    model: str | None = Field(default=None, description="Name of the loaded model.", examples=["grasp-forest"])
+    model_version: str | None = Field(default=None, examples=["v0001"])
+    feature_set: str | None = Field(default=None, examples=["thesis-v1"])
 
 
 class ErrorResponse(BaseModel):

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+
+from app.store import StoredModel
 
 
 @dataclass
 class ServiceState:
     """Set up by the lifespan. ``model`` stays ``None`` until a model is loaded; ``not_ready_reason`` says why."""
 
-    model: Any | None = None
+    model: StoredModel | None = None
     not_ready_reason: str = "no model loaded yet"
 
     @property

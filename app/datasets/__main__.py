@@ -10,24 +10,10 @@ from collections.abc import Sequence
 from itertools import islice
 from pathlib import Path
 
-from app.datasets.cornell import CornellDataset
-from app.datasets.jacquard import JacquardDataset
+from app.datasets.opening import open_dataset
 from app.datasets.render import write_overlay
 from app.datasets.summary import summarise
-from app.errors import DatasetError, GraspError
-
-
-def open_dataset(path: Path, kind: str = "auto") -> CornellDataset | JacquardDataset:
-    """Open ``path`` as a Cornell or Jacquard folder; ``auto`` picks Jacquard when ``*_grasps.txt`` files exist."""
-    if kind == "auto":
-        if not path.is_dir():
-            raise DatasetError(f"dataset folder not found: {path}")
-        kind = "jacquard" if next(path.rglob("*_grasps.txt"), None) is not None else "cornell"
-    if kind == "cornell":
-        return CornellDataset(path)
-    if kind == "jacquard":
-        return JacquardDataset(path)
-    raise ValueError(f"unknown dataset kind {kind!r}")
+from app.errors import GraspError
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -17,6 +17,8 @@ from app.errors import (
     NoObjectFound,
 )
 from app.main import create_app
+from app.store import ModelStore
+from tests.factories import make_grasp_model
 
 
 @pytest.fixture
@@ -34,7 +36,9 @@ def test_health_answers_at_once(client: TestClient) -> None:
 def test_ready_is_503_without_a_model(client: TestClient, tmp_path: Path) -> None:
     response = client.get("/ready")
     assert response.status_code == 503
-    assert response.json() == {"ready": False, "reason": f"no model in {tmp_path / 'grasp-forest'}"}
+    body = response.json()
+    assert body["ready"] is False and body["model"] is None
+    assert body["reason"] == f"no model in {tmp_path / 'grasp-forest'}"
 
 
 @pytest.mark.parametrize(
@@ -64,3 +68,28 @@ def test_domain_errors_map_to_json(error: GraspError, status: int, code: str) ->
 def test_openapi_documents_the_health_routes(client: TestClient) -> None:
     paths = client.get("/openapi.json").json()["paths"]
     assert {"/health", "/ready"} <= set(paths)
+
+
+def test_ready_reports_the_loaded_model(tmp_path: Path) -> None:
+    ModelStore(tmp_path).publish("grasp-forest", make_grasp_model(1), {})
+    with TestClient(create_app(Settings(model_store_dir=tmp_path))) as client:
+        response = client.get("/ready")
+    assert response.status_code == 200
+    assert response.json() == {
+        "ready": True,
+        "reason": None,
+        "model": "grasp-forest",
+        "model_version": "v0001",
+        "feature_set": "thesis-v1",
+    }
+
+
+def test_a_tampered_model_keeps_the_service_unready_with_the_reason(tmp_path: Path) -> None:
+    ModelStore(tmp_path).publish("grasp-forest", make_grasp_model(1), {})
+    artefact = tmp_path / "grasp-forest" / "v0001" / "model.skops"
+    artefact.write_bytes(artefact.read_bytes()[:-10])
+    with TestClient(create_app(Settings(model_store_dir=tmp_path))) as client:
+        response = client.get("/ready")
+        assert client.get("/health").status_code == 200
+    assert response.status_code == 503
+    assert response.json()["reason"].startswith("model_integrity:")

@@ -26,7 +26,10 @@ def health() -> HealthResponse:
 )
 def ready(state: ServiceStateDep) -> ReadyResponse | JSONResponse:
     """200 once a model is loaded; 503 with the reason until then."""
-    if state.ready:
-        return ReadyResponse(ready=True, reason=None)
+    if state.model is not None:
+        stored = state.model
+        return ReadyResponse(
+            ready=True, model=stored.name, model_version=stored.version, feature_set=stored.model.feature_set_name
+        )
     body = ReadyResponse(ready=False, reason=state.not_ready_reason)
     return JSONResponse(status_code=503, content=body.model_dump())

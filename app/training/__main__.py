@@ -1,0 +1,136 @@
+"""The training job: ``python -m app.training --dataset PATH [--config FILE] [--store DIR] [--name NAME]``.
+
+Reads the dataset, builds labelled and mined rectangles (and their mirror images), extracts features, selects
+features, fits the weighted forest and the first-step scorer, cross-validates the recipe by image (``--no-cv``
+skips it), and publishes a new version to the model store. Exit status 2 on a bad dataset, config or store.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import logging
+import sys
+import time
+import tomllib
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from app.datasets.opening import open_dataset
+from app.errors import GraspError
+from app.store import ModelStore
+from app.training.cross_validation import cross_validate
+from app.training.labelled_features import training_rows
+from app.training.train import TrainingConfig, fit_model, selected_per_group
+
+logger = logging.getLogger("app.training")
+
+
+def dataset_digest(root: Path) -> str:
+    """sha256 over the relative path and bytes of every file under ``root`` (sorted), to tie a model to its data."""
+    digest = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        digest.update(str(path.relative_to(root)).encode() + b"\0")
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def load_config(path: Path | None, seed: int | None) -> TrainingConfig:
+    """The config file (JSON or TOML), with ``--seed`` on top."""
+    values: dict = {}
+    if path is not None:
+        text = path.read_text()
+        values = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+    if seed is not None:
+        values["seed"] = seed
+    return TrainingConfig.from_dict(values)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m app.training", description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", type=Path, required=True, help="Cornell- or Jacquard-format folder")
+    parser.add_argument("--config", type=Path, help="training config, JSON or TOML (see TrainingConfig)")
+    parser.add_argument("--store", type=Path, default=Path("model_store"))
+    parser.add_argument("--name", default="grasp-forest")
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--no-cv", action="store_true", help="skip the cross-validation")
+    parser.add_argument("--cv-split", choices=["image", "object"], default="image")
+    parser.add_argument("--no-activate", action="store_true", help="publish without making it the latest")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    try:
+        config = load_config(args.config, args.seed)
+    except (OSError, ValueError, TypeError, tomllib.TOMLDecodeError) as error:
+        print(f"error: bad config {args.config}: {error}", file=sys.stderr)
+        return 2
+    try:
+        start = time.perf_counter()
+        dataset = open_dataset(args.dataset)
+        samples = list(dataset)
+        if not any(s.positives for s in samples):
+            print(f"error: {args.dataset} has no labelled positive rectangle", file=sys.stderr)
+            return 2
+        logger.info("read %d images from %s", len(samples), args.dataset)
+        rows = training_rows(
+            samples,
+            seed=config.seed,
+            config=config.examples,
+            mirror=config.mirror,
+            feature_set_name=config.feature_set,
+            progress=not args.quiet,
+        )
+        kinds = {k: int(v) for k, v in Counter(rows.kinds.tolist()).items()}
+        logger.info("%d rows (%d graspable): %s", len(rows.labels), int(rows.labels.sum()), kinds)
+        model = fit_model(rows, config)
+        train_s = time.perf_counter() - start
+        logger.info("fitted in %.1f s from reading the files", train_s)
+        cv = None
+        if not args.no_cv:
+            cv_start = time.perf_counter()
+            cv = cross_validate(rows, config, args.cv_split)
+            cv["seconds"] = round(time.perf_counter() - cv_start, 1)
+            logger.info("%s-wise %d-fold CV: %s (%.0f s)", args.cv_split, config.cv_folds, cv["mean"], cv["seconds"])
+        metadata = {
+            "dataset": {
+                "path": str(args.dataset.resolve()),
+                "digest_sha256": dataset_digest(args.dataset),
+                "images": len(samples),
+                "positives": sum(len(s.positives) for s in samples),
+                "negatives": sum(len(s.negatives) for s in samples),
+                "objects": len({s.object_id for s in samples if s.object_id}),
+            },
+            "training_rows": {"total": len(rows.labels), "graspable": int(rows.labels.sum()), "by_kind": kinds},
+            "config": config.as_dict(),
+            "selected_features": model.selected_names,
+            "selected_per_group": selected_per_group(model),
+            "tree_weights": np.round(model.forest.tree_weights_, 6).tolist(),
+            "cross_validation": cv,
+            "train_seconds": round(train_s, 1),
+        }
+        publish_start = time.perf_counter()
+        published = ModelStore(args.store).publish(args.name, model, metadata, activate=not args.no_activate)
+        publish_s = time.perf_counter() - publish_start
+    except GraspError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    total_s = time.perf_counter() - start
+    cv_s = cv["seconds"] if cv else 0.0
+    print(
+        f"published {args.name} {published.version} to {args.store}: {model.selected_columns.size} features; "
+        f"{train_s + publish_s:.1f} s from reading the files to the published version without CV "
+        f"(CV {cv_s:.1f} s, {total_s:.1f} s in all)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,128 @@
+"""Fit a :class:`GraspModel` from training rows: feature selection, the weighted forest, the first-step scorer.
+
+Feature selection (the thesis's rule, in effect): fit the configured forest, unweighted, on all features and keep
+those whose impurity importance is at least the mean importance (scikit-learn's ``SelectFromModel`` "mean"
+threshold). On the 70 Cornell images this keeps ~720 of 2110 features (the thesis kept 715). ``max_features =
+"log2"`` then means log2 of the *selected* count, as in the thesis.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.linear_model import LogisticRegression
+from sklearn.preprocessing import StandardScaler
+
+from app.core.features.registry import DEFAULT_FEATURE_SET, feature_groups, feature_set
+from app.core.forest import WeightedRandomForestClassifier
+from app.core.grasp_model import GraspModel
+from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
+from app.training.examples import ExampleConfig
+from app.training.labelled_features import LabelledFeatures
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ForestConfig:
+    """The weighted forest's parameters (thesis defaults)."""
+
+    n_estimators: int = 64
+    criterion: str = "gini"
+    max_features: str | int | float | None = "log2"
+    max_depth: int | None = None
+    min_samples_split: int = 2
+    bootstrap: bool = False
+    weighting: Literal["none", "accuracy", "thesis"] = "thesis"
+    validation_fraction: float = 0.2
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Everything a training run depends on; recorded in the model's metadata."""
+
+    seed: int = 0
+    feature_set: str = DEFAULT_FEATURE_SET
+    examples: ExampleConfig = field(default_factory=ExampleConfig)
+    mirror: bool = True
+    forest: ForestConfig = field(default_factory=ForestConfig)
+    select_features: bool = True
+    scorer_c: float = 0.05
+    cv_folds: int = 5
+    n_jobs: int = -1
+
+    @classmethod
+    def from_dict(cls, values: dict) -> TrainingConfig:
+        """From a (nested) dict such as a parsed JSON or TOML file; unknown keys raise ``TypeError``."""
+        values = dict(values)
+        if "examples" in values:
+            values["examples"] = ExampleConfig(**values["examples"])
+        if "forest" in values:
+            values["forest"] = ForestConfig(**values["forest"])
+        return cls(**values)
+
+    def as_dict(self) -> dict:
+        """Plain-data form (for metadata)."""
+        return asdict(self)
+
+
+def _forest(config: TrainingConfig, weighting: str | None = None) -> WeightedRandomForestClassifier:
+    f = config.forest
+    return WeightedRandomForestClassifier(
+        n_estimators=f.n_estimators,
+        criterion=f.criterion,
+        max_features=f.max_features,
+        max_depth=f.max_depth,
+        min_samples_split=f.min_samples_split,
+        bootstrap=f.bootstrap,
+        weighting=weighting or f.weighting,  # type: ignore[arg-type]
+        validation_fraction=f.validation_fraction,
+        n_jobs=config.n_jobs,
+        random_state=config.seed,
+    )
+
+
+def select_columns(features: NDArray[np.float32], labels: NDArray[np.int8], config: TrainingConfig) -> NDArray[np.intp]:
+    """Columns whose forest importance is at least the mean importance (see the module docstring)."""
+    if not config.select_features:
+        return np.arange(features.shape[1])
+    importances = _forest(config, weighting="none").fit(features, labels).feature_importances_
+    return np.flatnonzero(importances >= importances.mean())
+
+
+def fit_scorer(features: NDArray[np.float32], labels: NDArray[np.int8], c: float, seed: int) -> StripLinearScorer:
+    """The first-step linear scorer: L2 logistic regression on the standardised additive histograms."""
+    additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)
+    scaler = StandardScaler().fit(additive)
+    scale = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
+    model = LogisticRegression(C=c, max_iter=5000, random_state=seed).fit((additive - scaler.mean_) / scale, labels)
+    return StripLinearScorer.from_standardised(model.coef_[0], float(model.intercept_[0]), scaler.mean_, scale)
+
+
+def fit_model(rows: LabelledFeatures, config: TrainingConfig) -> GraspModel:
+    """Select features, fit the forest on them and the scorer on the additive histograms."""
+    if len(np.unique(rows.labels)) < 2:
+        raise ValueError("training needs both graspable and non-graspable rectangles")
+    columns = select_columns(rows.features, rows.labels, config)
+    logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
+    forest = _forest(config).fit(rows.features[:, columns], rows.labels)
+    scorer = fit_scorer(rows.features, rows.labels, config.scorer_c, config.seed)
+    positives = rows.labels == 1
+    return GraspModel(
+        feature_set_name=config.feature_set,
+        selected_columns=columns,
+        forest=forest,
+        scorer=scorer,
+        positive_sizes_px=rows.params[positives & (rows.kinds == "labelled")][:, 3:5].copy(),
+    )
+
+
+def selected_per_group(model: GraspModel) -> dict[str, int]:
+    """How many selected features each report group keeps."""
+    groups = feature_groups(feature_set(model.feature_set_name).names)
+    chosen = set(model.selected_columns.tolist())
+    return {group: int(sum(i in chosen for i in indices)) for group, indices in groups.items()}

@@ -1,0 +1,99 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.datasets.synthetic import write_cornell_folder
+from app.store import ModelStore
+from app.training.__main__ import main
+from app.training.cross_validation import cross_validate
+from app.training.labelled_features import training_rows
+from app.training.train import ForestConfig, TrainingConfig, fit_model, selected_per_group
+from tests.factories import make_scene
+
+SMALL = TrainingConfig(forest=ForestConfig(n_estimators=12), cv_folds=3, n_jobs=1)
+
+
+@pytest.fixture(scope="module")
+def rows():
+    samples = [make_scene(seed=70 + k, sample_id=f"pcd{100 + k:04d}").sample for k in range(6)]
+    return training_rows(samples, seed=0)
+
+
+def test_fit_model_selects_features_and_scores(rows) -> None:
+    model = fit_model(rows, SMALL)
+    assert 0 < model.selected_columns.size < 2110
+    assert sum(selected_per_group(model).values()) == model.selected_columns.size
+    proba = model.probability(rows.features)
+    assert proba.shape == (len(rows.labels),)
+    # On its own training rows the forest ranks positives above negatives.
+    assert proba[rows.labels == 1].mean() > proba[rows.labels == 0].mean() + 0.3
+    log_odds = model.scorer.score(rows.features)
+    assert log_odds[rows.labels == 1].mean() > log_odds[rows.labels == 0].mean()
+    assert model.positive_sizes_px.shape[1] == 2
+
+
+def test_without_selection_the_forest_reads_every_feature(rows) -> None:
+    config = TrainingConfig(forest=ForestConfig(n_estimators=4), select_features=False, n_jobs=1)
+    assert fit_model(rows, config).selected_columns.size == 2110
+
+
+def test_cross_validation_by_image(rows) -> None:
+    report = cross_validate(rows, SMALL, "image")
+    assert len(report["per_fold"]) == 3
+    assert 0.5 < report["mean"]["roc_auc"] <= 1.0
+    assert sum(f["test_rows"] for f in report["per_fold"]) == int((~rows.mirrored).sum())
+
+
+def test_object_wise_folds_need_object_ids(rows) -> None:
+    unnamed = rows.subset(np.arange(len(rows.labels)))
+    object.__setattr__(unnamed, "object_ids", np.full(len(rows.labels), ""))
+    with pytest.raises(ValueError, match="object id"):
+        cross_validate(unnamed, SMALL, "object")
+
+
+def test_config_from_dict_rejects_unknown_keys() -> None:
+    assert TrainingConfig.from_dict({"forest": {"n_estimators": 8}}).forest.n_estimators == 8
+    with pytest.raises(TypeError):
+        TrainingConfig.from_dict({"trees": 8})
+
+
+def test_cli_publishes_a_loadable_version(tmp_path: Path) -> None:
+    scenes = [make_scene(seed=90 + k) for k in range(5)]
+    write_cornell_folder(scenes, tmp_path / "data")
+    config = tmp_path / "small.json"
+    config.write_text(json.dumps({"forest": {"n_estimators": 8}, "cv_folds": 3, "n_jobs": 1}))
+    argv = ["--dataset", str(tmp_path / "data"), "--store", str(tmp_path / "store"), "--config", str(config)]
+    assert main([*argv, "--quiet"]) == 0
+    stored = ModelStore(tmp_path / "store").load("grasp-forest")
+    meta = stored.metadata
+    assert meta["dataset"]["images"] == 5 and len(meta["dataset"]["digest_sha256"]) == 64
+    assert meta["config"]["forest"]["n_estimators"] == 8
+    assert meta["cross_validation"]["folds"] == 3
+    assert len(meta["selected_features"]) == stored.model.selected_columns.size
+    assert main([*argv, "--quiet", "--no-cv", "--seed", "3"]) == 0
+    second = ModelStore(tmp_path / "store").load("grasp-forest")
+    assert second.version == "v0002" and second.metadata["cross_validation"] is None
+
+
+@pytest.mark.parametrize(
+    ("setup", "message"),
+    [
+        (lambda root: root / "missing", "not found"),
+        (lambda root: (root / "empty").mkdir() or root / "empty", "no Cornell samples"),
+    ],
+)
+def test_cli_refuses_bad_datasets(tmp_path: Path, capsys: pytest.CaptureFixture[str], setup, message: str) -> None:
+    dataset = setup(tmp_path)
+    assert main(["--dataset", str(dataset), "--store", str(tmp_path / "store"), "--quiet"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_refuses_a_bad_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = tmp_path / "bad.json"
+    config.write_text('{"trees": 3}')
+    assert main(["--dataset", str(tmp_path), "--config", str(config)]) == 2
+    assert "bad config" in capsys.readouterr().err
