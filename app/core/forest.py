@@ -24,7 +24,7 @@ from typing import Literal
 import numpy as np
 from joblib import Parallel, delayed
 from numpy.typing import ArrayLike, NDArray
-from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.tree import DecisionTreeClassifier
 from sklearn.utils import check_random_state
 from sklearn.utils.multiclass import check_classification_targets
@@ -41,6 +41,12 @@ def _grow(
     counts: NDArray[np.float64],
 ) -> DecisionTreeClassifier:
     return tree.fit(X, y, sample_weight=counts, check_input=False)
+
+
+def _mean_importance(trees: list[DecisionTreeClassifier]) -> NDArray[np.float64]:
+    importances = np.mean([t.feature_importances_ for t in trees], axis=0)
+    total = importances.sum()
+    return importances / total if total > 0 else importances
 
 
 class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
@@ -122,9 +128,7 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
         self.estimators_ = Parallel(n_jobs=self.n_jobs, prefer="threads")(
             delayed(_grow)(tree, X, y_encoded, counts) for tree, counts in zip(trees, tree_counts, strict=True)
         )
-        importances = np.mean([t.feature_importances_ for t in self.estimators_], axis=0)
-        total = importances.sum()
-        self.feature_importances_ = importances / total if total > 0 else importances
+        self.feature_importances_ = _mean_importance(self.estimators_)
         self.tree_scores_ = np.array(
             [
                 self._held_out_accuracy(tree, X, y_encoded, validation if not self.bootstrap else counts == 0, counts)
@@ -160,6 +164,25 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
                 raw[k] *= normalised[split_features].mean() if split_features.size else 0.0
         total = raw.sum()
         return raw / total if total > 0 else np.full(n, 1.0 / n)
+
+    def truncated(self, n_estimators: int, weighting: Weighting | None = None) -> WeightedRandomForestClassifier:
+        """A fitted copy holding the first ``n_estimators`` trees, re-weighted (optionally with another weighting).
+
+        Trees are grown independently, so the first n trees of a forest are an n-tree forest: one fit serves a
+        study of forest sizes, and one set of trees compares weightings.
+        """
+        check_is_fitted(self)
+        if not 1 <= n_estimators <= len(self.estimators_):
+            raise ValueError(f"n_estimators must be in [1, {len(self.estimators_)}], got {n_estimators}")
+        copy = clone(self).set_params(n_estimators=n_estimators, weighting=weighting or self.weighting)
+        copy.classes_, copy.n_features_in_ = self.classes_, self.n_features_in_
+        if hasattr(self, "feature_names_in_"):
+            copy.feature_names_in_ = self.feature_names_in_
+        copy.estimators_ = self.estimators_[:n_estimators]
+        copy.feature_importances_ = _mean_importance(copy.estimators_)
+        copy.tree_scores_ = self.tree_scores_[:n_estimators]
+        copy.tree_weights_ = copy._weights()
+        return copy
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Weighted mean of the trees' class probabilities, (n, n_classes)."""

@@ -106,3 +106,19 @@ def test_bad_parameters(data, params: dict, match: str) -> None:
     X, y = data
     with pytest.raises(ValueError, match=match):
         WeightedRandomForestClassifier(**params).fit(X, y)
+
+
+def test_truncated_forest_is_the_forest_of_its_first_trees(data) -> None:
+    X, y = data
+    big = WeightedRandomForestClassifier(n_estimators=32, weighting="accuracy", random_state=4).fit(X, y)
+    small = big.truncated(8)
+    assert len(small.estimators_) == 8 and small.tree_weights_.sum() == pytest.approx(1.0)
+    scores = big.tree_scores_[:8]
+    np.testing.assert_allclose(small.tree_weights_, scores / scores.sum())
+    expected = sum(
+        w * t.predict_proba(X.astype(np.float32)) for w, t in zip(small.tree_weights_, big.estimators_[:8], strict=True)
+    )
+    np.testing.assert_allclose(small.predict_proba(X), expected)
+    np.testing.assert_allclose(big.truncated(8, "none").tree_weights_, 1 / 8)
+    with pytest.raises(ValueError, match="n_estimators must be in"):
+        big.truncated(33)

@@ -97,3 +97,20 @@ def test_cli_refuses_a_bad_config(tmp_path: Path, capsys: pytest.CaptureFixture[
     config.write_text('{"trees": 3}')
     assert main(["--dataset", str(tmp_path), "--config", str(config)]) == 2
     assert "bad config" in capsys.readouterr().err
+
+
+@pytest.mark.real_data
+def test_training_on_cornell_publishes_a_model_that_ranks_labels(cornell_dir: Path, tmp_path: Path) -> None:
+    assert main(["--dataset", str(cornell_dir), "--store", str(tmp_path), "--no-cv", "--quiet"]) == 0
+    stored = ModelStore(tmp_path).load("grasp-forest")
+    meta = stored.metadata
+    assert meta["dataset"]["images"] == 70 and meta["dataset"]["positives"] == 326
+    assert 300 < len(meta["selected_features"]) < 1500
+    # Sanity on the training data itself (not a generalisation claim: CV does that): labelled positives outrank
+    # labelled negatives.
+    from app.datasets.cornell import CornellDataset
+    from app.training.labelled_features import labelled_features
+
+    labelled = labelled_features(CornellDataset(cornell_dir).load(s) for s in ("pcd0100", "pcd0120", "pcd0140"))
+    proba = stored.model.probability(labelled.features)
+    assert proba[labelled.labels == 1].mean() > proba[labelled.labels == 0].mean()
