@@ -13,10 +13,11 @@ A crash at any point leaves either the previous state or the new one: a half-wri
 ``.tmp-`` name that listing and loading ignore (:meth:`ModelStore.remove_stale` deletes them).
 
 **Loading** checks, in order: the version exists; the artefact's sha256 equals the one in its metadata (a tampered
-or truncated file is refused); the recorded environment is compatible — same Python minor, numpy major,
+or truncated file is refused); the recorded environment is compatible — same Python and numpy major versions,
 scikit-learn and OpenCV minor versions, a known feature set — since tree internals and filter rounding may change
-between them; and skops finds no types beyond :data:`TRUSTED_TYPES` in the file (skops builds objects only from
-types it is told to trust, unlike pickle or joblib, which run arbitrary code).
+between them (``pyproject.toml`` pins those two to the minor version the shipped model was made with); and skops
+finds no types beyond :data:`TRUSTED_TYPES` in the file (skops builds objects only from types it is told to trust,
+unlike pickle or joblib, which run arbitrary code).
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ def _major(version: str) -> str:
 def check_compatible(recorded: dict[str, str], feature_set_name: str) -> None:
     """Raise :class:`ModelIncompatibleError` unless a model made in ``recorded`` can run here."""
     here = environment()
-    rules = {"python": _minor, "numpy": _major, "scikit-learn": _minor, "opencv": _minor}
+    rules = {"python": _major, "numpy": _major, "scikit-learn": _minor, "opencv": _minor}
     problems = [
         f"{lib} {recorded.get(lib, '?')} (here {here[lib]})"
         for lib, level in rules.items()

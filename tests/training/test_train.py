@@ -114,3 +114,16 @@ def test_training_on_cornell_publishes_a_model_that_ranks_labels(cornell_dir: Pa
     labelled = labelled_features(CornellDataset(cornell_dir).load(s) for s in ("pcd0100", "pcd0120", "pcd0140"))
     proba = stored.model.probability(labelled.features)
     assert proba[labelled.labels == 1].mean() > proba[labelled.labels == 0].mean()
+
+
+def test_recipe_study_runs_every_variant(tmp_path: Path) -> None:
+    from app.training.recipe_study import main as recipe_main
+    from app.training.recipe_study import variants
+
+    names = set(variants(TrainingConfig()))
+    assert {"selected, w=none", "selected, w=accuracy", "selected, w=thesis", "all 2110, w=thesis"} <= names
+    write_cornell_folder([make_scene(seed=150 + k) for k in range(5)], tmp_path / "data")
+    assert recipe_main(["--dataset", str(tmp_path / "data"), "--out", str(tmp_path / "out")]) == 0
+    report = json.loads((tmp_path / "out" / "recipe.json").read_text())
+    assert set(report["variants"]) == names
+    assert report["variants"]["all 2110, w=thesis"]["selected_features"] == 2110
