@@ -55,4 +55,5 @@ class GraspModel:
         if features.shape[0] == 0:
             return np.zeros(0)
         proba = self.forest.predict_proba(features[:, self.selected_columns])
-        return proba[:, int(np.flatnonzero(self.forest.classes_ == 1)[0])]
+        graspable = proba[:, int(np.flatnonzero(self.forest.classes_ == 1)[0])]
+        return np.clip(graspable, 0.0, 1.0)  # the weighted vote sum can overshoot 1 by a rounding error

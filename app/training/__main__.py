@@ -24,8 +24,7 @@ from app.datasets.opening import open_dataset
 from app.errors import GraspError
 from app.store import ModelStore
 from app.training.cross_validation import cross_validate
-from app.training.labelled_features import training_rows
-from app.training.train import TrainingConfig, fit_model, selected_per_group
+from app.training.train import TrainingConfig, selected_per_group, train_model
 
 logger = logging.getLogger("app.training")
 
@@ -80,17 +79,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"error: {args.dataset} has no labelled positive rectangle", file=sys.stderr)
             return 2
         logger.info("read %d images from %s", len(samples), args.dataset)
-        rows = training_rows(
-            samples,
-            seed=config.seed,
-            config=config.examples,
-            mirror=config.mirror,
-            feature_set_name=config.feature_set,
-            progress=not args.quiet,
-        )
+        model, rows = train_model(samples, config, progress=not args.quiet)
         kinds = {k: int(v) for k, v in Counter(rows.kinds.tolist()).items()}
         logger.info("%d rows (%d graspable): %s", len(rows.labels), int(rows.labels.sum()), kinds)
-        model = fit_model(rows, config)
         train_s = time.perf_counter() - start
         logger.info("fitted in %.1f s from reading the files", train_s)
         cv = None

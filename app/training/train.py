@@ -9,6 +9,7 @@ threshold). On the 70 Cornell images this keeps ~720 of 2110 features (the thesi
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
@@ -17,12 +18,15 @@ from numpy.typing import NDArray
 from sklearn.linear_model import LogisticRegression
 from sklearn.preprocessing import StandardScaler
 
+from app.core.detector import GraspDetector
 from app.core.features.registry import DEFAULT_FEATURE_SET, feature_groups, feature_set
 from app.core.forest import WeightedRandomForestClassifier
 from app.core.grasp_model import GraspModel
 from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
+from app.datasets.sample import GraspSample
+from app.errors import NoObjectFound
 from app.training.examples import ExampleConfig
-from app.training.labelled_features import LabelledFeatures
+from app.training.labelled_features import LabelledFeatures, training_rows
 
 logger = logging.getLogger(__name__)
 
@@ -51,6 +55,7 @@ class TrainingConfig:
     mirror: bool = True
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
+    search_rounds: int = 1
     scorer_c: float = 0.05
     cv_folds: int = 5
     n_jobs: int = -1
@@ -119,6 +124,49 @@ def fit_model(rows: LabelledFeatures, config: TrainingConfig) -> GraspModel:
         scorer=scorer,
         positive_sizes_px=rows.params[positives & (rows.kinds == "labelled")][:, 3:5].copy(),
     )
+
+
+def train_model(
+    samples: Sequence[GraspSample], config: TrainingConfig, *, progress: bool = False
+) -> tuple[GraspModel, LabelledFeatures]:
+    """The whole recipe on labelled samples: mined examples → model, then ``search_rounds`` times: the model's
+    own first-step candidates on every training image (labelled by the metric) join the examples and the model
+    is refitted — so the forest learns to rank the population the search hands it."""
+    rows = training_rows(
+        samples,
+        seed=config.seed,
+        config=config.examples,
+        mirror=config.mirror,
+        feature_set_name=config.feature_set,
+        progress=progress,
+    )
+    model = fit_model(rows, config)
+    for round_index in range(config.search_rounds):
+        detector = GraspDetector(model)
+
+        def search_candidates(sample: GraspSample, detector: GraspDetector = detector) -> NDArray[np.float64]:
+            try:
+                return detector.candidates(sample.frame).params
+            except NoObjectFound:
+                return np.zeros((0, 5))
+
+        rows = training_rows(
+            samples,
+            seed=config.seed,
+            config=config.examples,
+            mirror=config.mirror,
+            candidate_source=search_candidates,
+            feature_set_name=config.feature_set,
+            progress=progress,
+        )
+        model = fit_model(rows, config)
+        logger.info(
+            "search round %d: %d rows, %d from the search",
+            round_index + 1,
+            len(rows.labels),
+            int((rows.kinds == "search").sum()),
+        )
+    return model, rows
 
 
 def selected_per_group(model: GraspModel) -> dict[str, int]:
