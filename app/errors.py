@@ -10,7 +10,8 @@ HTTP status in one place, and each class carries the machine-readable ``code`` s
     │   ├── FrameDtypeError             frame_dtype          (wrong element type)
     │   ├── FrameSizeError              frame_size           (absurdly small or large image)
     │   ├── EmptyDepthError             empty_depth          (no valid depth pixel at all)
-    │   └── IntrinsicsError             invalid_intrinsics   (missing, unknown or implausible camera model)
+    │   ├── IntrinsicsError             invalid_intrinsics   (missing, unknown or implausible camera model)
+    │   └── PoseUnavailable             pose_unavailable     (no depth / intrinsics / depth under the grasp)
     ├── InvalidRectangleError           invalid_rectangle    (degenerate or malformed grasp rectangle)
     ├── DatasetError                    dataset_error        (a dataset on disk cannot be read)
     │   ├── DatasetNotFoundError        dataset_not_found
@@ -134,3 +135,9 @@ class ModelIncompatibleError(ModelStoreError):
     """The artefact was made with library or feature-set versions this build cannot vouch for."""
 
     code = "model_incompatible"
+
+
+class PoseUnavailable(InvalidFrameError):  # noqa: N818 - a state, like NoObjectFound
+    """No 3-D pose: the frame lacks depth or intrinsics, or the grasp's middle strip has no valid depth."""
+
+    code = "pose_unavailable"

@@ -1,0 +1,60 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.core.features.maps import Region
+from app.core.foreground import find_foreground
+from app.core.rgbd import RGBDFrame
+from app.errors import NoObjectFound
+from tests.factories import make_scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return make_scene(seed=200, n_objects=1)
+
+
+def _overlap(found: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """(share of the object found, share of the found pixels on the object)."""
+    both = (found & truth).sum()
+    return both / truth.sum(), both / max(found.sum(), 1)
+
+
+@pytest.mark.parametrize(
+    ("make_frame", "source"),
+    [
+        (lambda f: f, "background"),
+        (lambda f: RGBDFrame(rgb=f.rgb, depth_m=f.depth_m, intrinsics=f.intrinsics), "depth+colour"),
+        (lambda f: RGBDFrame(rgb=f.rgb), "colour"),
+    ],
+)
+def test_each_source_finds_the_object(scene, make_frame, source: str) -> None:
+    frame = make_frame(scene.sample.frame)
+    foreground = find_foreground(frame)
+    assert foreground.source == source
+    recall, precision = _overlap(foreground.mask, scene.sample.mask)
+    assert recall > 0.6 and precision > 0.6, (recall, precision)
+    ys, xs = np.nonzero(scene.sample.mask)
+    region = foreground.region
+    assert region.x0 <= np.median(xs) < region.x1 and region.y0 <= np.median(ys) < region.y1
+
+
+def test_user_mask_and_roi_are_taken_as_given(scene) -> None:
+    frame = scene.sample.frame
+    mask = np.zeros(frame.shape, dtype=bool)
+    mask[100:150, 200:260] = True
+    by_mask = find_foreground(frame, mask=mask)
+    assert by_mask.source == "mask" and (by_mask.mask == mask).all()
+    assert by_mask.region == Region(200, 100, 260, 150)
+    by_roi = find_foreground(frame, roi=Region(10, 20, 50, 60), margin_px=5)
+    assert by_roi.source == "roi" and by_roi.region == Region(5, 15, 55, 65)
+
+
+def test_an_empty_scene_has_no_object() -> None:
+    rgb = np.full((120, 160, 3), 200, dtype=np.uint8)
+    depth = np.full((120, 160), 0.8, dtype=np.float32)
+    with pytest.raises(NoObjectFound):
+        find_foreground(RGBDFrame(rgb=rgb, depth_m=depth))
+    with pytest.raises(NoObjectFound):
+        find_foreground(RGBDFrame(rgb=rgb), mask=np.zeros((120, 160), dtype=bool))

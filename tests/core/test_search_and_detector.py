@@ -1,0 +1,110 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.core.detector import Detection, DetectorConfig, Grasp, GraspDetector, thin
+from app.core.features.extract import extract
+from app.core.features.maps import Region, frame_maps
+from app.core.foreground import find_foreground
+from app.core.metrics import CORNELL_METRIC
+from app.core.rectangles import GraspRectangle, rectangles_to_array
+from app.core.search import SearchConfig, cell_nms, first_step, search_sizes
+from app.training.train import ForestConfig, TrainingConfig, train_model
+from tests.factories import make_scene
+
+
+@pytest.fixture(scope="module")
+def model():
+    samples = [make_scene(seed=300 + k, n_objects=1, sample_id=f"t{k}").sample for k in range(8)]
+    config = TrainingConfig(forest=ForestConfig(n_estimators=16), n_jobs=1, search_rounds=1)
+    return train_model(samples, config)[0]
+
+
+@pytest.fixture(scope="module")
+def held_out():
+    return [make_scene(seed=400 + k, n_objects=1, sample_id=f"h{k}").sample for k in range(4)]
+
+
+def test_cell_nms_keeps_the_best_per_cell_and_angle() -> None:
+    params = np.array(
+        [
+            [10.0, 10.0, 0.0, 30, 10],  # cell (1, 1), angle bin a
+            [11.0, 11.0, 0.0, 30, 10],  # same cell and angle: loses to the better one
+            [11.0, 11.0, 1.0, 30, 10],  # same cell, other angle: kept
+            [40.0, 10.0, 0.0, 30, 10],  # other cell: kept
+        ]
+    )
+    scores = np.array([1.0, 2.0, 0.5, 0.7])
+    kept = cell_nms(params, scores, cell_px=6, angle_step_rad=np.radians(15))
+    assert kept.tolist() == [1, 3, 2]
+    assert cell_nms(np.zeros((0, 5)), np.zeros(0), 6, 0.2).size == 0
+
+
+@pytest.mark.parametrize("kwargs", [{"angle_step_deg": 0.0}, {"angle_step_deg": 120.0}, {"stride_px": 0}, {"top_k": 0}])
+def test_search_config_is_validated(kwargs: dict) -> None:
+    with pytest.raises(ValueError, match="must be"):
+        SearchConfig(**kwargs)
+
+
+def test_search_angles_cover_a_half_turn() -> None:
+    angles = np.degrees(SearchConfig(angle_step_deg=20).angles_rad)
+    assert len(angles) == 9 and angles.min() >= -90 and angles.max() < 90
+
+
+def test_first_step_candidates(model, held_out) -> None:
+    sample = held_out[0]
+    sizes = search_sizes(model.positive_sizes_px)
+    foreground = find_foreground(sample.frame, margin_px=40)
+    maps = frame_maps(sample.frame, foreground.region)
+    config = SearchConfig(top_k=60)
+    found = first_step(maps, model.scorer, sizes, foreground.mask, config)
+    assert 0 < len(found.scores) <= 60 and found.evaluated >= len(found.scores)
+    assert (np.diff(found.scores) <= 1e-12).all()  # best first
+    region = foreground.region
+    assert (found.params[:, 0] >= region.x0).all() and (found.params[:, 0] < region.x1).all()
+    # The integral-image score tracks the linear scorer on the sampled strip histograms.
+    direct = model.scorer.score(extract(sample.frame, found.params, maps=maps))
+    assert np.corrcoef(found.scores, direct)[0, 1] > 0.5
+
+
+def test_detector_finds_held_out_grasps(model, held_out) -> None:
+    detector = GraspDetector(model)
+    hits, recall = 0, 0
+    for sample in held_out:
+        detection = detector.detect(sample.frame, top_k=3)
+        assert 1 <= len(detection.grasps) <= 3
+        assert detection.used_depth and detection.foreground_source == "background"
+        assert set(detection.timings_ms) == {"foreground", "features", "step1", "step2", "total"}
+        truths = rectangles_to_array(sample.positives)
+        hits += CORNELL_METRIC.match_matrix(detection.best.rectangle.as_array(), truths).any()
+        recall += CORNELL_METRIC.match_matrix(detector.candidates(sample.frame).params, truths).any()
+    assert recall >= 3 and hits >= 3, (hits, recall)
+
+
+def test_roi_restricts_the_search(model, held_out) -> None:
+    sample = held_out[1]
+    ys, xs = np.nonzero(sample.mask)
+    roi = Region(int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
+    detection = GraspDetector(model).detect(sample.frame, roi=roi)
+    assert detection.foreground_source == "roi"
+    best = detection.best.rectangle
+    assert roi.x0 - 1 <= best.x <= roi.x1 + 1 and roi.y0 - 1 <= best.y <= roi.y1 + 1
+
+
+def test_thinning_drops_near_duplicates() -> None:
+    params = np.array([[10.0, 10.0, 0.0, 30, 10], [12.0, 10.0, 0.1, 30, 10], [12.0, 10.0, 1.2, 30, 10]])
+    assert thin(params, np.arange(3), distance_px=10, angle_deg=20) == [0, 2]
+
+
+def test_detection_is_validated() -> None:
+    rect = GraspRectangle(1.0, 1.0, 0.0, 10.0, 5.0)
+    common = {"candidates": 1, "evaluated": 1, "region": Region(0, 0, 5, 5), "foreground_source": "mask"}
+    common |= {"used_depth": True, "timings_ms": {}}
+    with pytest.raises(ValueError, match="at least one"):
+        Detection(grasps=(), **common)
+    with pytest.raises(ValueError, match="best first"):
+        Detection(grasps=(Grasp(rect, 0.2, 0.0), Grasp(rect, 0.9, 0.0)), **common)
+    with pytest.raises(ValueError, match="probability"):
+        Grasp(rect, 1.5, 0.0)
+    assert DetectorConfig().nms_distance_px > 0
