@@ -9,6 +9,8 @@ HTTP status in one place, and each class carries the machine-readable ``code`` s
     │   ├── FrameShapeError             frame_shape          (wrong dimensions, or RGB and depth disagree)
     │   ├── FrameDtypeError             frame_dtype          (wrong element type)
     │   ├── FrameSizeError              frame_size           (absurdly small or large image)
+    │   ├── UploadTooLargeError         upload_too_large     (an uploaded part exceeds the size limit)
+    │   ├── RequestFieldError           invalid_field        (a form field such as roi or intrinsics is malformed)
     │   ├── EmptyDepthError             empty_depth          (no valid depth pixel at all)
     │   ├── IntrinsicsError             invalid_intrinsics   (missing, unknown or implausible camera model)
     │   └── PoseUnavailable             pose_unavailable     (no depth / intrinsics / depth under the grasp)
@@ -141,3 +143,15 @@ class PoseUnavailable(InvalidFrameError):  # noqa: N818 - a state, like NoObject
     """No 3-D pose: the frame lacks depth or intrinsics, or the grasp's middle strip has no valid depth."""
 
     code = "pose_unavailable"
+
+
+class UploadTooLargeError(InvalidFrameError):
+    """An uploaded file is larger than the service accepts."""
+
+    code = "upload_too_large"
+
+
+class RequestFieldError(InvalidFrameError):
+    """A request field (ROI, intrinsics, transform, …) cannot be parsed or is out of range."""
+
+    code = "invalid_field"

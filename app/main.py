@@ -10,9 +10,10 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api.errors import install_error_handlers
-from app.api.routes import health
+from app.api.routes import grasp, health
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
+from app.core.detector import GraspDetector
 from app.errors import ModelStoreError
 from app.store import ModelStore
 
@@ -30,7 +31,7 @@ def _load_model(settings: Settings) -> ServiceState:
     except ModelStoreError as error:
         return ServiceState(model=None, not_ready_reason=f"{error.code}: {error}")
     logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
-    return ServiceState(model=stored, not_ready_reason="")
+    return ServiceState(model=stored, not_ready_reason="", detector=GraspDetector(stored.model))
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -52,6 +53,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.service = ServiceState(not_ready_reason="starting")
+    app.state.settings = settings
     install_error_handlers(app)
     app.include_router(health.router)
+    app.include_router(grasp.router)
     return app

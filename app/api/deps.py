@@ -15,5 +15,10 @@ def get_service_state(request: Request) -> ServiceState:
     return request.app.state.service
 
 
-SettingsDep = Annotated[Settings, Depends(get_settings)]
+def get_app_settings(request: Request) -> Settings:
+    """The settings the application was built with (``create_app(settings)``), else the process-wide ones."""
+    return getattr(request.app.state, "settings", None) or get_settings()
+
+
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 ServiceStateDep = Annotated[ServiceState, Depends(get_service_state)]

@@ -13,10 +13,12 @@ from app.errors import (
     ModelNotLoaded,
     ModelStoreError,
     NoObjectFound,
+    UploadTooLargeError,
 )
 
 #: Status per error family, most specific first (the first ``isinstance`` match wins).
 STATUS_BY_FAMILY: tuple[tuple[type[GraspError], int], ...] = (
+    (UploadTooLargeError, 413),
     (InvalidFrameError, 422),
     (InvalidRectangleError, 422),
     (NoObjectFound, 422),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from app.core.detector import GraspDetector
 from app.store import StoredModel
 
 
@@ -13,6 +14,7 @@ class ServiceState:
 
     model: StoredModel | None = None
     not_ready_reason: str = "no model loaded yet"
+    detector: GraspDetector | None = None
 
     @property
     def ready(self) -> bool:

@@ -55,10 +55,10 @@ class SearchConfig:
 
 
 def search_sizes(positive_sizes_px: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(k, 2) opening × jaw sizes to search: openings at the 20th/50th/80th percentile of the training positives,
-    jaws at their 30th/70th (six sizes; the rectangle metric's IoU ≥ 0.25 tolerates the gaps)."""
-    openings = np.percentile(positive_sizes_px[:, 0], [20, 50, 80])
-    jaws = np.percentile(positive_sizes_px[:, 1], [30, 70])
+    """(k, 2) opening × jaw sizes to search: openings at the 10th/37th/63rd/90th percentile of the training
+    positives, jaws at their 25th/75th (eight sizes; the rectangle metric's IoU ≥ 0.25 tolerates the gaps)."""
+    openings = np.percentile(positive_sizes_px[:, 0], [10, 37, 63, 90])
+    jaws = np.percentile(positive_sizes_px[:, 1], [25, 75])
     return np.array([[o, j] for o in openings for j in jaws])
 
 

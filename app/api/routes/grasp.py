@@ -1,0 +1,179 @@
+"""``POST /grasp``: one RGB-D frame in (multipart), the best grasp rectangle and its 7-D pose out."""
+
+from __future__ import annotations
+
+import base64
+import math
+import time
+from typing import Annotated, Literal
+
+import cv2
+import numpy as np
+from fastapi import APIRouter, File, Form, Request, UploadFile
+from fastapi.responses import Response
+
+from app.api.deps import ServiceStateDep, SettingsDep
+from app.api.fields import parse_intrinsics, parse_roi, parse_transform
+from app.api.schemas import ErrorResponse, GraspOut, GraspResponse, InputsUsed, PoseOut
+from app.core.decode import DepthKind, decode_depth, decode_mask, decode_rgb
+from app.core.detector import Grasp
+from app.core.pose import GraspPose, grasp_pose
+from app.core.rgbd import RGBDFrame
+from app.core.search import SearchConfig
+from app.datasets.render import draw_rectangles
+from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, UploadTooLargeError
+
+router = APIRouter(tags=["grasp"])
+
+_ERRORS = {
+    413: {"model": ErrorResponse, "description": "An uploaded part is larger than GRASP_MAX_UPLOAD_BYTES."},
+    422: {"model": ErrorResponse, "description": "Unusable input (bad image, shapes, fields) or no object found."},
+    503: {"model": ErrorResponse, "description": "No model loaded."},
+}
+
+
+def _read(upload: UploadFile | None, limit: int, what: str) -> bytes | None:
+    if upload is None:
+        return None
+    data = upload.file.read(limit + 1)
+    if len(data) > limit:
+        raise UploadTooLargeError(f"{what} is larger than {limit} bytes")
+    if not data:
+        raise RequestFieldError(f"{what} is empty")
+    return data
+
+
+def _grasp_out(grasp: Grasp) -> GraspOut:
+    r = grasp.rectangle
+    return GraspOut(
+        x=r.x,
+        y=r.y,
+        angle_rad=r.angle,
+        angle_deg=math.degrees(r.angle),
+        opening_px=r.opening_px,
+        jaw_px=r.jaw_px,
+        corners=r.corners().round(2).tolist(),
+        probability=grasp.probability,
+        first_step_score=grasp.first_step_score,
+    )
+
+
+def _pose_out(pose: GraspPose | None) -> PoseOut | None:
+    if pose is None:
+        return None
+    return PoseOut(
+        frame_id=pose.frame_id,
+        position_m=list(pose.position_m),
+        quaternion_xyzw=list(pose.quaternion_xyzw),
+        roll_pitch_yaw_rad=list(pose.roll_pitch_yaw_rad),
+        approach=list(pose.approach),
+        closing_axis=list(pose.closing_axis),
+        opening_m=pose.opening_m,
+        jaw_m=pose.jaw_m,
+    )
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    assert ok  # encoding a valid uint8 image cannot fail
+    return encoded.tobytes()
+
+
+@router.post(
+    "/grasp",
+    response_model=GraspResponse,
+    responses={**_ERRORS, 200: {"content": {"image/png": {}}, "description": "JSON, or the overlay PNG"}},
+    summary="Best grasp rectangle and 7-D gripper pose for one RGB-D frame",
+)
+def grasp(
+    request: Request,
+    state: ServiceStateDep,
+    settings: SettingsDep,
+    rgb: Annotated[UploadFile, File(description="Colour image, PNG or JPEG.")],
+    depth: Annotated[
+        UploadFile | None, File(description="Depth: 16-bit PNG (× depth_scale), float32 TIFF in metres, or .npy.")
+    ] = None,
+    background: Annotated[UploadFile | None, File(description="The empty scene (RGB), for MOG2 foreground.")] = None,
+    mask: Annotated[UploadFile | None, File(description="Object mask PNG, non-zero = object.")] = None,
+    depth_scale: Annotated[float, Form(gt=0, description="Metres per unit of an integer depth image.")] = 0.001,
+    depth_kind: Annotated[DepthKind, Form(description="'z' (camera z) or 'range' (along each ray).")] = DepthKind.Z,
+    intrinsics: Annotated[
+        str | None, Form(description="fx,fy,cx,cy; 9 numbers of K; JSON; or a preset such as kinect_v1.")
+    ] = None,
+    roi: Annotated[str | None, Form(description="x0,y0,x1,y1: search only there.")] = None,
+    camera_to_base: Annotated[str | None, Form(description="4x4 camera-to-base transform, 16 numbers.")] = None,
+    top_k: Annotated[int, Form(ge=1, le=50)] = 5,
+    angle_step_deg: Annotated[float, Form(gt=0, le=90)] = SearchConfig().angle_step_deg,
+    approach: Annotated[Literal["optical_axis", "normal"], Form()] = "optical_axis",
+    overlay: Annotated[bool, Form(description="Include the frame with the grasps drawn (PNG).")] = False,
+) -> GraspResponse | Response:
+    """Upload a frame as multipart form data; get the ranked grasps, the best one's pose and a timing breakdown.
+
+    Send ``Accept: image/png`` to get the overlay image itself instead of JSON.
+    """
+    start = time.perf_counter()
+    if state.model is None or state.detector is None:
+        raise ModelNotLoaded(state.not_ready_reason or "no model loaded")
+    limit = settings.max_upload_bytes
+    rgb_image = decode_rgb(_read(rgb, limit, "rgb"))  # type: ignore[arg-type]
+    camera = parse_intrinsics(intrinsics)
+    depth_bytes = _read(depth, limit, "depth")
+    depth_m = None
+    if depth_bytes is not None:
+        depth_m = decode_depth(depth_bytes, depth_scale=depth_scale, kind=depth_kind, intrinsics=camera)
+    background_bytes = _read(background, limit, "background")
+    mask_bytes = _read(mask, limit, "mask")
+    frame = RGBDFrame(
+        rgb=rgb_image,
+        depth_m=depth_m,
+        intrinsics=camera,
+        background_rgb=None if background_bytes is None else decode_rgb(background_bytes),
+    )
+    object_mask = None if mask_bytes is None else decode_mask(mask_bytes)
+    if object_mask is not None and object_mask.shape != frame.shape:
+        raise RequestFieldError(f"mask shape {object_mask.shape} != rgb shape {frame.shape}")
+    region = parse_roi(roi, frame.shape)
+    transform = parse_transform(camera_to_base)
+    decode_ms = (time.perf_counter() - start) * 1e3
+
+    search = SearchConfig(angle_step_deg=angle_step_deg)
+    detection = state.detector.detect(frame, mask=object_mask, roi=region, top_k=top_k, search=search)
+    mark = time.perf_counter()
+    pose = pose_base = reason = None
+    try:
+        pose, pose_base = grasp_pose(frame, detection.best.rectangle, approach=approach, camera_to_base=transform)
+    except PoseUnavailable as error:
+        reason = str(error)
+    timings = {"decode": round(decode_ms, 3), **detection.timings_ms}
+    timings["pose"] = round((time.perf_counter() - mark) * 1e3, 3)
+    timings["total"] = round((time.perf_counter() - start) * 1e3, 3)
+
+    wants_png = "image/png" in request.headers.get("accept", "")
+    drawing = None
+    if overlay or wants_png:
+        drawing = _png(draw_rectangles(frame.rgb, [g.rectangle for g in detection.grasps]))
+        if wants_png:
+            return Response(content=drawing, media_type="image/png")
+    stored = state.model
+    return GraspResponse(
+        best=_grasp_out(detection.best),
+        grasps=[_grasp_out(g) for g in detection.grasps],
+        pose=_pose_out(pose),
+        pose_base=_pose_out(pose_base),
+        pose_unavailable_reason=reason,
+        model=stored.name,
+        model_version=stored.version,
+        feature_set=stored.model.feature_set_name,
+        inputs_used=InputsUsed(
+            depth=frame.depth_m is not None,
+            background=frame.background_rgb is not None,
+            mask=object_mask is not None,
+            roi=region is not None,
+            intrinsics=camera is not None,
+            camera_to_base=transform is not None,
+            foreground_source=detection.foreground_source,
+        ),
+        candidates=detection.candidates,
+        timings_ms=timings,
+        overlay_png_base64=None if drawing is None else base64.b64encode(drawing).decode("ascii"),
+    )

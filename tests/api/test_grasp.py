@@ -1,0 +1,179 @@
+from __future__ import annotations
+
+import base64
+import io
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import tifffile
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.core.rgbd import RGBDFrame, depth_to_range
+from app.main import create_app
+from app.store import ModelStore
+from app.training.train import ForestConfig, TrainingConfig, train_model
+from tests.factories import KINECT, make_scene
+
+INTRINSICS = f"{KINECT.fx},{KINECT.fy},{KINECT.cx},{KINECT.cy}"
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    samples = [make_scene(seed=500 + k, n_objects=1, sample_id=f"a{k}").sample for k in range(8)]
+    model, _ = train_model(samples, TrainingConfig(forest=ForestConfig(n_estimators=16), n_jobs=1))
+    root = tmp_path_factory.mktemp("store")
+    ModelStore(root).publish("grasp-forest", model, {"note": "api tests"})
+    return root
+
+
+@pytest.fixture(scope="module")
+def client(store: Path):
+    with TestClient(create_app(Settings(model_store_dir=store))) as test_client:
+        yield test_client
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return make_scene(seed=600, n_objects=1)
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    return cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+
+
+def _depth_png_mm(depth_m: np.ndarray) -> bytes:
+    return cv2.imencode(".png", np.nan_to_num(depth_m * 1000).astype(np.uint16))[1].tobytes()
+
+
+def _tiff(values: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    tifffile.imwrite(buffer, values.astype(np.float32))
+    return buffer.getvalue()
+
+
+def _files(scene, **extra) -> dict:
+    files = {"rgb": ("rgb.png", _png(scene.sample.frame.rgb), "image/png")}
+    files["depth"] = ("depth.png", _depth_png_mm(scene.sample.frame.depth_m), "image/png")
+    files.update(extra)
+    return files
+
+
+def test_grasp_answers_what_the_detector_finds_with_its_pose(client: TestClient, scene) -> None:
+    response = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "top_k": "3"})
+    assert response.status_code == 200, response.text
+    body = response.json()
+    best = body["best"]
+    # The HTTP answer is the in-process detector's on the same (millimetre-quantised) frame.
+    frame = RGBDFrame(
+        rgb=scene.sample.frame.rgb, depth_m=np.round(scene.sample.frame.depth_m * 1000) / 1000, intrinsics=KINECT
+    )
+    expected = client.app.state.service.detector.detect(frame, top_k=3).best.rectangle
+    np.testing.assert_allclose([best["x"], best["y"], best["angle_rad"]], [expected.x, expected.y, expected.angle])
+    ys, xs = np.nonzero(scene.sample.mask)
+    assert xs.min() - 40 <= best["x"] <= xs.max() + 40 and ys.min() - 40 <= best["y"] <= ys.max() + 40
+    assert 1 <= len(body["grasps"]) <= 3 and body["grasps"][0] == best
+    assert len(best["corners"]) == 4 and 0 <= best["probability"] <= 1
+    pose = body["pose"]
+    assert pose["frame_id"] == "camera_optical" and 0.4 < pose["position_m"][2] < 1.0
+    assert pose["opening_m"] > 0 and len(pose["quaternion_xyzw"]) == 4
+    assert body["pose_base"] is None and body["pose_unavailable_reason"] is None
+    assert body["inputs_used"]["depth"] and body["inputs_used"]["intrinsics"]
+    assert set(body["timings_ms"]) >= {"decode", "foreground", "features", "step1", "step2", "pose", "total"}
+    assert body["model"] == "grasp-forest" and body["model_version"] == "v0001"
+
+
+def test_range_tiff_with_a_preset_and_a_base_transform(client: TestClient, scene) -> None:
+    range_m = depth_to_range(scene.sample.frame.depth_m, KINECT)
+    files = _files(scene, depth=("d.tiff", _tiff(range_m), "image/tiff"))
+    transform = " ".join(str(v) for v in np.eye(4).ravel())
+    data = {"intrinsics": "kinect_v1", "depth_kind": "range", "camera_to_base": transform, "approach": "normal"}
+    response = client.post("/grasp", files=files, data=data)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["pose_base"]["frame_id"] == "base"
+    np.testing.assert_allclose(body["pose_base"]["position_m"], body["pose"]["position_m"], atol=1e-9)
+
+
+def test_rgb_only_answers_without_a_pose(client: TestClient, scene) -> None:
+    files = {"rgb": ("rgb.png", _png(scene.sample.frame.rgb), "image/png")}
+    response = client.post("/grasp", files=files)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["pose"] is None and "no depth" in body["pose_unavailable_reason"]
+    assert body["inputs_used"]["depth"] is False and body["inputs_used"]["foreground_source"] == "colour"
+
+
+def test_overlay_as_base64_and_as_png(client: TestClient, scene) -> None:
+    data = {"intrinsics": INTRINSICS, "overlay": "true"}
+    body = client.post("/grasp", files=_files(scene), data=data).json()
+    image = cv2.imdecode(np.frombuffer(base64.b64decode(body["overlay_png_base64"]), np.uint8), cv2.IMREAD_COLOR)
+    assert image.shape == scene.sample.frame.rgb.shape
+    response = client.post(
+        "/grasp", files=_files(scene), data={"intrinsics": INTRINSICS}, headers={"Accept": "image/png"}
+    )
+    assert response.status_code == 200 and response.headers["content-type"] == "image/png"
+    assert response.content.startswith(b"\x89PNG")
+
+
+def test_mask_and_roi_restrict_the_search(client: TestClient, scene) -> None:
+    mask = (scene.sample.mask * 255).astype(np.uint8)
+    files = _files(scene, mask=("mask.png", cv2.imencode(".png", mask)[1].tobytes(), "image/png"))
+    body = client.post("/grasp", files=files, data={"intrinsics": INTRINSICS}).json()
+    assert body["inputs_used"]["mask"] and body["inputs_used"]["foreground_source"] == "mask"
+    ys, xs = np.nonzero(scene.sample.mask)
+    roi = f"{xs.min()},{ys.min()},{xs.max() + 1},{ys.max() + 1}"
+    body = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "roi": roi}).json()
+    assert body["inputs_used"]["roi"] and xs.min() - 1 <= body["best"]["x"] <= xs.max() + 1
+
+
+@pytest.mark.parametrize(
+    ("change", "status", "code"),
+    [
+        (lambda f, d: f.update(rgb=("x.png", b"not an image", "image/png")), 422, "image_decode"),
+        (lambda f, d: f.update(depth=("d.png", _depth_png_mm(np.ones((10, 20))), "image/png")), 422, "frame_shape"),
+        (lambda f, d: d.update(intrinsics="1,2,3"), 422, "invalid_intrinsics"),
+        (lambda f, d: d.update(intrinsics="no_such_camera"), 422, "invalid_intrinsics"),
+        (lambda f, d: (d.pop("intrinsics"), d.update(depth_kind="range")), 422, "invalid_intrinsics"),
+        (lambda f, d: d.update(roi="0,0,9999,10"), 422, "invalid_field"),
+        (lambda f, d: d.update(camera_to_base="1,2,3"), 422, "invalid_field"),
+        (lambda f, d: d.update(top_k="0"), 422, None),
+        (lambda f, d: f.pop("rgb"), 422, None),
+    ],
+)
+def test_bad_requests_get_a_clear_4xx(client: TestClient, scene, change, status: int, code: str | None) -> None:
+    files, data = _files(scene), {"intrinsics": INTRINSICS}
+    change(files, data)
+    response = client.post("/grasp", files=files, data=data)
+    assert response.status_code == status, response.text
+    if code is not None:
+        assert response.json()["code"] == code
+
+
+def test_an_empty_scene_is_no_object_found(client: TestClient) -> None:
+    rgb = np.full((120, 160, 3), 200, dtype=np.uint8)
+    depth = np.full((120, 160), 0.8)
+    files = {"rgb": ("r.png", _png(rgb), "image/png"), "depth": ("d.png", _depth_png_mm(depth), "image/png")}
+    response = client.post("/grasp", files=files, data={"intrinsics": "kinect_v1"})
+    assert response.status_code == 422 and response.json()["code"] == "no_object_found"
+
+
+def test_uploads_over_the_limit_get_413(store: Path, scene) -> None:
+    with TestClient(create_app(Settings(model_store_dir=store, max_upload_bytes=1000))) as small:
+        response = small.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS})
+    assert response.status_code == 413 and response.json()["code"] == "upload_too_large"
+
+
+def test_without_a_model_grasp_is_503(tmp_path: Path, scene) -> None:
+    with TestClient(create_app(Settings(model_store_dir=tmp_path))) as empty:
+        response = empty.post("/grasp", files=_files(scene))
+    assert response.status_code == 503 and response.json()["code"] == "model_not_loaded"
+
+
+def test_openapi_documents_the_route(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    operation = spec["paths"]["/grasp"]["post"]
+    assert {"200", "413", "422", "503"} <= set(operation["responses"])
+    assert "GraspResponse" in spec["components"]["schemas"]
