@@ -117,7 +117,7 @@ class GraspDetector:
         foreground = find_foreground(frame, mask=mask, roi=roi, margin_px=self.margin_px)
         timings["foreground"] = time.perf_counter() - mark
         mark = time.perf_counter()
-        maps = frame_maps(frame, foreground.region)
+        maps = frame_maps(frame, foreground.region, foreground.objects)
         timings["features"] = time.perf_counter() - mark
         mark = time.perf_counter()
         candidates = first_step(maps, self.model.scorer, self.sizes_px, foreground.mask, search)

@@ -45,26 +45,28 @@ SCALE = 2
 
 @dataclass(frozen=True, eq=False)
 class Foreground:
-    """The object's pixels (H, W) bool, their bounding :class:`Region`, and how they were found."""
+    """The object's pixels (H, W) bool, their bounding :class:`Region`, and how they were found; ``objects`` marks
+    every object-like component (the one searched and the others), for context features."""
 
     mask: NDArray[np.bool_]
     region: Region
     source: ForegroundSource
+    objects: NDArray[np.bool_]
 
 
-def _clean(raw: NDArray[np.bool_], min_area_px: float = MIN_AREA_PX) -> NDArray[np.bool_]:
-    """Opening, then the object's components (see the module docstring)."""
+def _clean(raw: NDArray[np.bool_], min_area_px: float = MIN_AREA_PX) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Opening, then (the object's components, every candidate object's components) — see the module docstring."""
     opened = cv2.morphologyEx(raw.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, labels, stats, centroids = cv2.connectedComponentsWithStats(opened, connectivity=8)
     if n <= 1:
-        return np.zeros(raw.shape, dtype=bool)
+        return np.zeros(raw.shape, dtype=bool), np.zeros(raw.shape, dtype=bool)
     h, w = raw.shape
     areas = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     x0, y0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
     x1, y1 = x0 + stats[1:, cv2.CC_STAT_WIDTH], y0 + stats[1:, cv2.CC_STAT_HEIGHT]
     candidate = (areas >= min_area_px) & ~((x0 == 0) | (y0 == 0) | (x1 == w) | (y1 == h))
     if not candidate.any():
-        return np.zeros(raw.shape, dtype=bool)
+        return np.zeros(raw.shape, dtype=bool), np.zeros(raw.shape, dtype=bool)
     # The object: the component with the best area × centrality (objects are placed in view, clutter lies at
     # the edges), then the others of at least a fifth of its area near it (a handle, the far side of a cup).
     centres = centroids[1:]
@@ -75,7 +77,7 @@ def _clean(raw: NDArray[np.bool_], min_area_px: float = MIN_AREA_PX) -> NDArray[
     near = np.hypot(*(centres - centres[best]).T) <= 0.15 * diagonal + np.sqrt(areas[best])
     keep = candidate & near & (areas >= 0.2 * areas[best])
     keep[best] = True
-    return np.isin(labels, np.flatnonzero(keep) + 1)
+    return np.isin(labels, np.flatnonzero(keep) + 1), np.isin(labels, np.flatnonzero(candidate) + 1)
 
 
 def from_background(frame: RGBDFrame) -> NDArray[np.bool_]:
@@ -100,7 +102,7 @@ def from_colour(rgb: NDArray[np.uint8], window_px: int = COLOUR_WINDOW_PX) -> ND
     return np.sqrt((difference**2).sum(axis=2)) > COLOUR_THRESHOLD
 
 
-def _automatic(frame: RGBDFrame) -> tuple[NDArray[np.bool_], ForegroundSource]:
+def _automatic(frame: RGBDFrame) -> tuple[NDArray[np.bool_], NDArray[np.bool_], ForegroundSource]:
     """Background, depth + colour or colour foreground at 1/``SCALE`` resolution, scaled back nearest-neighbour."""
     h, w = frame.shape
     small_rgb = np.ascontiguousarray(frame.rgb[::SCALE, ::SCALE])
@@ -115,9 +117,10 @@ def _automatic(frame: RGBDFrame) -> tuple[NDArray[np.bool_], ForegroundSource]:
         source = "depth+colour"
     else:
         raw, source = from_colour(small_rgb, COLOUR_WINDOW_PX // SCALE), "colour"
-    small = _clean(raw, min_area_px=MIN_AREA_PX / SCALE**2)
+    small, small_all = _clean(raw, min_area_px=MIN_AREA_PX / SCALE**2)
     full = cv2.resize(small.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
-    return full > 0, source
+    full_all = cv2.resize(small_all.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
+    return full > 0, full_all > 0, source
 
 
 def find_foreground(
@@ -130,6 +133,7 @@ def find_foreground(
     """The object's pixels by the first source available (see the module docstring); ``margin_px`` grows the
     bounding region. Raises :class:`NoObjectFound` when nothing is left."""
     source: ForegroundSource
+    objects = None
     if mask is not None:
         if mask.shape != frame.shape:
             raise ValueError(f"mask shape {mask.shape} != frame shape {frame.shape}")
@@ -139,9 +143,9 @@ def find_foreground(
         found[roi.y0 : roi.y1, roi.x0 : roi.x1] = True
         source = "roi"
     else:
-        found, source = _automatic(frame)
+        found, objects, source = _automatic(frame)
     if not found.any():
         raise NoObjectFound(f"no object found in the frame (foreground from {source} is empty)")
     ys, xs = np.nonzero(found)
     region = Region.around(np.column_stack([xs, ys]), frame.shape, margin_px=margin_px)
-    return Foreground(mask=found, region=region, source=source)
+    return Foreground(mask=found, region=region, source=source, objects=found if objects is None else objects)

@@ -7,18 +7,22 @@ all zeros for an RGB-only frame or a rectangle without enough valid points.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.features.context import context_features
 from app.core.features.fpfh import FPFH_LENGTH, fpfh
 from app.core.features.maps import N_IMAGE_CHANNELS, FrameMaps, Region, frame_maps
 from app.core.features.registry import DEFAULT_FEATURE_SET, feature_set
 from app.core.features.strips import StripSamples, ratio_features, strip_histograms, strip_samples
 from app.core.features.vfh import VFH_LENGTH, vfh
+from app.core.foreground import find_foreground
 from app.core.rectangles import GraspRectangle, corners_many, rectangles_to_array
 from app.core.rgbd import RGBDFrame
+from app.errors import NoObjectFound
 
 #: Pixels of context around the rectangles when :func:`extract` computes the maps itself.
 REGION_MARGIN_PX = 2
@@ -54,6 +58,13 @@ def _cloud_descriptor(maps: FrameMaps, samples: StripSamples, kind: str) -> NDAr
     return fpfh(points, normals, samples.inside)
 
 
+def _foreground_or_nothing(frame: RGBDFrame) -> NDArray[np.bool_]:
+    try:
+        return find_foreground(frame).objects
+    except NoObjectFound:
+        return np.zeros(frame.shape, dtype=bool)
+
+
 def extract(
     frame: RGBDFrame,
     rectangles: Sequence[GraspRectangle] | NDArray[np.floating],
@@ -64,7 +75,8 @@ def extract(
     """Feature vectors (n, D) float32 of rectangles in ``frame``, D = the feature set's size (2110 for thesis-v1).
 
     ``maps`` may be passed when the caller already has them (the search does); otherwise they are computed over
-    the rectangles' bounding region. Deterministic: the same inputs give the same bits.
+    the rectangles' bounding region. Feature sets with context features use ``maps.foreground``, or find the
+    foreground themselves when the maps lack it. Deterministic: the same inputs give the same bits.
     """
     layout = feature_set(feature_set_name)
     params = rectangle_params(rectangles)
@@ -72,6 +84,8 @@ def extract(
     if n == 0:
         return np.zeros((0, layout.size), dtype=np.float32)
     maps = maps_for(frame, params) if maps is None else maps
+    if layout.context and maps.foreground is None:
+        maps = dataclasses.replace(maps, foreground=maps.region.cut(_foreground_or_nothing(frame)))
     samples = strip_samples(params, maps.region)
     histograms = strip_histograms(maps, params, samples)  # (n, 20, 3, 15)
     ratios = ratio_features(histograms)
@@ -83,6 +97,8 @@ def extract(
         _cloud_descriptor(maps, samples, layout.cloud_descriptor),
         params[:, 3:5],
     ]
+    if layout.context:
+        blocks.append(context_features(frame, maps, params, samples))
     features = np.concatenate([b.astype(np.float32) for b in blocks], axis=1)
     if features.shape[1] != layout.size:
         raise AssertionError(f"feature layout {layout.name} expects {layout.size} values, built {features.shape[1]}")

@@ -96,12 +96,14 @@ class FrameMaps:
         cues: the cloud cues, ``None`` for an RGB-only frame.
         points_m: (h, w, 3) float32 organised cloud in the camera optical frame, NaN where missing; ``None``
             without depth and intrinsics.
+        foreground: (h, w) bool object mask over the region, when known (context features need it).
     """
 
     region: Region
     bins: NDArray[np.uint8]
     cues: CloudCues | None
     points_m: NDArray[np.float32] | None
+    foreground: NDArray[np.bool_] | None = None
 
     @property
     def surface(self) -> SurfaceMaps | None:
@@ -109,16 +111,20 @@ class FrameMaps:
         return None if self.cues is None else self.cues.surface
 
 
-def frame_maps(frame: RGBDFrame, region: Region | None = None) -> FrameMaps:
-    """Compute every per-pixel map of ``frame`` over ``region`` (default: the whole frame)."""
+def frame_maps(
+    frame: RGBDFrame, region: Region | None = None, foreground: NDArray[np.bool_] | None = None
+) -> FrameMaps:
+    """Compute every per-pixel map of ``frame`` over ``region`` (default: the whole frame); ``foreground`` is the
+    whole frame's object mask, kept (cut to the region) for the context features."""
     shape = frame.shape
     region = Region.whole(shape) if region is None else region
+    fg = None if foreground is None else np.ascontiguousarray(region.cut(foreground))
     local = region.padded(_LOCAL_PAD_PX, shape)
     inner = region.slices_in(local)
     bins = np.full((N_CHANNELS, *region.shape), MISSING_BIN, dtype=np.uint8)
     bins[:N_IMAGE_CHANNELS] = filter_maps(local.cut(frame.rgb)).bins[(slice(None), *inner)]
     if frame.depth_m is None:
-        return FrameMaps(region=region, bins=bins, cues=None, points_m=None)
+        return FrameMaps(region=region, bins=bins, cues=None, points_m=None, foreground=fg)
     wide = region.padded(_RELIEF_PAD_PX, shape)
     relief = relief_map(wide.cut(frame.depth_m))[region.slices_in(wide)]
     surface = points = None
@@ -129,4 +135,4 @@ def frame_maps(frame: RGBDFrame, region: Region | None = None) -> FrameMaps:
         points = local_points[inner]
     cues = cloud_cues(relief, surface)
     bins[N_IMAGE_CHANNELS:] = cues.bins
-    return FrameMaps(region=region, bins=bins, cues=cues, points_m=points)
+    return FrameMaps(region=region, bins=bins, cues=cues, points_m=points, foreground=fg)

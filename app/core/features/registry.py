@@ -15,7 +15,8 @@ geometry                 2   ``geom.opening_px``, ``geom.jaw_px``
 ====================  =====  ===============================================================
 
 ``thesis-fpfh-v1`` replaces the VFH block with the 33-bin aggregated FPFH (``fpfh.<theta|alpha|phi>.b<bin>``),
-for the thesis's VFH-versus-FPFH comparison: 1835 features.
+for the thesis's VFH-versus-FPFH comparison: 1835 features. ``plus-v1`` is ``thesis-v1`` followed by the ten
+context features of :mod:`app.core.features.context` (``ctx.*``, ``geom.opening_m``, ``geom.jaw_m``): 2120.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.core.features.cloud_cues import CLOUD_CUES
+from app.core.features.context import CONTEXT_NAMES
 from app.core.features.fpfh import FPFH_BINS, FPFH_COMPONENTS
 from app.core.features.image_filters import N_BINS, filter_names
 from app.core.features.strips import RATIOS, STRIPS
@@ -63,6 +65,7 @@ class FeatureSet:
     name: str
     cloud_descriptor: CloudDescriptor
     names: tuple[str, ...]
+    context: bool = False
 
     @property
     def size(self) -> int:
@@ -70,7 +73,7 @@ class FeatureSet:
         return len(self.names)
 
 
-def _build(name: str, cloud_descriptor: CloudDescriptor) -> FeatureSet:
+def _build(name: str, cloud_descriptor: CloudDescriptor, context: bool = False) -> FeatureSet:
     image, cloud = filter_names(), list(CLOUD_CUES)
     descriptor = _vfh_names() if cloud_descriptor == "vfh" else _fpfh_names()
     names = (
@@ -80,12 +83,14 @@ def _build(name: str, cloud_descriptor: CloudDescriptor) -> FeatureSet:
         + _ratio_names("cloud", cloud)
         + descriptor
         + list(GEOMETRY_NAMES)
+        + (list(CONTEXT_NAMES) if context else [])
     )
-    return FeatureSet(name=name, cloud_descriptor=cloud_descriptor, names=tuple(names))
+    return FeatureSet(name=name, cloud_descriptor=cloud_descriptor, names=tuple(names), context=context)
 
 
 FEATURE_SETS: dict[str, FeatureSet] = {
-    s.name: s for s in (_build("thesis-v1", "vfh"), _build("thesis-fpfh-v1", "fpfh"))
+    s.name: s
+    for s in (_build("thesis-v1", "vfh"), _build("thesis-fpfh-v1", "fpfh"), _build("plus-v1", "vfh", context=True))
 }
 FEATURE_NAMES: tuple[str, ...] = FEATURE_SETS[DEFAULT_FEATURE_SET].names
 
@@ -100,7 +105,7 @@ def feature_set(name: str) -> FeatureSet:
 
 def group_of(name: str) -> str:
     """The report group of a feature name: ``img.colour``, ``img.texture``, ``img.edge``, ``img.ratio``,
-    ``cloud.depth``, ``cloud.normal``, ``cloud.curvature``, ``cloud.ratio``, ``vfh``, ``fpfh`` or ``geom``."""
+    ``cloud.depth``, ``cloud.normal``, ``cloud.curvature``, ``cloud.ratio``, ``vfh``, ``fpfh``, ``geom`` or ``ctx``."""
     parts = name.split(".")
     if parts[0] in ("img", "cloud"):
         return f"{parts[0]}.{parts[1]}"

@@ -1,0 +1,99 @@
+"""Context features beyond the thesis (feature set ``plus-v1``): where the rectangle sits on the object.
+
+The thesis's features describe what lies inside a rectangle; they do not say how it sits on the object as a
+whole, which is what a person judging a grasp looks at first. With the foreground mask (:mod:`app.core.foreground`):
+
+* ``ctx.fg.top`` / ``ctx.fg.mid`` / ``ctx.fg.bot`` — the share of each strip's samples on the object (a good grasp
+  holds the object in its middle strip and closes its jaws from off the object);
+* ``ctx.axis.cos2`` — cos 2(a − θ), with a the closing axis and θ the major axis of the object's pixels in a window
+  around the rectangle (side 1.5 × its longer side), from second moments: −1 = closing across the object's length;
+* ``ctx.axis.anisotropy`` — (λ₁ − λ₂) / (λ₁ + λ₂) of those moments, 0 for a round blob, → 1 for a thin bar;
+* ``ctx.offset.closing`` / ``ctx.offset.jaw`` — the window's object centroid relative to the rectangle centre,
+  along the closing axis / ÷ opening and across it / ÷ jaw length;
+* ``ctx.fg.window`` — the share of the window on the object;
+* ``geom.opening_m`` / ``geom.jaw_m`` — the rectangle's size in metres (0 when depth or intrinsics are missing).
+
+Window sums come from integral images of the mask and its coordinate moments, so the cost per rectangle is fixed.
+All values are finite; a window with no object pixels gives zeros for its moment features.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.features.geometry import rectangle_size_m
+from app.core.features.maps import FrameMaps
+from app.core.features.strips import StripSamples
+from app.core.rgbd import RGBDFrame
+
+CONTEXT_NAMES: tuple[str, ...] = (
+    "ctx.fg.top",
+    "ctx.fg.mid",
+    "ctx.fg.bot",
+    "ctx.axis.cos2",
+    "ctx.axis.anisotropy",
+    "ctx.offset.closing",
+    "ctx.offset.jaw",
+    "ctx.fg.window",
+    "geom.opening_m",
+    "geom.jaw_m",
+)
+WINDOW_SCALE = 1.5
+
+
+def _window_moments(mask: NDArray[np.bool_], params: NDArray[np.float64], x0: int, y0: int) -> NDArray[np.float64]:
+    """(n, 6) sums of m, m·x, m·y, m·x², m·y², m·x·y over each rectangle's square window (image coordinates)."""
+    h, w = mask.shape
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    xs += x0
+    ys += y0
+    m = mask.astype(np.float64)
+    planes = np.stack([m, m * xs, m * ys, m * xs * xs, m * ys * ys, m * xs * ys], axis=-1)
+    integral = cv2.integral(planes, sdepth=cv2.CV_64F)  # (h + 1, w + 1, 6)
+    half = WINDOW_SCALE * np.maximum(params[:, 3], params[:, 4]) / 2
+    left = np.clip(np.floor(params[:, 0] - half).astype(int) - x0, 0, w)
+    right = np.clip(np.ceil(params[:, 0] + half).astype(int) + 1 - x0, 0, w)
+    top = np.clip(np.floor(params[:, 1] - half).astype(int) - y0, 0, h)
+    bottom = np.clip(np.ceil(params[:, 1] + half).astype(int) + 1 - y0, 0, h)
+    sums = integral[bottom, right] - integral[top, right] - integral[bottom, left] + integral[top, left]
+    area = np.maximum((right - left) * (bottom - top), 1)
+    return np.column_stack([sums, area])
+
+
+def context_features(
+    frame: RGBDFrame, maps: FrameMaps, params: NDArray[np.float64], samples: StripSamples
+) -> NDArray[np.float32]:
+    """(n, 10) context features of rectangles (n, 5); needs ``maps.foreground``."""
+    if maps.foreground is None:
+        raise ValueError("context features need the frame's foreground mask in its maps")
+    n = params.shape[0]
+    out = np.zeros((n, len(CONTEXT_NAMES)), dtype=np.float64)
+    on_object = np.where(samples.inside, maps.foreground[samples.rows, samples.cols], False)
+    for strip in range(3):
+        picked = samples.strip == strip
+        out[:, strip] = on_object[:, picked].mean(axis=1)
+    region = maps.region
+    moments = _window_moments(maps.foreground, params, region.x0, region.y0)
+    mass, sx, sy, sxx, syy, sxy, area = moments.T
+    present = mass > 0
+    safe = np.where(present, mass, 1.0)
+    cx, cy = sx / safe, sy / safe
+    cov_xx, cov_yy, cov_xy = sxx / safe - cx**2, syy / safe - cy**2, sxy / safe - cx * cy
+    theta = 0.5 * np.arctan2(2 * cov_xy, cov_xx - cov_yy)
+    spread = np.hypot(cov_xx - cov_yy, 2 * cov_xy)
+    total = cov_xx + cov_yy
+    angle = params[:, 2]
+    out[:, 3] = np.where(present, np.cos(2 * (angle - theta)), 0.0)
+    out[:, 4] = np.where(present & (total > 0), spread / np.where(total > 0, total, 1.0), 0.0)
+    dx, dy = cx - params[:, 0], cy - params[:, 1]
+    along = dx * np.cos(angle) + dy * np.sin(angle)
+    across = dx * np.sin(angle) - dy * np.cos(angle)
+    out[:, 5] = np.where(present, along / params[:, 3], 0.0)
+    out[:, 6] = np.where(present, across / params[:, 4], 0.0)
+    out[:, 7] = mass / area
+    if frame.depth_m is not None and frame.intrinsics is not None:
+        size_m = rectangle_size_m(params, frame.depth_m, frame.intrinsics)
+        out[:, 8:10] = np.nan_to_num(size_m, nan=0.0)
+    return out.astype(np.float32)
