@@ -46,6 +46,7 @@ test: lint
 # Benchmarks write JSON under reports/ (they use ../shared/data when present, a synthetic frame otherwise).
 bench: $(BIN)/.installed-dev
 	$(BIN)/python -m benchmarks.features
+	$(BIN)/python -m benchmarks.detect
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
