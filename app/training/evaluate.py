@@ -105,7 +105,7 @@ def summarise(rows: list[dict]) -> dict:
 def _markdown(summary: dict, meta: dict) -> str:
     r = summary["rates"]
     lines = [
-        f"# Detection — {meta['mode']}",
+        f"# Detection — {meta['mode']}, search every {meta['angle_step_deg']:g}°",
         "",
         f"{summary['images']} images of {meta['dataset']}; model: {meta['model']}.",
         "",
@@ -131,21 +131,22 @@ def cross_validated_rows(
     config: TrainingConfig,
     folds: int,
     split: str,
-    detector_config: DetectorConfig,
+    detector_configs: dict[float, DetectorConfig],
     top_k: int,
-) -> list[dict]:
-    """Train on k−1 folds of images (grouped by image or object), detect on the held-out fold."""
+) -> dict[float, list[dict]]:
+    """Train on k−1 folds of images (grouped by image or object), detect on the held-out fold — with each of the
+    detector configurations (one per search angle step), so they are compared on the same models."""
     if split == "object" and any(not s.object_id for s in samples):
         raise ValueError("object-wise folds need an object id for every image")
     groups = [s.sample_id if split == "image" else s.object_id for s in samples]
-    rows = []
+    rows: dict[float, list[dict]] = {step: [] for step in detector_configs}
     for fold, (train, test) in enumerate(GroupKFold(folds).split(samples, groups=groups)):
         start = time.perf_counter()
         model, _ = train_model([samples[i] for i in train], config)
         logger.info("fold %d: trained on %d images in %.0f s", fold, len(train), time.perf_counter() - start)
-        detector = GraspDetector(model, detector_config)
-        for i in test:
-            rows.append({**evaluate_image(detector, samples[i], top_k), "fold": fold})
+        for step, detector_config in detector_configs.items():
+            detector = GraspDetector(model, detector_config)
+            rows[step] += [{**evaluate_image(detector, samples[i], top_k), "fold": fold} for i in test]
     return rows
 
 
@@ -159,48 +160,54 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--store", type=Path, default=Path("model_store"))
     parser.add_argument("--name", default="grasp-forest")
     parser.add_argument("--config", type=Path, help="training config for --folds (JSON or TOML)")
-    parser.add_argument("--angle-step", type=float, default=SearchConfig().angle_step_deg)
+    parser.add_argument(
+        "--angle-step",
+        default=str(SearchConfig().angle_step_deg),
+        help="search angle step in degrees, or a comma list to compare (each gets its own report folder)",
+    )
     parser.add_argument("--top-k", type=int, default=5)
     parser.add_argument("--out", type=Path, default=Path("reports/eval"))
     parser.add_argument("--overlays", type=int, default=12, help="failure overlays to write (0: none)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
-    detector_config = DetectorConfig(search=SearchConfig(angle_step_deg=args.angle_step))
     try:
+        steps = [float(v) for v in args.angle_step.split(",")]
+        configs = {step: DetectorConfig(search=SearchConfig(angle_step_deg=step)) for step in steps}
         samples = [s for s in open_dataset(args.dataset) if s.positives]
         if args.model is not None:
             stored = ModelStore(args.store).load(args.name, args.model)
-            detector = GraspDetector(stored.model, detector_config)
-            rows = [evaluate_image(detector, s, args.top_k) for s in samples]
+            by_step = {}
+            for step, detector_config in configs.items():
+                detector = GraspDetector(stored.model, detector_config)
+                by_step[step] = [evaluate_image(detector, s, args.top_k) for s in samples]
             meta_model, mode = f"{stored.name} {stored.version}", "stored model"
         else:
             config = load_config(args.config, None)
-            rows = cross_validated_rows(samples, config, args.folds, args.split, detector_config, args.top_k)
+            by_step = cross_validated_rows(samples, config, args.folds, args.split, configs, args.top_k)
             meta_model, mode = f"trained per fold ({config.feature_set})", f"{args.folds}-fold {args.split}-wise CV"
     except (GraspError, ValueError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    for step, rows in by_step.items():
+        out = args.out if len(by_step) == 1 else args.out / f"angle_step_{step:g}"
+        _write(rows, samples, out, {"dataset": str(args.dataset), "model": meta_model, "mode": mode}, step, args)
+    return 0
+
+
+def _write(rows: list[dict], samples: list[GraspSample], out: Path, meta: dict, step: float, args) -> None:
     summary = summarise(rows)
-    meta = {
-        "dataset": str(args.dataset),
-        "model": meta_model,
-        "mode": mode,
-        "angle_step_deg": args.angle_step,
-        "top_k": args.top_k,
-        "candidates": SearchConfig().top_k,
-    }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "summary.json").write_text(json.dumps({"meta": meta, **summary}, indent=2))
-    (args.out / "summary.md").write_text(_markdown(summary, meta))
+    meta = {**meta, "angle_step_deg": step, "top_k": args.top_k, "candidates": SearchConfig().top_k}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps({"meta": meta, **summary}, indent=2))
+    (out / "summary.md").write_text(_markdown(summary, meta))
     keys = ["sample_id", "object_id", "fold", "found", "correct", "correct_thesis", "correct_point", "correct_top_k"]
     keys += ["recall_at_k", "latency_ms"]
     lines = [",".join(keys)] + [",".join(str(r.get(k, "")) for k in keys) for r in rows]
-    (args.out / "images.csv").write_text("\n".join(lines) + "\n")
+    (out / "images.csv").write_text("\n".join(lines) + "\n")
     by_id = {s.sample_id: s for s in samples}
     for row in [r for r in rows if not r["correct"]][: args.overlays]:
-        _overlay(by_id[row["sample_id"]], row, args.out / f"failure_{row['sample_id']}.png")
+        _overlay(by_id[row["sample_id"]], row, out / f"failure_{row['sample_id']}.png")
     print(_markdown(summary, meta))
-    return 0
 
 
 if __name__ == "__main__":
