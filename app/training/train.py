@@ -19,7 +19,7 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.preprocessing import StandardScaler
 
 from app.core.detector import GraspDetector
-from app.core.features.registry import DEFAULT_FEATURE_SET, feature_groups, feature_set
+from app.core.features.registry import feature_groups, feature_set
 from app.core.forest import WeightedRandomForestClassifier
 from app.core.grasp_model import GraspModel
 from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
@@ -50,7 +50,9 @@ class TrainingConfig:
     """Everything a training run depends on; recorded in the model's metadata."""
 
     seed: int = 0
-    feature_set: str = DEFAULT_FEATURE_SET
+    # Beyond the thesis, chosen by 5-fold CV on the dev images (top-1 94.3 % against 88.6 % for thesis-v1);
+    # {"feature_set": "thesis-v1"} reproduces the thesis's features.
+    feature_set: str = "plus-v1"
     examples: ExampleConfig = field(default_factory=ExampleConfig)
     mirror: bool = True
     forest: ForestConfig = field(default_factory=ForestConfig)

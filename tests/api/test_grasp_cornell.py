@@ -1,0 +1,43 @@
+"""The shipped default model over HTTP on real Cornell frames, uploaded as a Cornell user would."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.core.metrics import CORNELL_METRIC
+from app.core.rectangles import rectangles_to_array
+from app.datasets.cornell import CornellDataset
+from app.main import create_app
+
+SHIPPED_STORE = Path(__file__).resolve().parents[2] / "model_store"
+FRAMES = ("pcd0100", "pcd0111", "pcd0122", "pcd0133", "pcd0144", "pcd0155", "pcd0166")
+
+
+@pytest.mark.real_data
+def test_shipped_model_answers_cornell_frames(cornell_dir: Path) -> None:
+    """The default model was trained on these 70 images, so this checks the service end to end (upload, decode
+    of the range TIFF, search, pose), not generalisation — ``python -m app.training.evaluate --folds 5`` does."""
+    dataset = CornellDataset(cornell_dir)
+    correct = 0
+    with TestClient(create_app(Settings(model_store_dir=SHIPPED_STORE))) as client:
+        assert client.get("/ready").status_code == 200, client.get("/ready").text
+        for sample_id in FRAMES:
+            files = {
+                "rgb": ("r.png", (cornell_dir / f"{sample_id}r.png").read_bytes(), "image/png"),
+                "depth": ("d.tiff", (cornell_dir / f"{sample_id}d.tiff").read_bytes(), "image/tiff"),
+            }
+            response = client.post("/grasp", files=files, data={"intrinsics": "kinect_v1", "depth_kind": "range"})
+            assert response.status_code == 200, response.text
+            body = response.json()
+            best = body["best"]
+            params = np.array([best["x"], best["y"], best["angle_rad"], best["opening_px"], best["jaw_px"]])
+            truths = rectangles_to_array(dataset.load(sample_id).positives)
+            correct += bool(CORNELL_METRIC.match_matrix(params, truths).any())
+            assert 0.3 < body["pose"]["position_m"][2] < 1.8  # Cornell's camera z range
+            assert 0.0 < body["pose"]["opening_m"] < 0.2
+    assert correct >= 6, f"{correct} of {len(FRAMES)} correct"
