@@ -46,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     except GraspError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    base = TrainingConfig(seed=args.seed)
-    rows = training_rows(samples, seed=base.seed)
+    base = TrainingConfig(seed=args.seed, feature_set="thesis-v1")  # the thesis's features, as its study
+    rows = training_rows(samples, seed=base.seed, feature_set_name=base.feature_set)
     results = {}
     for name, (config, split) in variants(base).items():
         start = time.perf_counter()
