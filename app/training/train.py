@@ -114,6 +114,11 @@ def fit_model(rows: LabelledFeatures, config: TrainingConfig) -> GraspModel:
     """Select features, fit the forest on them and the scorer on the additive histograms."""
     if len(np.unique(rows.labels)) < 2:
         raise ValueError("training needs both graspable and non-graspable rectangles")
+    expected = feature_set(config.feature_set).size
+    if rows.features.shape[1] != expected:
+        raise ValueError(
+            f"rows have {rows.features.shape[1]} features, feature set {config.feature_set} has {expected}"
+        )
     columns = select_columns(rows.features, rows.labels, config)
     logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
     forest = _forest(config).fit(rows.features[:, columns], rows.labels)

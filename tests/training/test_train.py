@@ -14,7 +14,7 @@ from app.training.labelled_features import training_rows
 from app.training.train import ForestConfig, TrainingConfig, fit_model, selected_per_group
 from tests.factories import make_scene
 
-SMALL = TrainingConfig(forest=ForestConfig(n_estimators=12), cv_folds=3, n_jobs=1)
+SMALL = TrainingConfig(feature_set="thesis-v1", forest=ForestConfig(n_estimators=12), cv_folds=3, n_jobs=1)
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +37,12 @@ def test_fit_model_selects_features_and_scores(rows) -> None:
 
 
 def test_without_selection_the_forest_reads_every_feature(rows) -> None:
-    config = TrainingConfig(forest=ForestConfig(n_estimators=4), select_features=False, n_jobs=1)
+    config = TrainingConfig(
+        feature_set="thesis-v1", forest=ForestConfig(n_estimators=4), select_features=False, n_jobs=1
+    )
     assert fit_model(rows, config).selected_columns.size == 2110
+    with pytest.raises(ValueError, match="feature set plus-v1 has 2120"):
+        fit_model(rows, TrainingConfig(feature_set="plus-v1"))
 
 
 def test_cross_validation_by_image(rows) -> None:
@@ -111,7 +115,8 @@ def test_training_on_cornell_publishes_a_model_that_ranks_labels(cornell_dir: Pa
     from app.datasets.cornell import CornellDataset
     from app.training.labelled_features import labelled_features
 
-    labelled = labelled_features(CornellDataset(cornell_dir).load(s) for s in ("pcd0100", "pcd0120", "pcd0140"))
+    samples = (CornellDataset(cornell_dir).load(s) for s in ("pcd0100", "pcd0120", "pcd0140"))
+    labelled = labelled_features(samples, feature_set_name=stored.model.feature_set_name)
     proba = stored.model.probability(labelled.features)
     assert proba[labelled.labels == 1].mean() > proba[labelled.labels == 0].mean()
 
