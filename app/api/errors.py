@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from app.errors import (
@@ -38,6 +39,17 @@ async def _grasp_error_handler(_request: Request, exc: Exception) -> JSONRespons
     return JSONResponse(status_code=status_for(exc), content={"detail": str(exc), "code": exc.code})
 
 
+async def _validation_error_handler(_request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)  # registered for RequestValidationError only
+    problems = "; ".join(
+        f"{'.'.join(str(p) for p in error.get('loc', ()) if p != 'body')}: {error.get('msg', 'invalid')}"
+        for error in exc.errors()
+    )
+    return JSONResponse(status_code=422, content={"detail": problems, "code": "invalid_request"})
+
+
 def install_error_handlers(app: FastAPI) -> None:
-    """Register the domain-error handler on ``app``."""
+    """Register the domain-error handler, and one that gives request-validation errors the same
+    ``{"detail", "code"}`` shape as every other error."""
     app.add_exception_handler(GraspError, _grasp_error_handler)
+    app.add_exception_handler(RequestValidationError, _validation_error_handler)

@@ -139,17 +139,17 @@ def test_mask_and_roi_restrict_the_search(client: TestClient, scene) -> None:
         (lambda f, d: (d.pop("intrinsics"), d.update(depth_kind="range")), 422, "invalid_intrinsics"),
         (lambda f, d: d.update(roi="0,0,9999,10"), 422, "invalid_field"),
         (lambda f, d: d.update(camera_to_base="1,2,3"), 422, "invalid_field"),
-        (lambda f, d: d.update(top_k="0"), 422, None),
-        (lambda f, d: f.pop("rgb"), 422, None),
+        (lambda f, d: d.update(top_k="0"), 422, "invalid_request"),
+        (lambda f, d: f.pop("rgb"), 422, "invalid_request"),
     ],
 )
-def test_bad_requests_get_a_clear_4xx(client: TestClient, scene, change, status: int, code: str | None) -> None:
+def test_bad_requests_get_a_clear_4xx(client: TestClient, scene, change, status: int, code: str) -> None:
     files, data = _files(scene), {"intrinsics": INTRINSICS}
     change(files, data)
     response = client.post("/grasp", files=files, data=data)
     assert response.status_code == status, response.text
-    if code is not None:
-        assert response.json()["code"] == code
+    assert response.json()["code"] == code
+    assert isinstance(response.json()["detail"], str) and response.json()["detail"]
 
 
 def test_an_empty_scene_is_no_object_found(client: TestClient) -> None:
