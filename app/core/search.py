@@ -29,7 +29,6 @@ from app.core.rectangles import normalise_angle
 
 MIN_INSIDE = 0.97
 PREFILTER = 50
-KEEP_PER_SIZE = 4
 
 
 @dataclass(frozen=True)
@@ -105,20 +104,12 @@ def first_step(
     if foreground is not None:
         size = 2 * config.foreground_dilation_px + 1
         grown = cv2.dilate(foreground.astype(np.uint8), np.ones((size, size), np.uint8))
-        allowed = np.ascontiguousarray(region.cut(grown))
+        allowed = region.cut(grown) > 0
     all_params, all_scores, evaluated = [], [], 0
     for angle in config.angles_rad:
         rotated = rotated_integrals(components, float(angle))
         ii = rotated.integrals
         height, width = ii.shape[1] - 1, ii.shape[2] - 1
-        # The object mask in the rotated frame, so a candidate's centre is tested where it is computed (mapping
-        # every grid centre back to the image first was the loop's main cost).
-        allowed_rotated = None
-        if allowed is not None:
-            to_region = rotated.to_image.copy()
-            to_region[:, 2] -= (region.x0, region.y0)
-            flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
-            allowed_rotated = cv2.warpAffine(allowed, to_region, (width, height), flags=flags, borderValue=0) > 0
         for opening, jaw in sizes_px:
             third = max(1, round(float(opening) / 3))
             jaw_px = max(1, round(float(jaw)))
@@ -140,26 +131,26 @@ def first_step(
                     + corner(planes, dy, 0)
                 )
 
-            ok = box(ii[3], 0, 3 * third) >= MIN_INSIDE * (3 * third * jaw_px)
-            if allowed_rotated is not None:
-                step = config.stride_px
-                centres = allowed_rotated[(3 * third - 1) // 2 :: step, (jaw_px - 1) // 2 :: step]
-                ok &= centres[:ny, :nx]
-            grid_y, grid_x = np.nonzero(ok)
-            n = grid_y.size
-            evaluated += n
-            if n == 0:
+            inside = box(ii[3], 0, 3 * third) / (3 * third * jaw_px)
+            ok = inside >= MIN_INSIDE
+            if not ok.any():
                 continue
             strip_sum = box(ii[0], 0, third) + box(ii[1], third, third) + box(ii[2], 2 * third, third)
-            score = scorer.bias + strip_sum[grid_y, grid_x] / (third * jaw_px)
-            if n > KEEP_PER_SIZE * config.top_k:  # the rest cannot reach the top-k of the whole search
-                best = np.argpartition(-score, KEEP_PER_SIZE * config.top_k)[: KEEP_PER_SIZE * config.top_k]
-                grid_y, grid_x, score = grid_y[best], grid_x[best], score[best]
-                n = score.size
+            grid_y, grid_x = np.nonzero(ok)
             cx = grid_x * config.stride_px + (jaw_px - 1) / 2.0
             cy = grid_y * config.stride_px + (3 * third - 1) / 2.0
             centre_x = rotated.to_image[0, 0] * cx + rotated.to_image[0, 1] * cy + rotated.to_image[0, 2]
             centre_y = rotated.to_image[1, 0] * cx + rotated.to_image[1, 1] * cy + rotated.to_image[1, 2]
+            score = scorer.bias + strip_sum[grid_y, grid_x] / (third * jaw_px)
+            if allowed is not None:
+                col = np.clip(np.rint(centre_x).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
+                row = np.clip(np.rint(centre_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
+                on_object = allowed[row, col]
+                centre_x, centre_y, score = centre_x[on_object], centre_y[on_object], score[on_object]
+            n = score.size
+            evaluated += n
+            if n == 0:
+                continue
             all_params.append(
                 np.column_stack(
                     [centre_x, centre_y, np.full(n, angle), np.full(n, 3.0 * third), np.full(n, float(jaw_px))]
