@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from app.core.features.geometry import middle_depth_m, rectangle_size_m
 from app.core.features.strips import sample_points_xy
+from app.core.features.surface import surface_maps
 from app.core.rectangles import GraspRectangle
 from app.core.rgbd import RGBDFrame
 from app.errors import EmptyDepthError, IntrinsicsError, InvalidFrameError, PoseUnavailable
@@ -80,8 +81,6 @@ def _pose(frame_id: str, position, rotation, opening_m: float, jaw_m: float) -> 
 
 
 def _mean_normal(frame: RGBDFrame, rect: GraspRectangle) -> NDArray[np.float64] | None:
-    from app.core.features.surface import surface_maps
-
     points, strip = sample_points_xy(rect.as_array()[None, :])
     mid = points[0, strip == 1]
     h, w = frame.shape

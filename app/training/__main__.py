@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import logging
 import sys
 import time
-import tomllib
+import tomllib  # for its error type
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,17 +37,6 @@ def dataset_digest(root: Path) -> str:
     return digest.hexdigest()
 
 
-def load_config(path: Path | None, seed: int | None) -> TrainingConfig:
-    """The config file (JSON or TOML), with ``--seed`` on top."""
-    values: dict = {}
-    if path is not None:
-        text = path.read_text()
-        values = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
-    if seed is not None:
-        values["seed"] = seed
-    return TrainingConfig.from_dict(values)
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m app.training", description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", type=Path, required=True, help="Cornell- or Jacquard-format folder")
@@ -67,7 +55,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     try:
-        config = load_config(args.config, args.seed)
+        config = TrainingConfig.from_file(args.config, args.seed)
     except (OSError, ValueError, TypeError, tomllib.TOMLDecodeError) as error:
         print(f"error: bad config {args.config}: {error}", file=sys.stderr)
         return 2

@@ -33,7 +33,6 @@ from app.datasets.opening import open_dataset
 from app.datasets.sample import GraspSample
 from app.errors import GraspError, NoObjectFound
 from app.store import ModelStore
-from app.training.__main__ import load_config
 from app.training.train import TrainingConfig, train_model
 
 logger = logging.getLogger("app.training.evaluate")
@@ -182,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
                 by_step[step] = [evaluate_image(detector, s, args.top_k) for s in samples]
             meta_model, mode = f"{stored.name} {stored.version}", "stored model"
         else:
-            config = load_config(args.config, None)
+            config = TrainingConfig.from_file(args.config)
             by_step = cross_validated_rows(samples, config, args.folds, args.split, configs, args.top_k)
             meta_model, mode = f"trained per fold ({config.feature_set})", f"{args.folds}-fold {args.split}-wise CV"
     except (GraspError, ValueError, OSError) as error:

@@ -8,9 +8,12 @@ threshold). On the 70 Cornell images this keeps ~720 of 2110 features (the thesi
 
 from __future__ import annotations
 
+import json
 import logging
+import tomllib
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -71,6 +74,17 @@ class TrainingConfig:
         if "forest" in values:
             values["forest"] = ForestConfig(**values["forest"])
         return cls(**values)
+
+    @classmethod
+    def from_file(cls, path: Path | None, seed: int | None = None) -> TrainingConfig:
+        """From a JSON or TOML file (``None``: the defaults), with ``seed`` on top when given."""
+        values: dict = {}
+        if path is not None:
+            text = path.read_text()
+            values = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+        if seed is not None:
+            values["seed"] = seed
+        return cls.from_dict(values)
 
     def as_dict(self) -> dict:
         """Plain-data form (for metadata)."""
