@@ -141,6 +141,18 @@ class GraspDetector:
     ) -> Detection:
         """The ranked grasps of ``frame``; ``mask`` / ``roi`` restrict the search to where the object is known to
         be. Raises :class:`app.errors.NoObjectFound` when there is no foreground or no candidate fits it."""
+        return self.detect_with_candidates(frame, mask=mask, roi=roi, top_k=top_k, search=search)[0]
+
+    def detect_with_candidates(
+        self,
+        frame: RGBDFrame,
+        *,
+        mask: NDArray[np.bool_] | None = None,
+        roi: Region | None = None,
+        top_k: int = 5,
+        search: SearchConfig | None = None,
+    ) -> tuple[Detection, Candidates]:
+        """:meth:`detect`, and the first step's candidates it ranked (for recall@K, without a second search)."""
         if top_k < 1:
             raise ValueError(f"top_k must be at least 1, got {top_k}")
         start = time.perf_counter()
@@ -160,7 +172,7 @@ class GraspDetector:
             )
             for i in kept
         )
-        return Detection(
+        detection = Detection(
             grasps=grasps,
             candidates=int(candidates.scores.size),
             evaluated=candidates.evaluated,
@@ -169,3 +181,4 @@ class GraspDetector:
             used_depth=frame.depth_m is not None,
             timings_ms={k: round(v * 1e3, 3) for k, v in timings.items()},
         )
+        return detection, candidates

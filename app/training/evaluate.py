@@ -45,8 +45,7 @@ def evaluate_image(detector: GraspDetector, sample: GraspSample, top_k: int) -> 
     row: dict = {"sample_id": sample.sample_id, "object_id": sample.object_id or ""}
     start = time.perf_counter()
     try:
-        detection = detector.detect(sample.frame, top_k=top_k)
-        candidates = detector.candidates(sample.frame)
+        detection, candidates = detector.detect_with_candidates(sample.frame, top_k=top_k)
     except NoObjectFound as error:
         row.update(found=False, error=str(error), correct=False, correct_thesis=False, correct_point=False)
         row.update(correct_top_k=False, recall_at_k=False, latency_ms=(time.perf_counter() - start) * 1e3)

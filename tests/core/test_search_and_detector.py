@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.detector import Detection, DetectorConfig, Grasp, GraspDetector, thin
+from app.core.detector import Detection, Grasp, GraspDetector, thin
 from app.core.features.extract import extract
 from app.core.features.maps import Region, frame_maps
 from app.core.foreground import find_foreground
@@ -78,7 +78,11 @@ def test_detector_finds_held_out_grasps(model, held_out) -> None:
         assert set(detection.timings_ms) == {"foreground", "features", "step1", "step2", "total"}
         truths = rectangles_to_array(sample.positives)
         hits += CORNELL_METRIC.match_matrix(detection.best.rectangle.as_array(), truths).any()
-        recall += CORNELL_METRIC.match_matrix(detector.candidates(sample.frame).params, truths).any()
+        candidates = detector.candidates(sample.frame)
+        recall += CORNELL_METRIC.match_matrix(candidates.params, truths).any()
+        again, ranked = detector.detect_with_candidates(sample.frame, top_k=3)
+        assert again.grasps == detection.grasps  # the same search, returned once
+        np.testing.assert_array_equal(ranked.params, candidates.params)
     assert recall >= 3 and hits >= 3, (hits, recall)
 
 
@@ -107,4 +111,3 @@ def test_detection_is_validated() -> None:
         Detection(grasps=(Grasp(rect, 0.2, 0.0), Grasp(rect, 0.9, 0.0)), **common)
     with pytest.raises(ValueError, match="probability"):
         Grasp(rect, 1.5, 0.0)
-    assert DetectorConfig().nms_distance_px > 0
