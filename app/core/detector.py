@@ -120,7 +120,8 @@ class GraspDetector:
         maps = frame_maps(frame, foreground.region, foreground.objects)
         timings["features"] = time.perf_counter() - mark
         mark = time.perf_counter()
-        candidates = first_step(maps, self.model.scorer, self.sizes_px, foreground.mask, search)
+        automatic = foreground.source not in ("mask", "roi")
+        candidates = first_step(maps, self.model.scorer, self.sizes_px, foreground.mask, search, dilate=automatic)
         timings["step1"] = time.perf_counter() - mark
         if candidates.scores.size == 0:
             raise NoObjectFound(f"no grasp rectangle fits the foreground ({foreground.source}) of this frame")

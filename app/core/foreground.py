@@ -77,7 +77,8 @@ def _clean(raw: NDArray[np.bool_], min_area_px: float = MIN_AREA_PX) -> tuple[ND
     near = np.hypot(*(centres - centres[best]).T) <= 0.15 * diagonal + np.sqrt(areas[best])
     keep = candidate & near & (areas >= 0.2 * areas[best])
     keep[best] = True
-    return np.isin(labels, np.flatnonzero(keep) + 1), np.isin(labels, np.flatnonzero(candidate) + 1)
+    # Label look-up tables (row 0 = background): one gather each, where np.isin sorted the labels.
+    return np.r_[False, keep][labels], np.r_[False, candidate][labels]
 
 
 def from_background(frame: RGBDFrame) -> NDArray[np.bool_]:
@@ -98,8 +99,10 @@ def from_colour(rgb: NDArray[np.uint8], window_px: int = COLOUR_WINDOW_PX) -> ND
     ``window_px`` window (a median is more robust to the object's own pixels but cost 4× as much, for one more
     Cornell image of 70 with all its grasps inside the foreground box)."""
     background = cv2.blur(rgb, (window_px | 1, window_px | 1))
-    difference = (rgb.astype(np.int16) - background.astype(np.int16)).astype(np.float32)
-    return np.sqrt((difference**2).sum(axis=2)) > COLOUR_THRESHOLD
+    difference = cv2.absdiff(rgb, background).astype(np.float32)
+    # Squared distance summed over the channels by cv2.transform: numpy's sum over the last axis was 3× slower.
+    squared = cv2.transform(difference * difference, np.ones((1, 3), np.float32))
+    return squared > COLOUR_THRESHOLD**2
 
 
 def _automatic(frame: RGBDFrame) -> tuple[NDArray[np.bool_], NDArray[np.bool_], ForegroundSource]:
@@ -118,9 +121,10 @@ def _automatic(frame: RGBDFrame) -> tuple[NDArray[np.bool_], NDArray[np.bool_], 
     else:
         raw, source = from_colour(small_rgb, COLOUR_WINDOW_PX // SCALE), "colour"
     small, small_all = _clean(raw, min_area_px=MIN_AREA_PX / SCALE**2)
-    full = cv2.resize(small.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
-    full_all = cv2.resize(small_all.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
-    return full > 0, full_all > 0, source
+    # 0/1 bytes scaled nearest-neighbour stay 0/1, so the result may be viewed as bool without a comparison.
+    full = cv2.resize(small.view(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).view(bool)
+    full_all = cv2.resize(small_all.view(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).view(bool)
+    return full, full_all, source
 
 
 def find_foreground(
@@ -137,15 +141,16 @@ def find_foreground(
     if mask is not None:
         if mask.shape != frame.shape:
             raise ValueError(f"mask shape {mask.shape} != frame shape {frame.shape}")
-        found, source = mask.astype(bool), "mask"
+        found, source = np.ascontiguousarray(mask, dtype=bool), "mask"
     elif roi is not None:
         found = np.zeros(frame.shape, dtype=bool)
         found[roi.y0 : roi.y1, roi.x0 : roi.x1] = True
         source = "roi"
     else:
         found, objects, source = _automatic(frame)
-    if not found.any():
+    x, y, width, height = cv2.boundingRect(found.view(np.uint8))  # of the non-zero pixels; 0 × 0 when none
+    if width == 0:
         raise NoObjectFound(f"no object found in the frame (foreground from {source} is empty)")
-    ys, xs = np.nonzero(found)
-    region = Region.around(np.column_stack([xs, ys]), frame.shape, margin_px=margin_px)
+    corners = np.array([[x, y], [x + width - 1, y + height - 1]])
+    region = Region.around(corners, frame.shape, margin_px=margin_px)
     return Foreground(mask=found, region=region, source=source, objects=found if objects is None else objects)

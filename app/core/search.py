@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.compiled import jit
 from app.core.features.maps import FrameMaps
 from app.core.features.search_maps import rotated_integrals, score_components
 from app.core.linear_scorer import StripLinearScorer
@@ -40,12 +41,15 @@ class SearchConfig:
     top_k: int = 100
     cell_px: int = 6
     foreground_dilation_px: int = 7
+    map_step_px: int = 2
 
     def __post_init__(self) -> None:
         if not 0 < self.angle_step_deg <= 90:
             raise ValueError(f"angle_step_deg must be in (0, 90], got {self.angle_step_deg}")
-        if self.stride_px < 1 or self.top_k < 1 or self.cell_px < 1:
-            raise ValueError("stride_px, top_k and cell_px must be positive")
+        if self.stride_px < 1 or self.top_k < 1 or self.cell_px < 1 or self.map_step_px < 1:
+            raise ValueError("stride_px, top_k, cell_px and map_step_px must be positive")
+        if self.stride_px % self.map_step_px:
+            raise ValueError(f"stride_px ({self.stride_px}) must be a multiple of map_step_px ({self.map_step_px})")
 
     @property
     def angles_rad(self) -> NDArray[np.float64]:
@@ -90,78 +94,120 @@ def cell_nms(
     return winners[np.argsort(-scores[winners], kind="stable")]
 
 
+@jit
+def _score_grid(
+    integrals: NDArray[np.float64],
+    allowed: NDArray[np.uint8],
+    thirds: NDArray[np.int64],
+    jaws: NDArray[np.int64],
+    stride: int,
+    bias: float,
+    scores: NDArray[np.float64],
+    centres: NDArray[np.float64],
+    sizes: NDArray[np.int64],
+) -> int:
+    """Score every grid box of every size on one angle's integral images (H′ + 1, W′ + 1, 4); write the boxes that
+    lie inside the region and have their centre pixel on ``allowed`` (H′, W′) to the output arrays (their score,
+    centre x′, y′ in map pixels, size index) and return how many were written.
+
+    Compiled (:mod:`app.core.compiled`): the same sums as strided numpy views per size took ~100 array calls per
+    angle, 12 of the 16 ms of the first step on a 164 × 216 region."""
+    height, width = integrals.shape[0] - 1, integrals.shape[1] - 1
+    written = 0
+    for k in range(thirds.size):
+        third, jaw = thirds[k], jaws[k]
+        if 3 * third > height or jaw > width:
+            continue
+        need = MIN_INSIDE * 3 * third * jaw
+        inv_area = 1.0 / (third * jaw)
+        half_x, half_y = (jaw - 1) // 2, (3 * third - 1) // 2
+        for y0 in range(0, height - 3 * third + 1, stride):
+            y3 = y0 + 3 * third
+            for x0 in range(0, width - jaw + 1, stride):
+                if allowed[y0 + half_y, x0 + half_x] == 0:
+                    continue
+                x1 = x0 + jaw
+                inside = integrals[y3, x1, 3] - integrals[y3, x0, 3] - integrals[y0, x1, 3] + integrals[y0, x0, 3]
+                if inside < need:
+                    continue
+                total = 0.0
+                for strip in range(3):
+                    ya, yb = y0 + strip * third, y0 + (strip + 1) * third
+                    total += (
+                        integrals[yb, x1, strip]
+                        - integrals[yb, x0, strip]
+                        - integrals[ya, x1, strip]
+                        + integrals[ya, x0, strip]
+                    )
+                scores[written] = bias + total * inv_area
+                centres[written, 0] = x0 + (jaw - 1) / 2.0
+                centres[written, 1] = y0 + (3 * third - 1) / 2.0
+                sizes[written] = k
+                written += 1
+    return written
+
+
 def first_step(
     maps: FrameMaps,
     scorer: StripLinearScorer,
     sizes_px: NDArray[np.float64],
     foreground: NDArray[np.bool_] | None,
     config: SearchConfig,
+    *,
+    dilate: bool = True,
 ) -> Candidates:
-    """Score the grid of rectangles over ``maps.region`` (see the module docstring)."""
-    region = maps.region
-    components = score_components(maps, scorer.weights)
-    allowed = None
+    """Score the grid of rectangles over ``maps.region`` (see the module docstring). Centres must lie on
+    ``foreground`` (whole frame), grown by ``config.foreground_dilation_px`` when ``dilate`` (an automatic mask
+    may be tight; a user's mask or ROI is taken as given)."""
+    step = config.map_step_px
+    stride = config.stride_px // step  # grid stride in map pixels
+    components = score_components(maps, scorer.weights, step)
+    on_object = None
+    allowed = np.ones(components.shape, np.uint8)
     if foreground is not None:
-        size = 2 * config.foreground_dilation_px + 1
-        grown = cv2.dilate(foreground.astype(np.uint8), np.ones((size, size), np.uint8))
-        allowed = region.cut(grown) > 0
-    all_params, all_scores, evaluated = [], [], 0
-    for angle in config.angles_rad:
+        on_object = maps.region.cut(foreground).view(np.uint8)
+        if dilate and config.foreground_dilation_px > 0:
+            size = 2 * config.foreground_dilation_px + 1
+            on_object = cv2.dilate(np.ascontiguousarray(on_object), np.ones((size, size), np.uint8))
+        # On the map grid a block is allowed when any of its pixels, or a neighbour's, is: the kernel's
+        # centre test is then no stricter than the exact test on the image pixels below.
+        h, w = components.shape
+        blocks = on_object[: h * step, : w * step].reshape(h, step, w, step).max(axis=(1, 3))
+        allowed = cv2.dilate(np.ascontiguousarray(blocks), np.ones((3, 3), np.uint8))
+    # Box sizes on the map grid: three strips of `third` rows, `jaw` columns wide.
+    thirds = np.maximum(1, np.rint(sizes_px[:, 0] / (3 * step))).astype(np.int64)
+    jaws = np.maximum(1, np.rint(sizes_px[:, 1] / step)).astype(np.int64)
+    angles = config.angles_rad
+    per_angle: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]] = []
+    for angle in angles:
         rotated = rotated_integrals(components, float(angle))
-        ii = rotated.integrals
-        height, width = ii.shape[1] - 1, ii.shape[2] - 1
-        for opening, jaw in sizes_px:
-            third = max(1, round(float(opening) / 3))
-            jaw_px = max(1, round(float(jaw)))
-            if 3 * third > height or jaw_px > width:
-                continue
-            ny = (height - 3 * third) // config.stride_px + 1
-            nx = (width - jaw_px) // config.stride_px + 1
-
-            def corner(planes: NDArray[np.float64], dy: int, dx: int, ny: int = ny, nx: int = nx) -> NDArray:
-                # Strided views of the integral images at every grid position: no index arrays to gather.
-                step = config.stride_px
-                return planes[..., dy : dy + (ny - 1) * step + 1 : step, dx : dx + (nx - 1) * step + 1 : step]
-
-            def box(planes: NDArray[np.float64], dy: int, rows: int, jaw_px: int = jaw_px) -> NDArray:
-                return (
-                    corner(planes, dy + rows, jaw_px)
-                    - corner(planes, dy, jaw_px)
-                    - corner(planes, dy + rows, 0)
-                    + corner(planes, dy, 0)
-                )
-
-            inside = box(ii[3], 0, 3 * third) / (3 * third * jaw_px)
-            ok = inside >= MIN_INSIDE
-            if not ok.any():
-                continue
-            strip_sum = box(ii[0], 0, third) + box(ii[1], third, third) + box(ii[2], 2 * third, third)
-            grid_y, grid_x = np.nonzero(ok)
-            cx = grid_x * config.stride_px + (jaw_px - 1) / 2.0
-            cy = grid_y * config.stride_px + (3 * third - 1) / 2.0
-            centre_x = rotated.to_image[0, 0] * cx + rotated.to_image[0, 1] * cy + rotated.to_image[0, 2]
-            centre_y = rotated.to_image[1, 0] * cx + rotated.to_image[1, 1] * cy + rotated.to_image[1, 2]
-            score = scorer.bias + strip_sum[grid_y, grid_x] / (third * jaw_px)
-            if allowed is not None:
-                col = np.clip(np.rint(centre_x).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
-                row = np.clip(np.rint(centre_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
-                on_object = allowed[row, col]
-                centre_x, centre_y, score = centre_x[on_object], centre_y[on_object], score[on_object]
-            n = score.size
-            evaluated += n
-            if n == 0:
-                continue
-            all_params.append(
-                np.column_stack(
-                    [centre_x, centre_y, np.full(n, angle), np.full(n, 3.0 * third), np.full(n, float(jaw_px))]
-                )
-            )
-            all_scores.append(score)
-    if not all_params:
-        return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
-    params, scores = np.concatenate(all_params), np.concatenate(all_scores)
+        width, height = rotated.size
+        capacity = sum(
+            ((height - 3 * t) // stride + 1) * ((width - j) // stride + 1)
+            for t, j in zip(thirds, jaws, strict=True)
+            if 3 * t <= height and j <= width
+        )
+        scores, centres, sizes = np.empty(capacity), np.empty((capacity, 2)), np.empty(capacity, np.int64)
+        allowed_here = rotated.warp(allowed, nearest=True)
+        n = _score_grid(rotated.integrals, allowed_here, thirds, jaws, stride, scorer.bias, scores, centres, sizes)
+        per_angle.append((scores[:n], centres[:n], sizes[:n], rotated.to_image))
+    scores = np.concatenate([s for s, _, _, _ in per_angle])
+    # Centres into the image, each angle by its own affine map.
+    image_xy = np.concatenate([c @ to_image[:, :2].T + to_image[:, 2] for _, c, _, to_image in per_angle])
+    angle_of = np.repeat(angles, [s.size for s, _, _, _ in per_angle])
+    size_index = np.concatenate([k for _, _, k, _ in per_angle])
+    if on_object is not None:  # the exact centre test, on image pixels
+        region = maps.region
+        col = np.clip(np.rint(image_xy[:, 0]).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
+        row = np.clip(np.rint(image_xy[:, 1]).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
+        keep = on_object[row, col] > 0
+        scores, image_xy, angle_of, size_index = scores[keep], image_xy[keep], angle_of[keep], size_index[keep]
+    evaluated = scores.size
     if scores.size > PREFILTER * config.top_k:  # only the best few thousand can win a cell that matters
         best = np.argpartition(-scores, PREFILTER * config.top_k)[: PREFILTER * config.top_k]
-        params, scores = params[best], scores[best]
+        scores, image_xy, angle_of, size_index = scores[best], image_xy[best], angle_of[best], size_index[best]
+    if scores.size == 0:
+        return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
+    params = np.column_stack([image_xy, angle_of, sizes_px[size_index]])
     kept = cell_nms(params, scores, config.cell_px, np.radians(config.angle_step_deg))[: config.top_k]
     return Candidates(params=params[kept], scores=scores[kept], evaluated=evaluated)

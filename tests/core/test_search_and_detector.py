@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from app.core.detector import Detection, Grasp, GraspDetector, thin
-from app.core.features.extract import extract
 from app.core.features.maps import Region, frame_maps
+from app.core.features.search_maps import angle_score_maps, score_components
 from app.core.foreground import find_foreground
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import GraspRectangle, rectangles_to_array
@@ -23,7 +23,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def held_out():
-    return [make_scene(seed=400 + k, n_objects=1, sample_id=f"h{k}").sample for k in range(4)]
+    return [make_scene(seed=400 + k, n_objects=1, sample_id=f"h{k}").sample for k in range(8)]
 
 
 def test_cell_nms_keeps_the_best_per_cell_and_angle() -> None:
@@ -63,9 +63,28 @@ def test_first_step_candidates(model, held_out) -> None:
     assert (np.diff(found.scores) <= 1e-12).all()  # best first
     region = foreground.region
     assert (found.params[:, 0] >= region.x0).all() and (found.params[:, 0] < region.x1).all()
-    # The integral-image score tracks the linear scorer on the sampled strip histograms.
-    direct = model.scorer.score(extract(sample.frame, found.params, maps=maps))
-    assert np.corrcoef(found.scores, direct)[0, 1] > 0.5
+    # The integral-image score (on 2 × 2 blocks, box sizes rounded to the block grid) tracks the exact score:
+    # the linear scorer's per-pixel strip scores averaged over each rectangle's strips, pixel by pixel.
+    exact = _exact_scores(maps, model.scorer, found.params)
+    assert np.corrcoef(found.scores, exact)[0, 1] > 0.75
+    assert np.abs(found.scores - exact).mean() < 0.5 * exact.std() + 0.2
+
+
+def _exact_scores(maps, scorer, params: np.ndarray) -> np.ndarray:
+    components = score_components(maps, scorer.weights)
+    h, w = maps.region.shape
+    ys, xs = np.mgrid[0:h, 0:w]
+    xs, ys = xs + maps.region.x0, ys + maps.region.y0
+    out = []
+    for x, y, angle, opening, jaw in params:
+        per_pixel = angle_score_maps(components, angle)
+        along = (xs - x) * np.cos(angle) + (ys - y) * np.sin(angle)
+        across = (xs - x) * np.sin(angle) - (ys - y) * np.cos(angle)
+        within = np.abs(across) < jaw / 2
+        bounds = [(-opening / 2, -opening / 6), (-opening / 6, opening / 6), (opening / 6, opening / 2)]
+        strips = [per_pixel[s][within & (along >= lo) & (along < hi)].mean() for s, (lo, hi) in enumerate(bounds)]
+        out.append(scorer.bias + sum(strips))
+    return np.array(out)
 
 
 def test_detector_finds_held_out_grasps(model, held_out) -> None:
@@ -83,7 +102,10 @@ def test_detector_finds_held_out_grasps(model, held_out) -> None:
         again, ranked = detector.detect_with_candidates(sample.frame, top_k=3)
         assert again.grasps == detection.grasps  # the same search, returned once
         np.testing.assert_array_equal(ranked.params, candidates.params)
-    assert recall >= 3 and hits >= 3, (hits, recall)
+    # A smoke check of the whole path with a 16-tree model from 8 synthetic scenes: the search nearly always holds
+    # a true grasp. On these scenes about half of the candidates match and this small forest's top pick is right
+    # on 4 of 8 (measured), so the bar is low; ranking quality is tested on Cornell (tests/api/test_grasp_cornell.py).
+    assert recall >= 7 and hits >= 3, (hits, recall)
 
 
 def test_roi_restricts_the_search(model, held_out) -> None:

@@ -23,10 +23,12 @@ def middle_depth_m(params: NDArray[np.float64], depth_m: NDArray[np.floating]) -
     rows = np.rint(mid[..., 1]).astype(np.intp)
     inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
     z = np.where(inside, depth_m[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)], np.nan).astype(np.float64)
-    out = np.full(z.shape[0], np.nan)
-    known = np.isfinite(z).any(axis=1)
-    out[known] = np.nanmedian(z[known], axis=1)
-    return out
+    # The median of each row's finite values from one sort (NaNs sort last): np.nanmedian took ~1 ms for 100 rows.
+    ordered = np.sort(z, axis=1)
+    count = np.isfinite(z).sum(axis=1)
+    low = np.take_along_axis(ordered, np.maximum(count - 1, 0)[:, None] // 2, axis=1)[:, 0]
+    high = np.take_along_axis(ordered, (count // 2)[:, None], axis=1)[:, 0]
+    return np.where(count > 0, (low + high) / 2, np.nan)
 
 
 def rectangle_size_m(

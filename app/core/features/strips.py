@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.features.cloud_cues import MISSING_BIN
+from app.core.compiled import jit
 from app.core.features.image_filters import N_BINS
 from app.core.features.maps import FrameMaps, Region
 from app.core.features.orientation import rectangle_channels
@@ -82,26 +82,44 @@ def strip_samples(params: NDArray[np.float64], region: Region) -> StripSamples:
     return StripSamples(rows=np.clip(rows, 0, h - 1), cols=np.clip(cols, 0, w - 1), inside=inside, strip=strip)
 
 
+@jit
+def _count_strips(
+    bins: NDArray[np.uint8],
+    channels: NDArray[np.int64],
+    rows: NDArray[np.intp],
+    cols: NDArray[np.intp],
+    inside: NDArray[np.bool_],
+    strip: NDArray[np.int32],
+) -> NDArray[np.float32]:
+    """(n, C, 3, 15) normalised counts of ``bins`` (C, h, w) at each rectangle's samples, channel c of rectangle r
+    read from image channel ``channels[r, c]``; samples outside the region or with a missing value do not vote."""
+    n, n_samples = rows.shape
+    n_channels = channels.shape[1]
+    counts = np.zeros((n, n_channels, 3, N_BINS), dtype=np.float32)
+    for r in range(n):
+        for k in range(n_samples):
+            if not inside[r, k]:
+                continue
+            row, col, s = rows[r, k], cols[r, k], strip[k]
+            for c in range(n_channels):
+                b = bins[channels[r, c], row, col]
+                if b < N_BINS:
+                    counts[r, c, s, b] += 1.0
+        for c in range(n_channels):
+            for s in range(3):
+                total = counts[r, c, s].sum()
+                if total > 0:
+                    counts[r, c, s] /= total
+    return counts
+
+
 def strip_histograms(maps: FrameMaps, params: NDArray[np.float64], samples: StripSamples) -> NDArray[np.float32]:
-    """(n, 20, 3, 15) float32 strip histograms of all additive channels, in each rectangle's frame."""
-    n = samples.rows.shape[0]
-    n_channels, h, w = maps.bins.shape
-    channels = rectangle_channels(np.asarray(params, dtype=np.float64).reshape(-1, 5)[:, 2]).astype(np.int32)
-    # One flat gather (np.take) instead of 3-array fancy indexing: measured 1.4 ms against 2.7 ms for 100
-    # rectangles. Each channel's plane gets one extra MISSING_BIN cell, which samples outside the region read.
-    plane = h * w + 1
-    padded = np.empty((n_channels, plane), dtype=np.uint8)
-    padded[:, :-1] = maps.bins.reshape(n_channels, -1)
-    padded[:, -1] = MISSING_BIN
-    pixel = np.where(samples.inside, samples.rows * w + samples.cols, h * w).astype(np.int32)
-    values = np.take(padded, channels[:, :, None] * np.int32(plane) + pixel[:, None, :])  # (n, 20, S)
-    slots = N_BINS + 1  # the extra slot collects missing samples and is dropped
-    base = (np.arange(n * n_channels, dtype=np.int32).reshape(n, n_channels, 1) * len(STRIPS) + samples.strip) * slots
-    key = base + np.minimum(values, np.uint8(N_BINS))
-    counts = np.bincount(key.ravel(), minlength=n * n_channels * len(STRIPS) * slots)
-    counts = counts.reshape(n, n_channels, len(STRIPS), slots)[..., :N_BINS].astype(np.float32)
-    totals = counts.sum(axis=-1, keepdims=True)
-    return counts / np.where(totals > 0, totals, np.float32(1.0))
+    """(n, 20, 3, 15) float32 strip histograms of all additive channels, in each rectangle's frame.
+
+    A compiled loop (:mod:`app.core.compiled`): the vectorised version (one flat gather of every sample's 20 bins,
+    then one bincount) was 4.7 ms for 100 rectangles, most of it building and counting a 576k-entry key array."""
+    channels = rectangle_channels(np.asarray(params, dtype=np.float64).reshape(-1, 5)[:, 2]).astype(np.int64)
+    return _count_strips(maps.bins, channels, samples.rows, samples.cols, samples.inside, samples.strip)
 
 
 def ratio_features(histograms: NDArray[np.floating]) -> NDArray[np.float32]:

@@ -15,15 +15,22 @@ and, per pixel, a closed-form symmetric 3×3 eigen-decomposition (no ``np.linalg
 Missing points (NaN) are left out of every sum; a pixel whose own point is missing, or that has fewer than
 ``MIN_NEIGHBOURS`` valid neighbours, gets NaN. Sums run in float64: in float32, ``S₂/N − mean²`` would cancel
 catastrophically (z² ≈ 0.5 m² against variances of 1e-8 m²).
+
+The ten planes (1, x, y, z and the six products) are box-filtered in one multi-channel OpenCV call; building them
+and the per-pixel eigen step are compiled loops (:mod:`app.core.compiled`): as numpy element-plane passes they
+took ~6 of the 8 ms of a 170 × 220 crop, about sixty passes over memory for a formula per pixel.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from app.core.compiled import jit
 
 WINDOW_PX = 7
 MIN_NEIGHBOURS = 10
@@ -47,51 +54,84 @@ class SurfaceMaps:
         return np.arccos(np.clip(-self.normals[..., 2], 0.0, 1.0)).astype(np.float32)
 
 
-def _box_sum(values: NDArray[np.float64], window_px: int) -> NDArray[np.float64]:
-    return cv2.boxFilter(values, cv2.CV_64F, (window_px, window_px), normalize=False, borderType=cv2.BORDER_CONSTANT)
+@jit
+def _moment_planes(cloud: NDArray[np.floating]) -> NDArray[np.float64]:
+    """(H, W, 10) float64: validity, x, y, z, xx, xy, xz, yy, yz, zz per pixel; all zero for a missing point."""
+    h, w = cloud.shape[0], cloud.shape[1]
+    planes = np.zeros((h, w, 10))
+    for i in range(h):
+        for j in range(w):
+            # np.float64, not float(): numba keeps float() of a float32 in single precision.
+            x, y, z = np.float64(cloud[i, j, 0]), np.float64(cloud[i, j, 1]), np.float64(cloud[i, j, 2])
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+                continue
+            planes[i, j, 0] = 1.0
+            planes[i, j, 1], planes[i, j, 2], planes[i, j, 3] = x, y, z
+            planes[i, j, 4], planes[i, j, 5], planes[i, j, 6] = x * x, x * y, x * z
+            planes[i, j, 7], planes[i, j, 8], planes[i, j, 9] = y * y, y * z, z * z
+    return planes
 
 
-def _smallest_eigenpairs(
-    a00: NDArray[np.floating],
-    a11: NDArray[np.floating],
-    a22: NDArray[np.floating],
-    a01: NDArray[np.floating],
-    a02: NDArray[np.floating],
-    a12: NDArray[np.floating],
-) -> tuple[NDArray[np.floating], NDArray[np.floating], NDArray[np.floating]]:
-    """Closed-form eigen-solution of symmetric 3×3 matrices given as six element arrays (any equal shapes).
+@jit
+def _normals_from_sums(
+    sums: NDArray[np.float64],
+    planes: NDArray[np.float64],
+    min_neighbours: float,
+    normals: NDArray[np.float32],
+    curvature: NDArray[np.float32],
+) -> None:
+    """Fill ``normals`` (H, W, 3) and ``curvature`` (H, W) from the window sums of :func:`_moment_planes`.
 
-    Returns the smallest eigenvalue λ₀, the eigenvalue sum λ₀ + λ₁ + λ₂ (the trace) and λ₀'s unit eigenvector
-    stacked on the last axis. λ₀ comes from the trigonometric solution of the characteristic cubic (Smith 1961).
-    Element planes instead of an (…, 3, 3) array: the stacked version spent most of its time in ``np.cross``,
-    ``np.stack`` and ``take_along_axis`` (profiled: 15 of 22 ms on a 200×200 crop).
+    The covariance is scaled to unit trace (eigenvectors and λ₀/Σλ do not change). λ₀ is the trigonometric
+    solution of the characteristic cubic (Smith 1961); its eigenvector is orthogonal to the rows of C − λ₀I, and the
+    longest of their three cross products is the best conditioned. A window of identical points has no normal
+    direction: normal 0, curvature 0, as the element-plane version gave.
     """
-    q = (a00 + a11 + a22) / 3.0
-    p1 = a01 * a01 + a02 * a02 + a12 * a12
-    d0, d1, d2 = a00 - q, a11 - q, a22 - q
-    p = np.sqrt(np.maximum(d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1, 0.0) / 6.0)
-    inv_p = 1.0 / np.where(p > 0, p, 1.0)
-    b00, b11, b22, b01, b02, b12 = d0 * inv_p, d1 * inv_p, d2 * inv_p, a01 * inv_p, a02 * inv_p, a12 * inv_p
-    det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
-    phi = np.arccos(np.clip(det_b / 2.0, -1.0, 1.0)) / 3.0
-    smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    # λ₀'s eigenvector is orthogonal to the rows of (C − λ₀ I); the longest of their three cross products is the
-    # best conditioned.
-    r00, r11, r22 = a00 - smallest, a11 - smallest, a22 - smallest
-    c01 = (a01 * a12 - a02 * r11, a02 * a01 - r00 * a12, r00 * r11 - a01 * a01)  # row0 × row1
-    c02 = (a01 * r22 - a02 * a12, a02 * a02 - r00 * r22, r00 * a12 - a01 * a02)  # row0 × row2
-    c12 = (r11 * r22 - a12 * a12, a12 * a02 - a01 * r22, a01 * a12 - r11 * a02)  # row1 × row2
-    n01 = c01[0] ** 2 + c01[1] ** 2 + c01[2] ** 2
-    n02 = c02[0] ** 2 + c02[1] ** 2 + c02[2] ** 2
-    n12 = c12[0] ** 2 + c12[1] ** 2 + c12[2] ** 2
-    use02 = n02 > n01
-    best = [np.where(use02, u, v) for u, v in zip(c02, c01, strict=True)]
-    best_norm = np.where(use02, n02, n01)
-    use12 = n12 > best_norm
-    best = [np.where(use12, u, v) for u, v in zip(c12, best, strict=True)]
-    best_norm = np.sqrt(np.where(use12, n12, best_norm))
-    vector = np.stack(best, axis=-1) / np.where(best_norm > 0, best_norm, 1.0)[..., None]
-    return smallest, 3.0 * q, vector
+    h, w = sums.shape[0], sums.shape[1]
+    for i in range(h):
+        for j in range(w):
+            n = sums[i, j, 0]
+            if planes[i, j, 0] == 0.0 or n < min_neighbours:
+                normals[i, j, 0] = normals[i, j, 1] = normals[i, j, 2] = np.nan
+                curvature[i, j] = np.nan
+                continue
+            mx, my, mz = sums[i, j, 1] / n, sums[i, j, 2] / n, sums[i, j, 3] / n
+            a00 = sums[i, j, 4] / n - mx * mx
+            a01 = sums[i, j, 5] / n - mx * my
+            a02 = sums[i, j, 6] / n - mx * mz
+            a11 = sums[i, j, 7] / n - my * my
+            a12 = sums[i, j, 8] / n - my * mz
+            a22 = sums[i, j, 9] / n - mz * mz
+            trace = a00 + a11 + a22
+            if not trace > 0.0:
+                normals[i, j, 0] = normals[i, j, 1] = normals[i, j, 2] = 0.0
+                curvature[i, j] = 0.0
+                continue
+            a00, a01, a02, a11, a12, a22 = a00 / trace, a01 / trace, a02 / trace, a11 / trace, a12 / trace, a22 / trace
+            q = 1.0 / 3.0  # the trace is now 1
+            d0, d1, d2 = a00 - q, a11 - q, a22 - q
+            p = math.sqrt(max(d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12), 0.0) / 6.0)
+            inv_p = 1.0 / p if p > 0.0 else 1.0
+            b00, b11, b22, b01, b02, b12 = d0 * inv_p, d1 * inv_p, d2 * inv_p, a01 * inv_p, a02 * inv_p, a12 * inv_p
+            det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+            phi = math.acos(min(max(det_b / 2.0, -1.0), 1.0)) / 3.0
+            smallest = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+            r00, r11, r22 = a00 - smallest, a11 - smallest, a22 - smallest
+            x, y, z = a01 * a12 - a02 * r11, a02 * a01 - r00 * a12, r00 * r11 - a01 * a01  # row0 × row1
+            best = x * x + y * y + z * z
+            u, v, t = a01 * r22 - a02 * a12, a02 * a02 - r00 * r22, r00 * a12 - a01 * a02  # row0 × row2
+            if u * u + v * v + t * t > best:
+                x, y, z, best = u, v, t, u * u + v * v + t * t
+            u, v, t = r11 * r22 - a12 * a12, a12 * a02 - a01 * r22, a01 * a12 - r11 * a02  # row1 × row2
+            if u * u + v * v + t * t > best:
+                x, y, z, best = u, v, t, u * u + v * v + t * t
+            norm = math.sqrt(best)
+            if norm > 0.0:
+                x, y, z = x / norm, y / norm, z / norm
+            if x * planes[i, j, 1] + y * planes[i, j, 2] + z * planes[i, j, 3] > 0.0:  # face the camera
+                x, y, z = -x, -y, -z
+            normals[i, j, 0], normals[i, j, 1], normals[i, j, 2] = x, y, z
+            curvature[i, j] = max(smallest, 0.0)  # λ₀ / Σλ, Σλ = 1
 
 
 def surface_maps(cloud_m: NDArray[np.floating], window_px: int = WINDOW_PX) -> SurfaceMaps:
@@ -100,26 +140,10 @@ def surface_maps(cloud_m: NDArray[np.floating], window_px: int = WINDOW_PX) -> S
         raise ValueError(f"cloud must be H x W x 3, got shape {cloud_m.shape}")
     if window_px < 3 or window_px % 2 == 0:
         raise ValueError(f"window_px must be odd and >= 3, got {window_px}")
-    valid = np.isfinite(cloud_m).all(axis=2)
-    points = np.where(valid[..., None], cloud_m, 0.0).astype(np.float64)
-    count = _box_sum(valid.astype(np.float64), window_px)
-    enough = valid & (count >= MIN_NEIGHBOURS)
-    n = np.where(enough, count, 1.0)
-    mean = np.stack([_box_sum(points[..., i], window_px) for i in range(3)], axis=-1) / n[..., None]
-    cov = {
-        f"{i}{j}": _box_sum(points[..., i] * points[..., j], window_px) / n - mean[..., i] * mean[..., j]
-        for i in range(3)
-        for j in range(i, 3)
-    }
-    # Scale each matrix to unit trace (eigenvectors and λ₀/Σλ do not change), which makes float32 enough for the
-    # eigen step: it is then the cancellation-free part, and half the cost in float32.
-    trace = cov["00"] + cov["11"] + cov["22"]
-    inv_trace = 1.0 / np.where(trace > 0, trace, 1.0)
-    elements = (cov[k] * inv_trace for k in ("00", "11", "22", "01", "02", "12"))
-    smallest, total, normal = _smallest_eigenpairs(*(e.astype(np.float32) for e in elements))
-    curvature = np.where((trace > 0) & (total > 0), np.maximum(smallest, 0.0) / np.where(total > 0, total, 1.0), 0.0)
-    facing_away = (normal * cloud_m).sum(axis=-1) > 0
-    normal[facing_away] *= -1.0
-    normal[~enough] = np.nan
-    curvature[~enough] = np.nan
-    return SurfaceMaps(normals=normal.astype(np.float32, copy=False), curvature=curvature.astype(np.float32))
+    planes = _moment_planes(np.ascontiguousarray(cloud_m))
+    size = (window_px, window_px)
+    sums = cv2.boxFilter(planes, cv2.CV_64F, size, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    normals = np.empty(cloud_m.shape, dtype=np.float32)
+    curvature = np.empty(cloud_m.shape[:2], dtype=np.float32)
+    _normals_from_sums(sums, planes, float(MIN_NEIGHBOURS), normals, curvature)
+    return SurfaceMaps(normals=normals, curvature=curvature)

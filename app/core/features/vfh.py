@@ -23,12 +23,19 @@ and are skipped (PCL does the same).
 Each of the five histograms is normalised to sum to 1 over the points that vote in it (PCL scales to 100), so the
 descriptor has 4 × 45 + 128 = 308 values, independent of the number of points. A set with fewer than
 ``MIN_POINTS`` valid points gives all zeros.
+
+The descriptor is a compiled loop per point set (:mod:`app.core.compiled`): vectorised over 100 sets × 288 samples
+in numpy it was ~80 whole-array passes, 4.8 ms of the second step's 14.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
+
+from app.core.compiled import jit
 
 SHAPE_COMPONENTS: tuple[str, ...] = ("theta", "alpha", "phi", "distance")
 SHAPE_BINS = 45
@@ -37,38 +44,91 @@ VFH_LENGTH = len(SHAPE_COMPONENTS) * SHAPE_BINS + VIEWPOINT_BINS
 MIN_POINTS = 3
 
 
-Vec = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]
+@jit
+def _bin_index(value: float, low: float, high: float, n_bins: int) -> int:
+    return min(max(math.floor((value - low) * (n_bins / (high - low))), 0), n_bins - 1)
 
 
-def _dot(a: Vec, b: Vec) -> NDArray[np.float32]:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a: Vec, b: Vec) -> Vec:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _select(mask: NDArray[np.bool_], a: Vec, b: Vec) -> Vec:
-    return (np.where(mask, a[0], b[0]), np.where(mask, a[1], b[1]), np.where(mask, a[2], b[2]))
-
-
-def _planes(values: NDArray[np.float32]) -> Vec:
-    """(…, 3) → three contiguous (…) component planes: strided ``[..., k]`` reads were the descriptor's main cost."""
-    x, y, z = np.moveaxis(values, -1, 0).copy()
-    return x, y, z
-
-
-def _bin(values: NDArray[np.floating], low: float, high: float, n_bins: int) -> NDArray[np.intp]:
-    return np.clip(np.floor((values - low) * (n_bins / (high - low))), 0, n_bins - 1).astype(np.intp)
-
-
-def _histograms(bins: NDArray[np.intp], votes: NDArray[np.bool_], n_bins: int) -> NDArray[np.float64]:
-    """Per-set normalised histograms (n, n_bins) of bin indices (n, S) where ``votes``."""
-    n = bins.shape[0]
-    key = (np.arange(n)[:, None] * n_bins + bins)[votes]
-    counts = np.bincount(key, minlength=n * n_bins).reshape(n, n_bins).astype(np.float64)
-    totals = counts.sum(axis=1, keepdims=True)
-    return counts / np.where(totals > 0, totals, 1.0)
+@jit
+def _vfh_sets(
+    points: NDArray[np.float32],
+    normals: NDArray[np.float32],
+    use: NDArray[np.bool_],
+    viewpoint: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Descriptors (n, 308) of the sets in ``points`` / ``normals`` (n, S, 3), each over its ``use`` samples."""
+    n, n_samples = use.shape
+    out = np.zeros((n, VFH_LENGTH))
+    theta, alpha, phi, f4 = np.empty(n_samples), np.empty(n_samples), np.empty(n_samples), np.empty(n_samples)
+    votes = np.zeros(n_samples, dtype=np.bool_)
+    for r in range(n):
+        count = 0
+        cx = cy = cz = 0.0
+        mx = my = mz = 0.0
+        for k in range(n_samples):
+            if use[r, k]:
+                count += 1
+                cx += points[r, k, 0]
+                cy += points[r, k, 1]
+                cz += points[r, k, 2]
+                mx += normals[r, k, 0]
+                my += normals[r, k, 1]
+                mz += normals[r, k, 2]
+        if count < MIN_POINTS:
+            continue
+        cx, cy, cz = cx / count, cy / count, cz / count
+        mean_norm = max(math.sqrt(mx * mx + my * my + mz * mz), 1e-12)
+        ncx, ncy, ncz = mx / mean_norm, my / mean_norm, mz / mean_norm
+        vx, vy, vz = viewpoint[0] - cx, viewpoint[1] - cy, viewpoint[2] - cz
+        view_norm = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
+        vx, vy, vz = vx / view_norm, vy / view_norm, vz / view_norm
+        max_f4 = 0.0
+        n_shape = 0
+        for k in range(n_samples):
+            votes[k] = False
+            if not use[r, k]:
+                continue
+            px, py, pz = points[r, k, 0], points[r, k, 1], points[r, k, 2]
+            nx, ny, nz = normals[r, k, 0], normals[r, k, 1], normals[r, k, 2]
+            dx, dy, dz = px - cx, py - cy, pz - cz
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            out[r, 4 * SHAPE_BINS + _bin_index(nx * vx + ny * vy + nz * vz, -1.0, 1.0, VIEWPOINT_BINS)] += 1.0
+            if dist == 0.0:
+                continue
+            angle1 = (ncx * dx + ncy * dy + ncz * dz) / dist
+            angle2 = (nx * dx + ny * dy + nz * dz) / dist
+            if abs(angle1) < abs(angle2):  # swap source and target (see the module docstring)
+                ux, uy, uz, tx, ty, tz = nx, ny, nz, ncx, ncy, ncz
+                sx, sy, sz = -dx, -dy, -dz
+                phi[k] = -angle2
+            else:
+                ux, uy, uz, tx, ty, tz = ncx, ncy, ncz, nx, ny, nz
+                sx, sy, sz = dx, dy, dz
+                phi[k] = angle1
+            # v = d × u, w = u × v
+            ax, ay, az = sy * uz - sz * uy, sz * ux - sx * uz, sx * uy - sy * ux
+            v_norm = math.sqrt(ax * ax + ay * ay + az * az)
+            if not v_norm > 1e-6 * dist:  # d ∥ u: no Darboux frame
+                continue
+            ax, ay, az = ax / v_norm, ay / v_norm, az / v_norm
+            wx, wy, wz = uy * az - uz * ay, uz * ax - ux * az, ux * ay - uy * ax
+            theta[k] = math.atan2(wx * tx + wy * ty + wz * tz, ux * tx + uy * ty + uz * tz)
+            alpha[k] = ax * tx + ay * ty + az * tz
+            f4[k] = dist
+            votes[k] = True
+            n_shape += 1
+            max_f4 = max(max_f4, dist)
+        scale = 1.0 / max_f4 if max_f4 > 0.0 else 1.0
+        for k in range(n_samples):
+            if votes[k]:
+                out[r, _bin_index(theta[k], -math.pi, math.pi, SHAPE_BINS)] += 1.0
+                out[r, SHAPE_BINS + _bin_index(alpha[k], -1.0, 1.0, SHAPE_BINS)] += 1.0
+                out[r, 2 * SHAPE_BINS + _bin_index(phi[k], -1.0, 1.0, SHAPE_BINS)] += 1.0
+                out[r, 3 * SHAPE_BINS + _bin_index(f4[k] * scale, 0.0, 1.0, SHAPE_BINS)] += 1.0
+        if n_shape > 0:
+            out[r, : 4 * SHAPE_BINS] /= n_shape
+        out[r, 4 * SHAPE_BINS :] /= count
+    return out
 
 
 def vfh(
@@ -82,7 +142,6 @@ def vfh(
     ``valid`` (n, S) marks the samples that belong to each set (default: those with finite point and normal).
     Component order: θ, α, φ, distance (45 bins each), then the viewpoint histogram (128).
     """
-    # float32 throughout: the pair features are angles of unit vectors, and float32 halves the memory traffic.
     p = np.asarray(points_m, dtype=np.float32)
     nrm = np.asarray(normals, dtype=np.float32)
     if p.ndim == 2:
@@ -92,50 +151,4 @@ def vfh(
         raise ValueError(f"points {p.shape} and normals {nrm.shape} must both be (n, S, 3)")
     finite = np.isfinite(p).all(axis=-1) & np.isfinite(nrm).all(axis=-1)
     use = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
-    count = use.sum(axis=1)
-    enough = count >= MIN_POINTS
-    use &= enough[:, None]
-    zero = np.float32(0.0)
-    p = _planes(np.where(use[..., None], p, zero))
-    nrm = _planes(np.where(use[..., None], nrm, zero))
-    safe_count = np.maximum(count, 1).astype(np.float32)
-    centroid = tuple((c.sum(axis=1, dtype=np.float64) / safe_count).astype(np.float32)[:, None] for c in p)
-    mean = tuple(c.sum(axis=1)[:, None] for c in nrm)
-    mean_norm = np.maximum(np.sqrt(_dot(mean, mean)), np.float32(1e-12))  # type: ignore[arg-type]
-    n_c = tuple(np.broadcast_to(c / mean_norm, p[0].shape) for c in mean)
-
-    d = (p[0] - centroid[0], p[1] - centroid[1], p[2] - centroid[2])
-    f4 = np.sqrt(_dot(d, d))
-    safe_f4 = np.where(f4 > 0, f4, np.float32(1.0))
-    angle1 = _dot(n_c, d) / safe_f4  # type: ignore[arg-type]
-    angle2 = _dot(nrm, d) / safe_f4
-    swap = np.abs(angle1) < np.abs(angle2)
-    u = _select(swap, nrm, n_c)  # type: ignore[arg-type]
-    target = _select(swap, n_c, nrm)  # type: ignore[arg-type]
-    d_src = _select(swap, (-d[0], -d[1], -d[2]), d)
-    phi = np.where(swap, -angle2, angle1)
-    v = _cross(d_src, u)
-    v_norm = np.sqrt(_dot(v, v))
-    # d ∥ u leaves no Darboux frame; the threshold is relative to f₄ (|d × u| = f₄ sin∠(d, u)).
-    has_frame = v_norm > np.float32(1e-6) * f4
-    shape_votes = use & (f4 > 0) & has_frame
-    inv_v = 1.0 / np.where(has_frame, v_norm, np.float32(1.0))
-    v = (v[0] * inv_v, v[1] * inv_v, v[2] * inv_v)
-    w = _cross(u, v)
-    theta = np.arctan2(_dot(w, target), _dot(u, target))
-    alpha = _dot(v, target)
-    max_f4 = np.where(shape_votes, f4, zero).max(axis=1, keepdims=True)
-    distance = f4 / np.where(max_f4 > 0, max_f4, np.float32(1.0))
-
-    view = tuple(np.float32(vp) - c for vp, c in zip(viewpoint_m, centroid, strict=True))
-    view_norm = np.maximum(np.sqrt(_dot(view, view)), np.float32(1e-12))  # type: ignore[arg-type]
-    cos_view = _dot(nrm, tuple(c / view_norm for c in view))  # type: ignore[arg-type]
-
-    parts = [
-        _histograms(_bin(theta, -np.pi, np.pi, SHAPE_BINS), shape_votes, SHAPE_BINS),
-        _histograms(_bin(alpha, -1.0, 1.0, SHAPE_BINS), shape_votes, SHAPE_BINS),
-        _histograms(_bin(phi, -1.0, 1.0, SHAPE_BINS), shape_votes, SHAPE_BINS),
-        _histograms(_bin(distance, 0.0, 1.0, SHAPE_BINS), shape_votes, SHAPE_BINS),
-        _histograms(_bin(cos_view, -1.0, 1.0, VIEWPOINT_BINS), use, VIEWPOINT_BINS),
-    ]
-    return np.concatenate(parts, axis=1)
+    return _vfh_sets(p, nrm, use, np.asarray(viewpoint_m, dtype=np.float64))
