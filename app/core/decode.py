@@ -61,15 +61,13 @@ def decode_rgb(data: bytes) -> NDArray[np.uint8]:
     fmt = sniff_format(data)
     if fmt not in ("png", "jpeg"):
         raise ImageDecodeError(f"rgb must be PNG or JPEG, got {fmt}")
-    image = _imdecode(data, cv2.IMREAD_UNCHANGED, "rgb")
+    # Straight to 3-channel RGB (grey is repeated, alpha dropped) at the file's bit depth, so that a 16-bit image
+    # is refused below rather than scaled; EXIF orientation is ignored, as the depth image is in sensor layout.
+    flags = cv2.IMREAD_COLOR_RGB | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_IGNORE_ORIENTATION
+    image = _imdecode(data, flags, "rgb")
     if image.dtype != np.uint8:
         raise FrameDtypeError(f"rgb must be an 8-bit image, got {image.dtype}")
-    if image.ndim == 2:
-        return np.ascontiguousarray(np.repeat(image[:, :, None], 3, axis=2))
-    if image.ndim != 3 or image.shape[2] not in (3, 4):
-        raise FrameShapeError(f"rgb must have 1, 3 or 4 channels, got shape {image.shape}")
-    code = cv2.COLOR_BGRA2RGB if image.shape[2] == 4 else cv2.COLOR_BGR2RGB
-    return cv2.cvtColor(image, code)
+    return image
 
 
 def _read_tiff(data: bytes) -> NDArray:

@@ -10,6 +10,7 @@ Frames and units:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -96,16 +97,25 @@ class CameraIntrinsics:
         return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
 
 
+@functools.lru_cache(maxsize=8)
+def _ray_lengths(intrinsics: CameraIntrinsics, height: int, width: int) -> NDArray[np.float64]:
+    """(H, W) length of each pixel's ray scaled to z = 1, ‖(u, v, 1)‖, read-only; cached, since a service sees
+    the same camera on every request (building the (H, W, 3) rays and their norm took ~16 ms per 640×480 frame)."""
+    u = (np.arange(width, dtype=np.float64) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(height, dtype=np.float64) - intrinsics.cy) / intrinsics.fy
+    lengths = np.sqrt(u[None, :] ** 2 + v[:, None] ** 2 + 1.0)  # the sum in np.linalg.norm's order: same bits
+    lengths.setflags(write=False)
+    return lengths
+
+
 def range_to_depth(range_m: NDArray[np.floating], intrinsics: CameraIntrinsics) -> NDArray[np.float32]:
     """Euclidean range along each pixel's ray (H, W) metres → camera z (H, W) metres; NaN stays NaN."""
-    rays = intrinsics.ray_directions(*range_m.shape)
-    return (range_m / np.linalg.norm(rays, axis=-1)).astype(np.float32)
+    return (range_m / _ray_lengths(intrinsics, *range_m.shape)).astype(np.float32)
 
 
 def depth_to_range(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics) -> NDArray[np.float32]:
     """Camera z (H, W) metres → Euclidean range along each ray (H, W) metres; the inverse of range_to_depth."""
-    rays = intrinsics.ray_directions(*depth_m.shape)
-    return (depth_m * np.linalg.norm(rays, axis=-1)).astype(np.float32)
+    return (depth_m * _ray_lengths(intrinsics, *depth_m.shape)).astype(np.float32)
 
 
 def backproject(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics) -> NDArray[np.float32]:
@@ -199,5 +209,12 @@ class RGBDFrame:
         if self.intrinsics is None:
             raise IntrinsicsError("camera intrinsics are needed to back-project depth into a point cloud")
         depth = self.depth_m[y0:y1, x0:x1]
-        rays = self.intrinsics.ray_directions(depth.shape[0], depth.shape[1], x0, y0)
-        return (rays * depth[..., None]).astype(np.float32)
+        intrinsics = self.intrinsics
+        # x = u·z, y = v·z straight into float32 planes: an (H, W, 3) float64 ray array cost as much again.
+        u = ((np.arange(x0, x0 + depth.shape[1], dtype=np.float64) - intrinsics.cx) / intrinsics.fx)[None, :]
+        v = ((np.arange(y0, y0 + depth.shape[0], dtype=np.float64) - intrinsics.cy) / intrinsics.fy)[:, None]
+        cloud = np.empty((*depth.shape, 3), dtype=np.float32)
+        cloud[..., 0] = u * depth
+        cloud[..., 1] = v * depth
+        cloud[..., 2] = depth
+        return cloud

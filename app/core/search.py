@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from app.core.compiled import jit
 from app.core.features.maps import FrameMaps
-from app.core.features.search_maps import rotated_integrals, score_components
+from app.core.features.search_maps import rotated_integrals, rotation_to_map, score_components
 from app.core.linear_scorer import StripLinearScorer
 from app.core.rectangles import normalise_angle
 
@@ -178,36 +178,53 @@ def first_step(
     thirds = np.maximum(1, np.rint(sizes_px[:, 0] / (3 * step))).astype(np.int64)
     jaws = np.maximum(1, np.rint(sizes_px[:, 1] / step)).astype(np.int64)
     angles = config.angles_rad
-    per_angle: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]] = []
-    for angle in angles:
+    canvases = [rotation_to_map(components.shape, float(angle))[1] for angle in angles]
+    capacity = sum(
+        ((height - 3 * t) // stride + 1) * ((width - j) // stride + 1)
+        for width, height in canvases
+        for t, j in zip(thirds, jaws, strict=True)
+        if 3 * t <= height and j <= width
+    )
+    # One buffer for every angle's boxes, filled in place by the compiled scorer.
+    scores, centres, sizes = np.empty(capacity), np.empty((capacity, 2)), np.empty(capacity, np.int64)
+    angle_index = np.empty(capacity, np.int64)
+    to_image = np.empty((len(angles), 2, 3))
+    written = 0
+    for a, angle in enumerate(angles):
         rotated = rotated_integrals(components, float(angle))
-        width, height = rotated.size
-        capacity = sum(
-            ((height - 3 * t) // stride + 1) * ((width - j) // stride + 1)
-            for t, j in zip(thirds, jaws, strict=True)
-            if 3 * t <= height and j <= width
-        )
-        scores, centres, sizes = np.empty(capacity), np.empty((capacity, 2)), np.empty(capacity, np.int64)
+        to_image[a] = rotated.to_image
         allowed_here = rotated.warp(allowed, nearest=True)
-        n = _score_grid(rotated.integrals, allowed_here, thirds, jaws, stride, scorer.bias, scores, centres, sizes)
-        per_angle.append((scores[:n], centres[:n], sizes[:n], rotated.to_image))
-    scores = np.concatenate([s for s, _, _, _ in per_angle])
-    # Centres into the image, each angle by its own affine map.
-    image_xy = np.concatenate([c @ to_image[:, :2].T + to_image[:, 2] for _, c, _, to_image in per_angle])
-    angle_of = np.repeat(angles, [s.size for s, _, _, _ in per_angle])
-    size_index = np.concatenate([k for _, _, k, _ in per_angle])
+        end = written + _score_grid(
+            rotated.integrals,
+            allowed_here,
+            thirds,
+            jaws,
+            stride,
+            scorer.bias,
+            scores[written:],
+            centres[written:],
+            sizes[written:],
+        )
+        angle_index[written:end] = a
+        written = end
+    evaluated = written
+    chosen = np.arange(written)
+    if written > PREFILTER * config.top_k:  # only the best few thousand can win a cell that matters
+        chosen = np.argpartition(-scores[:written], PREFILTER * config.top_k)[: PREFILTER * config.top_k]
+    # The chosen boxes' centres into the image, each by its angle's affine map.
+    affine = to_image[angle_index[chosen]]
+    x, y = centres[chosen, 0], centres[chosen, 1]
+    image_x = affine[:, 0, 0] * x + affine[:, 0, 1] * y + affine[:, 0, 2]
+    image_y = affine[:, 1, 0] * x + affine[:, 1, 1] * y + affine[:, 1, 2]
     if on_object is not None:  # the exact centre test, on image pixels
         region = maps.region
-        col = np.clip(np.rint(image_xy[:, 0]).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
-        row = np.clip(np.rint(image_xy[:, 1]).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
+        col = np.clip(np.rint(image_x).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
+        row = np.clip(np.rint(image_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
         keep = on_object[row, col] > 0
-        scores, image_xy, angle_of, size_index = scores[keep], image_xy[keep], angle_of[keep], size_index[keep]
-    evaluated = scores.size
-    if scores.size > PREFILTER * config.top_k:  # only the best few thousand can win a cell that matters
-        best = np.argpartition(-scores, PREFILTER * config.top_k)[: PREFILTER * config.top_k]
-        scores, image_xy, angle_of, size_index = scores[best], image_xy[best], angle_of[best], size_index[best]
-    if scores.size == 0:
+        chosen, image_x, image_y = chosen[keep], image_x[keep], image_y[keep]
+    if chosen.size == 0:
         return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
-    params = np.column_stack([image_xy, angle_of, sizes_px[size_index]])
+    params = np.column_stack([image_x, image_y, angles[angle_index[chosen]], sizes_px[sizes[chosen]]])
+    scores = scores[chosen]
     kept = cell_nms(params, scores, config.cell_px, np.radians(config.angle_step_deg))[: config.top_k]
     return Candidates(params=params[kept], scores=scores[kept], evaluated=evaluated)

@@ -19,10 +19,10 @@ All values are finite; a window with no object pixels gives zeros for its moment
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.compiled import jit
 from app.core.features.geometry import rectangle_size_m
 from app.core.features.maps import FrameMaps
 from app.core.features.strips import StripSamples
@@ -43,15 +43,36 @@ CONTEXT_NAMES: tuple[str, ...] = (
 WINDOW_SCALE = 1.5
 
 
-def _window_moments(mask: NDArray[np.bool_], params: NDArray[np.float64], x0: int, y0: int) -> NDArray[np.float64]:
-    """(n, 6) sums of m, m·x, m·y, m·x², m·y², m·x·y over each rectangle's square window (image coordinates)."""
+@jit
+def _moment_integrals(mask: NDArray[np.bool_], x0: int, y0: int) -> NDArray[np.float64]:
+    """(h + 1, w + 1, 6) integral images of m, m·x, m·y, m·x², m·y², m·x·y over a mask (h, w) whose pixel (0, 0)
+    is image pixel (x0, y0). One compiled pass: building the six planes and integrating them took 5 of the
+    context features' 8 ms for 100 rectangles. The sums are integers, exact in float64, as cv2.integral's were."""
     h, w = mask.shape
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
-    xs += x0
-    ys += y0
-    m = mask.astype(np.float64)
-    planes = np.stack([m, m * xs, m * ys, m * xs * xs, m * ys * ys, m * xs * ys], axis=-1)
-    integral = cv2.integral(planes, sdepth=cv2.CV_64F)  # (h + 1, w + 1, 6)
+    out = np.zeros((h + 1, w + 1, 6))
+    row = np.zeros(6)
+    for i in range(h):
+        row[:] = 0.0
+        y = float(y0 + i)
+        for j in range(w):
+            if mask[i, j]:
+                x = float(x0 + j)
+                row[0] += 1.0
+                row[1] += x
+                row[2] += y
+                row[3] += x * x
+                row[4] += y * y
+                row[5] += x * y
+            for k in range(6):
+                out[i + 1, j + 1, k] = out[i, j + 1, k] + row[k]
+    return out
+
+
+def _window_moments(mask: NDArray[np.bool_], params: NDArray[np.float64], x0: int, y0: int) -> NDArray[np.float64]:
+    """(n, 7) sums of m, m·x, m·y, m·x², m·y², m·x·y over each rectangle's square window (image coordinates), and
+    the window's area."""
+    h, w = mask.shape
+    integral = _moment_integrals(np.ascontiguousarray(mask), x0, y0)
     half = WINDOW_SCALE * np.maximum(params[:, 3], params[:, 4]) / 2
     left = np.clip(np.floor(params[:, 0] - half).astype(int) - x0, 0, w)
     right = np.clip(np.ceil(params[:, 0] + half).astype(int) + 1 - x0, 0, w)

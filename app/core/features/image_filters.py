@@ -29,6 +29,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.compiled import jit
+
 N_BINS = 15
 SATURATION = 0.25
 BIN_EDGE_NUDGE = 1e-4
@@ -108,8 +110,23 @@ def to_bins(energy: NDArray[np.floating], n_bins: int = N_BINS) -> NDArray[np.ui
     of the convolution's rounding — which changes with the summation order, e.g. for a turned image — would pick
     the bin. A nudge of ``BIN_EDGE_NUDGE`` (10⁻⁴ of a bin) puts such values in the upper bin whatever the rounding.
     """
-    scaled = energy * np.float32(n_bins) + np.float32(BIN_EDGE_NUDGE)
+    scaled = np.asarray(energy, dtype=np.float32) * np.float32(n_bins) + np.float32(BIN_EDGE_NUDGE)
     return np.minimum(scaled.astype(np.uint8), np.uint8(n_bins - 1))
+
+
+@jit
+def _clip_and_bin(energy: NDArray[np.float32], n_bins: int) -> NDArray[np.uint8]:
+    """Clip ``energy`` to [0, 1] in place and return :func:`to_bins` of it, in one pass (float32 arithmetic, as
+    numpy does it, so the bins are the same bits; the two numpy passes cost 3 of the filters' 5.6 ms)."""
+    flat = energy.reshape(-1)
+    bins = np.empty(flat.size, dtype=np.uint8)
+    scale, nudge = np.float32(n_bins), np.float32(BIN_EDGE_NUDGE)
+    zero, one = np.float32(0.0), np.float32(1.0)
+    for i in range(flat.size):
+        value = min(max(flat[i], zero), one)
+        flat[i] = value
+        bins[i] = min(np.uint8(value * scale + nudge), n_bins - 1)
+    return bins.reshape(energy.shape)
 
 
 def filter_maps(rgb: NDArray[np.uint8]) -> FilterMaps:
@@ -126,5 +143,5 @@ def filter_maps(rgb: NDArray[np.uint8]) -> FilterMaps:
         cv2.filter2D(y, cv2.CV_32F, kernel, dst=plane)
         np.abs(plane, out=plane)
         plane *= np.float32(1.0 / scale)
-    np.clip(energy, 0.0, 1.0, out=energy)
-    return FilterMaps(energy=energy, bins=to_bins(energy))
+    bins = _clip_and_bin(energy, N_BINS)
+    return FilterMaps(energy=energy, bins=bins)

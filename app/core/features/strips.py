@@ -38,6 +38,22 @@ SAMPLES_ALONG_JAW = 12
 RATIO_EPSILON = 0.01
 
 
+def _unit_grid() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int32]]:
+    """The sample grid of a unit rectangle, closing-major: offsets along closing (top first) and across, in
+    [−½, ½], and each sample's strip; read-only module constants (rebuilding them was a third of the sampling)."""
+    t = (np.arange(SAMPLES_ALONG_CLOSING) + 0.5) / SAMPLES_ALONG_CLOSING - 0.5
+    u = (np.arange(SAMPLES_ALONG_JAW) + 0.5) / SAMPLES_ALONG_JAW - 0.5
+    tt, uu = np.meshgrid(t, u, indexing="ij")
+    strip = np.repeat(np.arange(len(STRIPS), dtype=np.int32), SAMPLES_ALONG_CLOSING * SAMPLES_ALONG_JAW // len(STRIPS))
+    arrays = (tt.ravel(), uu.ravel(), strip)
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
+
+_GRID_ALONG, _GRID_ACROSS, _GRID_STRIP = _unit_grid()
+
+
 @dataclass(frozen=True, eq=False)
 class StripSamples:
     """Sample positions of n rectangles, S = closing × jaw samples each, relative to a :class:`Region`.
@@ -58,18 +74,14 @@ def sample_points_xy(params: NDArray[np.float64]) -> tuple[NDArray[np.float64], 
     """Grid sample positions (n, S, 2) as image (x, y) for rectangles (n, 5) ``x, y, angle, opening_px, jaw_px``,
     closing-major, and each sample's strip index (S,)."""
     p = np.asarray(params, dtype=np.float64).reshape(-1, 5)
-    t = (np.arange(SAMPLES_ALONG_CLOSING) + 0.5) / SAMPLES_ALONG_CLOSING - 0.5  # along closing, top first
-    u = (np.arange(SAMPLES_ALONG_JAW) + 0.5) / SAMPLES_ALONG_JAW - 0.5
-    tt, uu = np.meshgrid(t, u, indexing="ij")
-    tt, uu = tt.ravel(), uu.ravel()
     cos_a, sin_a = np.cos(p[:, 2])[:, None], np.sin(p[:, 2])[:, None]
-    along = tt[None, :] * p[:, 3:4]
-    across = uu[None, :] * p[:, 4:5]
+    along = _GRID_ALONG[None, :] * p[:, 3:4]
+    across = _GRID_ACROSS[None, :] * p[:, 4:5]
     # closing direction d = (cos a, sin a); jaw direction e = (sin a, −cos a), so (e, d) is a proper rotation.
-    x = p[:, 0:1] + along * cos_a + across * sin_a
-    y = p[:, 1:2] + along * sin_a - across * cos_a
-    strip = np.repeat(np.arange(len(STRIPS), dtype=np.int32), SAMPLES_ALONG_CLOSING * SAMPLES_ALONG_JAW // len(STRIPS))
-    return np.stack([x, y], axis=-1), strip
+    points = np.empty((p.shape[0], _GRID_ALONG.size, 2))
+    points[..., 0] = p[:, 0:1] + along * cos_a + across * sin_a
+    points[..., 1] = p[:, 1:2] + along * sin_a - across * cos_a
+    return points, _GRID_STRIP
 
 
 def strip_samples(params: NDArray[np.float64], region: Region) -> StripSamples:

@@ -7,7 +7,7 @@ the count N of valid neighbours and the sums of x, y, z and of their six product
 
     mean = S₁ / N,   C = S₂ / N − mean·meanᵀ   (the 3×3 covariance of the neighbourhood)
 
-and, per pixel, a closed-form symmetric 3×3 eigen-decomposition (no ``np.linalg.eigh`` over 300k matrices):
+and, per pixel, the smallest eigenpair of C (no ``np.linalg.eigh`` over 300k matrices; see :func:`_normals_from_sums`):
 
 * **normal** = the eigenvector of the smallest eigenvalue λ₀, oriented towards the camera (n · p < 0);
 * **curvature** (surface variation, Pauly et al. 2002) = λ₀ / (λ₀ + λ₁ + λ₂), in [0, 1/3].
@@ -34,6 +34,9 @@ from app.core.compiled import jit
 
 WINDOW_PX = 7
 MIN_NEIGHBOURS = 10
+#: Newton steps at most for λ₀; a simple root needs ~5, a triple one (isotropic noise, λ ≈ 1/3 each) converges
+#: linearly and stops here within ~1e-9 of it.
+NEWTON_STEPS = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,9 +85,9 @@ def _normals_from_sums(
 ) -> None:
     """Fill ``normals`` (H, W, 3) and ``curvature`` (H, W) from the window sums of :func:`_moment_planes`.
 
-    The covariance is scaled to unit trace (eigenvectors and λ₀/Σλ do not change). λ₀ is the trigonometric
-    solution of the characteristic cubic (Smith 1961); its eigenvector is orthogonal to the rows of C − λ₀I, and the
-    longest of their three cross products is the best conditioned. A window of identical points has no normal
+    The covariance is scaled to unit trace (eigenvectors and λ₀/Σλ do not change). λ₀ is the smallest root of the
+    characteristic cubic; its eigenvector is orthogonal to the rows of C − λ₀I, and the longest of their three cross
+    products is the best conditioned. A window of identical points has no normal
     direction: normal 0, curvature 0, as the element-plane version gave.
     """
     h, w = sums.shape[0], sums.shape[1]
@@ -108,14 +111,21 @@ def _normals_from_sums(
                 curvature[i, j] = 0.0
                 continue
             a00, a01, a02, a11, a12, a22 = a00 / trace, a01 / trace, a02 / trace, a11 / trace, a12 / trace, a22 / trace
-            q = 1.0 / 3.0  # the trace is now 1
-            d0, d1, d2 = a00 - q, a11 - q, a22 - q
-            p = math.sqrt(max(d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12), 0.0) / 6.0)
-            inv_p = 1.0 / p if p > 0.0 else 1.0
-            b00, b11, b22, b01, b02, b12 = d0 * inv_p, d1 * inv_p, d2 * inv_p, a01 * inv_p, a02 * inv_p, a12 * inv_p
-            det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
-            phi = math.acos(min(max(det_b / 2.0, -1.0), 1.0)) / 3.0
-            smallest = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+            # λ₀ by Newton's method on det(A − λI) = c₀ − c₁λ + λ² − λ³ (trace 1) from λ = 0: left of every root
+            # of a real-rooted cubic the iteration rises monotonically to the smallest, in a few steps when it is
+            # simple (a surface patch); no acos / cos as in the trigonometric closed form (Smith 1961).
+            c1 = a00 * a11 - a01 * a01 + a00 * a22 - a02 * a02 + a11 * a22 - a12 * a12
+            c0 = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+            smallest = 0.0
+            for _ in range(NEWTON_STEPS):
+                value = c0 - smallest * (c1 - smallest * (1.0 - smallest))
+                slope = -c1 + smallest * (2.0 - 3.0 * smallest)
+                if not value > 0.0 or not slope < 0.0:
+                    break
+                change = -value / slope
+                smallest += change
+                if change <= 1e-14 * (smallest + 1e-300):
+                    break
             r00, r11, r22 = a00 - smallest, a11 - smallest, a22 - smallest
             x, y, z = a01 * a12 - a02 * r11, a02 * a01 - r00 * a12, r00 * r11 - a01 * a01  # row0 × row1
             best = x * x + y * y + z * z
