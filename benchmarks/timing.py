@@ -55,8 +55,32 @@ def top_functions(run: Callable[[], Any], repeats: int = 10, limit: int = 8) -> 
     ]
 
 
-def machine() -> dict[str, str | int]:
-    """Where the numbers were measured."""
+def speed_reference() -> dict[str, float]:
+    """Two fixed workloads timed the same way, so that runs on a busier or slower machine can be told apart (this
+    shared 2-core machine has been seen to run the same code 2–2.5× slower from one hour to the next):
+    ``numpy_ms`` is memory-bound (element-wise passes over 2 × 32 MB arrays), ``python_ms`` interpreter-bound."""
+    a, b = np.ones(4_000_000), np.ones(4_000_000)
+
+    def numpy_passes() -> None:
+        for _ in range(10):
+            np.add(a, b, out=a)
+
+    def python_loop() -> None:
+        sum(range(1_000_000))
+
+    return {
+        "numpy_ms": time_ms(numpy_passes, repeats=15)["median_ms"],
+        "python_ms": time_ms(python_loop, repeats=15)["median_ms"],
+    }
+
+
+def machine() -> dict[str, Any]:
+    """Where the numbers were measured, with :func:`speed_reference` timings taken now."""
     import os
 
-    return {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count() or 0}
+    return {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count() or 0,
+        "speed_reference": speed_reference(),
+    }

@@ -224,7 +224,11 @@ def first_step(
         chosen, image_x, image_y = chosen[keep], image_x[keep], image_y[keep]
     if chosen.size == 0:
         return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
-    params = np.column_stack([image_x, image_y, angles[angle_index[chosen]], sizes_px[sizes[chosen]]])
+    # Candidates carry whole-pixel sizes, thirds of whole pixels (as a full-resolution search would score them):
+    # with the searched sizes as given (fractional percentiles), image-wise CV fell from 94.3 % to 88.6 % and the
+    # thesis metric from 81.4 % to 61.4 %, the first-step candidates being otherwise the same.
+    whole = np.column_stack([3.0 * np.maximum(1, np.rint(sizes_px[:, 0] / 3)), np.maximum(1, np.rint(sizes_px[:, 1]))])
+    params = np.column_stack([image_x, image_y, angles[angle_index[chosen]], whole[sizes[chosen]]])
     scores = scores[chosen]
     kept = cell_nms(params, scores, config.cell_px, np.radians(config.angle_step_deg))[: config.top_k]
     return Candidates(params=params[kept], scores=scores[kept], evaluated=evaluated)

@@ -133,3 +133,37 @@ def test_detection_is_validated() -> None:
         Detection(grasps=(Grasp(rect, 0.2, 0.0), Grasp(rect, 0.9, 0.0)), **common)
     with pytest.raises(ValueError, match="probability"):
         Grasp(rect, 1.5, 0.0)
+
+
+def test_compiled_grid_scorer_matches_box_sums() -> None:
+    """_score_grid against explicit box sums on random integral images: every box inside the region (plane 3) and
+    centred on the allowed mask, with the mean strip scores plus the bias."""
+    from app.core.search import MIN_INSIDE, _score_grid
+
+    rng = np.random.default_rng(3)
+    h, w, stride, bias = 40, 33, 2, -0.7
+    planes = rng.normal(size=(h, w, 4))
+    planes[..., 3] = 1.0
+    planes[5:15, 20:30, 3] = 0.0  # a hole outside the region
+    integrals = np.zeros((h + 1, w + 1, 4))
+    integrals[1:, 1:] = planes.cumsum(0).cumsum(1)
+    allowed = (rng.random((h, w)) > 0.3).astype(np.uint8)
+    thirds, jaws = np.array([3, 5]), np.array([7, 4])
+    n_max = 2 * h * w
+    scores, centres, sizes = np.empty(n_max), np.empty((n_max, 2)), np.empty(n_max, np.int64)
+    n = _score_grid(integrals, allowed, thirds, jaws, stride, bias, scores, centres, sizes)
+    expected = []
+    for k, (third, jaw) in enumerate(zip(thirds, jaws, strict=True)):
+        for y0 in range(0, h - 3 * third + 1, stride):
+            for x0 in range(0, w - jaw + 1, stride):
+                box = planes[y0 : y0 + 3 * third, x0 : x0 + jaw]
+                if (
+                    not allowed[y0 + (3 * third - 1) // 2, x0 + (jaw - 1) // 2]
+                    or box[..., 3].sum() < MIN_INSIDE * box[..., 3].size
+                ):
+                    continue
+                strips = [box[s * third : (s + 1) * third, :, s].mean() for s in range(3)]
+                expected.append((bias + sum(strips), x0 + (jaw - 1) / 2, y0 + (3 * third - 1) / 2, k))
+    assert n == len(expected) > 10
+    got = np.column_stack([scores[:n], centres[:n], sizes[:n]])
+    np.testing.assert_allclose(got, np.array(expected), atol=1e-9)

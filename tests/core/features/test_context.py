@@ -69,3 +69,18 @@ def test_context_needs_a_foreground() -> None:
     maps = maps_for(frame, params)
     with pytest.raises(ValueError, match="foreground"):
         context_features(frame, maps, params, strip_samples(params, maps.region))
+
+
+def test_moment_integrals_equal_opencv_integrals_of_the_moment_planes() -> None:
+    """The compiled one-pass integrals against the planes-then-cv2.integral formulation they replace."""
+    import cv2
+
+    from app.core.features.context import _moment_integrals
+
+    mask = np.random.default_rng(0).random((37, 53)) > 0.6
+    x0, y0 = 211, 140
+    ys, xs = np.mgrid[0:37, 0:53].astype(np.float64)
+    xs, ys = xs + x0, ys + y0
+    m = mask.astype(np.float64)
+    planes = np.stack([m, m * xs, m * ys, m * xs * xs, m * ys * ys, m * xs * ys], axis=-1)
+    np.testing.assert_array_equal(_moment_integrals(mask, x0, y0), cv2.integral(planes, sdepth=cv2.CV_64F))

@@ -84,3 +84,18 @@ def test_rotating_the_image_by_90_degrees_swaps_edge_channels() -> None:
     inner = (slice(4, -4), slice(4, -4))
     # Turning the image by 90° turns every edge by 90°: edge.000 of the turned image is edge.090 of the original.
     np.testing.assert_allclose(np.rot90(maps.energy[-6 + 3])[inner], turned.energy[-6][inner], atol=1e-5)
+
+
+def test_compiled_clip_and_bin_gives_numpys_bits() -> None:
+    """One fused pass against np.clip then to_bins, bin edges included (k/15 and k/255 · 17 energies)."""
+    from app.core.features.image_filters import _clip_and_bin
+
+    rng = np.random.default_rng(0)
+    energy = rng.uniform(-0.2, 1.2, (17, 40, 50)).astype(np.float32)
+    energy[0, 0, :16] = np.arange(16, dtype=np.float32) / 15
+    energy[1].reshape(-1)[:256] = np.arange(256, dtype=np.float32) / 255
+    expected_energy = np.clip(energy, 0.0, 1.0)
+    expected_bins = to_bins(expected_energy)
+    bins = _clip_and_bin(energy, 15)
+    np.testing.assert_array_equal(bins, expected_bins)
+    np.testing.assert_array_equal(energy, expected_energy)  # clipped in place
