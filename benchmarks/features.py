@@ -18,12 +18,13 @@ from app.core.features.maps import Region, frame_maps
 from app.core.features.search_maps import rotated_integrals, score_components
 from app.core.features.surface import surface_maps
 from app.core.rgbd import CameraIntrinsics
+from app.core.search import SearchConfig
 from app.datasets.cornell import CornellDataset
 from app.datasets.sample import GraspSample
 from app.datasets.synthetic import generate_scene
 from benchmarks.timing import SHARED_DATA, machine, time_ms, top_functions
 
-SEARCH_ANGLES_DEG = np.arange(0.0, 180.0, 20.0)
+SEARCH_ANGLES_DEG = np.arange(0.0, 180.0, SearchConfig().angle_step_deg)  # what the search sweeps
 OBJECT_REGION_PX = 200
 N_CANDIDATES = 100
 
@@ -65,10 +66,12 @@ def run(out: Path) -> dict:
     cloud = frame.point_cloud()
     maps = frame_maps(frame, region)
     components = score_components(maps, weights)
+    step = SearchConfig().map_step_px
+    search_components = score_components(maps, weights, step)
 
     def per_angle_all() -> None:
         for angle in SEARCH_ANGLES_DEG:
-            rotated_integrals(components, float(np.radians(angle)))
+            rotated_integrals(search_components, float(np.radians(angle)))
 
     timings = {
         "filter_maps_full_frame": time_ms(lambda: filter_maps(frame.rgb)),
@@ -77,7 +80,12 @@ def run(out: Path) -> dict:
         "frame_maps_object_region": time_ms(lambda: frame_maps(frame, region)),
         "score_components_object_region": time_ms(lambda: score_components(maps, weights)),
         "per_angle_rotate_and_integrals": time_ms(lambda: rotated_integrals(components, np.radians(40.0)), repeats=100),
-        "all_angles_rotate_and_integrals": time_ms(per_angle_all),
+        # What the search runs: components averaged over step × step blocks, then each angle on that grid.
+        "search_score_components_object_region": time_ms(lambda: score_components(maps, weights, step)),
+        "search_per_angle_rotate_and_integrals": time_ms(
+            lambda: rotated_integrals(search_components, np.radians(40.0)), repeats=100
+        ),
+        "search_all_angles_rotate_and_integrals": time_ms(per_angle_all),
         "extract_100_with_maps_given": time_ms(lambda: extract(frame, candidates, maps=maps)),
         "extract_100_including_maps": time_ms(lambda: extract(frame, candidates)),
         "extract_100_fpfh_with_maps_given": time_ms(
@@ -89,6 +97,7 @@ def run(out: Path) -> dict:
         "frame_shape": list(frame.shape),
         "object_region": {"x0": region.x0, "y0": region.y0, "shape": list(region.shape)},
         "search_angles_deg": SEARCH_ANGLES_DEG.tolist(),
+        "search_map_step_px": step,
         "candidates": N_CANDIDATES,
         "machine": machine(),
         "timings": timings,

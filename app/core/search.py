@@ -11,7 +11,11 @@ must lie inside the region (≥ ``MIN_INSIDE`` of their pixels) and have their c
 Candidates are thinned by cell non-maximum suppression — the best per (``cell_px`` cell of the centre, angle) —
 and the top ``top_k`` are kept.
 
-Angles sweep [0°, 180°) (a rectangle is symmetric under a half turn, so the thesis's 360° sweep is redundant).
+Angles sweep [0°, 180°) (a rectangle is symmetric under a half turn, so the thesis's 360° sweep is redundant),
+every 20° by default as in the thesis. Measured (image-wise 5-fold CV on the 70 dev images, each fold's model mined
+with the same search): every 20° on full-resolution maps 94.3 % top-1, every 15° 92.9 %; on 2 × 2 block maps
+(``map_step_px = 2``, a quarter of the per-angle work) every 15° 88.6–91.4 % over two variants. Full resolution
+is the default; the coarser grid stays selectable for speed.
 """
 
 from __future__ import annotations
@@ -34,14 +38,15 @@ PREFILTER = 50
 
 @dataclass(frozen=True)
 class SearchConfig:
-    """First-step search parameters (pixels, degrees)."""
+    """First-step search parameters (pixels, degrees); ``map_step_px`` is the score maps' grid (1 = every pixel,
+    2 = means of 2 × 2 blocks), and ``stride_px`` must be a multiple of it."""
 
-    angle_step_deg: float = 15.0
+    angle_step_deg: float = 20.0
     stride_px: int = 4
     top_k: int = 100
     cell_px: int = 6
     foreground_dilation_px: int = 7
-    map_step_px: int = 2
+    map_step_px: int = 1
 
     def __post_init__(self) -> None:
         if not 0 < self.angle_step_deg <= 90:
@@ -96,7 +101,7 @@ def cell_nms(
 
 @jit
 def _score_grid(
-    integrals: NDArray[np.float64],
+    integrals: NDArray[np.floating],
     allowed: NDArray[np.uint8],
     thirds: NDArray[np.int64],
     jaws: NDArray[np.int64],
@@ -224,9 +229,9 @@ def first_step(
         chosen, image_x, image_y = chosen[keep], image_x[keep], image_y[keep]
     if chosen.size == 0:
         return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
-    # Candidates carry whole-pixel sizes, thirds of whole pixels (as a full-resolution search would score them):
-    # with the searched sizes as given (fractional percentiles), image-wise CV fell from 94.3 % to 88.6 % and the
-    # thesis metric from 81.4 % to 61.4 %, the first-step candidates being otherwise the same.
+    # Candidates carry the sizes a full-resolution box has, whole pixels with thirds of whole pixels, whatever the
+    # map grid (the fractional percentiles themselves gave 88.6 % rather than 92.9 % at 15° on full-resolution
+    # maps in one image-wise CV; with the differences within a few images, kept as the earlier code had it).
     whole = np.column_stack([3.0 * np.maximum(1, np.rint(sizes_px[:, 0] / 3)), np.maximum(1, np.rint(sizes_px[:, 1]))])
     params = np.column_stack([image_x, image_y, angles[angle_index[chosen]], whole[sizes[chosen]]])
     scores = scores[chosen]
