@@ -31,7 +31,9 @@ def _load_model(settings: Settings) -> ServiceState:
     except ModelStoreError as error:
         return ServiceState(model=None, not_ready_reason=f"{error.code}: {error}")
     logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
-    return ServiceState(model=stored, not_ready_reason="", detector=GraspDetector(stored.model))
+    detector = GraspDetector(stored.model)
+    logger.info("detector warmed up in %.1f s", detector.warm_up())
+    return ServiceState(model=stored, not_ready_reason="", detector=detector)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

@@ -23,7 +23,7 @@ from app.core.features.maps import FrameMaps, Region, frame_maps
 from app.core.foreground import Foreground, ForegroundSource, find_foreground
 from app.core.grasp_model import GraspModel
 from app.core.rectangles import GraspRectangle, angle_difference
-from app.core.rgbd import RGBDFrame
+from app.core.rgbd import CameraIntrinsics, RGBDFrame
 from app.core.search import Candidates, SearchConfig, first_step, search_sizes
 from app.errors import NoObjectFound
 
@@ -108,6 +108,19 @@ class GraspDetector:
         self.sizes_px = search_sizes(model.positive_sizes_px)
         half_diagonal = float(np.hypot(*self.sizes_px.max(axis=0))) / 2
         self.margin_px = math.ceil(half_diagonal) + 4
+
+    def warm_up(self) -> float:
+        """Run one detection on a small synthetic frame, so that the compiled kernels (:mod:`app.core.compiled`)
+        are compiled or loaded from their cache before the first real request; returns the seconds it took."""
+        start = time.perf_counter()
+        h, w = 160, 200
+        rgb = np.full((h, w, 3), 200, dtype=np.uint8)
+        depth = np.full((h, w), 0.8, dtype=np.float32)
+        rgb[60:100, 70:130] = (40, 60, 160)
+        depth[60:100, 70:130] = 0.76  # a 4 cm box on a table
+        frame = RGBDFrame(rgb=rgb, depth_m=depth, intrinsics=CameraIntrinsics(fx=250.0, fy=250.0, cx=w / 2, cy=h / 2))
+        self.detect(frame, top_k=1)  # the whole path, second step included
+        return time.perf_counter() - start
 
     def _first_step(
         self, frame: RGBDFrame, mask: NDArray[np.bool_] | None, roi: Region | None, search: SearchConfig

@@ -167,3 +167,8 @@ def test_compiled_grid_scorer_matches_box_sums() -> None:
     assert n == len(expected) > 10
     got = np.column_stack([scores[:n], centres[:n], sizes[:n]])
     np.testing.assert_allclose(got, np.array(expected), atol=1e-9)
+
+
+def test_warm_up_runs_a_whole_detection(model) -> None:
+    """The warm-up frame must reach the second step (a frame without a foreground would raise NoObjectFound)."""
+    assert GraspDetector(model).warm_up() < 60.0
