@@ -85,10 +85,15 @@ class Detection:
         return self.grasps[0]
 
 
-def thin(params: NDArray[np.float64], order: NDArray[np.intp], distance_px: float, angle_deg: float) -> list[int]:
-    """Greedy suppression in ``order``: drop a rectangle near (centre and angle) one already kept."""
+def thin(
+    params: NDArray[np.float64], order: NDArray[np.intp], distance_px: float, angle_deg: float, limit: int | None = None
+) -> list[int]:
+    """Greedy suppression in ``order``: drop a rectangle near (centre and angle) one already kept; stop once
+    ``limit`` are kept."""
     kept: list[int] = []
     for index in order:
+        if limit is not None and len(kept) >= limit:
+            break
         if kept:
             others = params[kept]
             near = np.hypot(others[:, 0] - params[index, 0], others[:, 1] - params[index, 1]) < distance_px
@@ -175,7 +180,7 @@ class GraspDetector:
         features = extract(frame, candidates.params, feature_set_name=self.model.feature_set_name, maps=maps)
         probability = self.model.probability(features)
         order = np.lexsort((-candidates.scores, -probability))
-        kept = thin(candidates.params, order, self.config.nms_distance_px, self.config.nms_angle_deg)[:top_k]
+        kept = thin(candidates.params, order, self.config.nms_distance_px, self.config.nms_angle_deg, top_k)
         timings["step2"] = time.perf_counter() - mark
         timings["total"] = time.perf_counter() - start
         grasps = tuple(

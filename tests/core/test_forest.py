@@ -122,3 +122,19 @@ def test_truncated_forest_is_the_forest_of_its_first_trees(data) -> None:
     np.testing.assert_allclose(big.truncated(8, "none").tree_weights_, 1 / 8)
     with pytest.raises(ValueError, match="n_estimators must be in"):
         big.truncated(33)
+
+
+def test_compiled_walk_gives_the_trees_own_probabilities_bit_for_bit(data) -> None:
+    X, y = data
+    forest = WeightedRandomForestClassifier(n_estimators=24, weighting="thesis", random_state=2).fit(X[:400], y[:400])
+    rows = X[400:].astype(np.float32)
+    manual = np.zeros((len(rows), 2))
+    for weight, tree in zip(forest.tree_weights_, forest.estimators_, strict=True):
+        if weight > 0:
+            manual += weight * tree.predict_proba(rows)
+    np.testing.assert_array_equal(forest.predict_proba(rows), manual)
+    # A refit replaces the trees, and the walk follows.
+    forest.fit(X[200:], y[200:])
+    assert forest.predict_proba(rows[:3]).tolist() == sum(
+        w * t.predict_proba(rows[:3]) for w, t in zip(forest.tree_weights_, forest.estimators_, strict=True)
+    ).tolist()

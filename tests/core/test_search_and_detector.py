@@ -121,6 +121,7 @@ def test_roi_restricts_the_search(model, held_out) -> None:
 def test_thinning_drops_near_duplicates() -> None:
     params = np.array([[10.0, 10.0, 0.0, 30, 10], [12.0, 10.0, 0.1, 30, 10], [12.0, 10.0, 1.2, 30, 10]])
     assert thin(params, np.arange(3), distance_px=10, angle_deg=20) == [0, 2]
+    assert thin(params, np.arange(3), distance_px=10, angle_deg=20, limit=1) == [0]
 
 
 def test_detection_is_validated() -> None:
