@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -46,6 +47,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.service = _load_model(settings)
         if not app.state.service.ready:
             logger.warning("service not ready: %s", app.state.service.not_ready_reason)
+        # What start-up built (the model, FastAPI, pydantic: ~270k objects) lives as long as the process: keep it
+        # out of the cyclic collector's full passes, which otherwise walk it during a request (measured: a full
+        # pass 364 ms with it, 0.2 ms frozen).
+        gc.freeze()
         yield
 
     app = FastAPI(
