@@ -40,7 +40,8 @@ def _samples() -> tuple[list[GraspSample], str]:
         dataset = CornellDataset(cornell)
         return [dataset.load(s) for s in FRAMES], f"cornell {', '.join(FRAMES)}"
     rng = np.random.default_rng(0)
-    return [generate_scene(rng, intrinsics=CameraIntrinsics.preset("kinect_v1"), n_objects=1)], "synthetic 640x480"
+    scene = generate_scene(rng, intrinsics=CameraIntrinsics.preset("kinect_v1"), n_objects=1)
+    return [scene.sample], "synthetic 640x480"
 
 
 def _upload(sample: GraspSample) -> tuple[dict, dict]:

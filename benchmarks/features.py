@@ -34,7 +34,7 @@ def _frame_sample() -> tuple[GraspSample, str]:
     if cornell.is_dir():
         return CornellDataset(cornell).load("pcd0100"), "cornell pcd0100"
     rng = np.random.default_rng(0)
-    return generate_scene(rng, intrinsics=CameraIntrinsics.preset("kinect_v1"), n_objects=1), "synthetic 640x480"
+    return generate_scene(rng, intrinsics=CameraIntrinsics.preset("kinect_v1"), n_objects=1).sample, "synthetic 640x480"
 
 
 def _object_region(sample: GraspSample) -> Region:

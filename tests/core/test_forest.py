@@ -135,6 +135,9 @@ def test_compiled_walk_gives_the_trees_own_probabilities_bit_for_bit(data) -> No
     np.testing.assert_array_equal(forest.predict_proba(rows), manual)
     # A refit replaces the trees, and the walk follows.
     forest.fit(X[200:], y[200:])
-    assert forest.predict_proba(rows[:3]).tolist() == sum(
-        w * t.predict_proba(rows[:3]) for w, t in zip(forest.tree_weights_, forest.estimators_, strict=True)
-    ).tolist()
+    assert (
+        forest.predict_proba(rows[:3]).tolist()
+        == sum(
+            w * t.predict_proba(rows[:3]) for w, t in zip(forest.tree_weights_, forest.estimators_, strict=True)
+        ).tolist()
+    )
