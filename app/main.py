@@ -8,6 +8,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from starlette.formparsers import MultiPartParser
 
 from app import __version__
 from app.api.errors import install_error_handlers
@@ -59,6 +60,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Oriented grasp rectangles and 7-D gripper poses from one RGB-D frame.",
         lifespan=lifespan,
     )
+    # Keep uploads in memory up to the size limit: a 640×480 float TIFF (1.2 MB) went over Starlette's 1 MB spool
+    # and through a temporary file on disk on every request.
+    MultiPartParser.spool_max_size = max(MultiPartParser.spool_max_size, settings.max_upload_bytes)
     app.state.service = ServiceState(not_ready_reason="starting")
     app.state.settings = settings
     install_error_handlers(app)
