@@ -15,17 +15,10 @@ and ``predict_proba(x) = Σ_t w_t · p_t(x)`` with ``Σ_t w_t = 1``. ``weighting
 A tree with no evaluation rows (tiny data) is weighted by its training accuracy; if every weight is zero the trees
 weigh the same. The thesis's configuration is 64 trees, gini, ``max_features = "log2"``, no depth limit,
 ``min_samples_split = 2`` and no bootstrap, the defaults here.
-
-Prediction walks all trees in one compiled loop over their node arrays (:class:`_FlatTrees`, built once per fitted
-forest and kept outside it, so nothing extra is persisted): the same comparisons and the same sums, in the same
-order, as calling each tree's own ``predict``, which cost ~25 µs of per-call overhead per tree (measured: 64 trees
-on 100 rows 1.5 ms that way).
 """
 
 from __future__ import annotations
 
-import weakref
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -37,97 +30,8 @@ from sklearn.utils import check_random_state
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
-from app.core.compiled import jit
-
 Weighting = Literal["none", "accuracy", "thesis"]
 _MAX_SEED = np.iinfo(np.int32).max
-
-
-@dataclass(frozen=True, eq=False)
-class _FlatTrees:
-    """The weighted trees of a fitted forest as one set of node arrays; leaves have ``left == -1``.
-
-    Attributes:
-        source: the ``estimators_`` list and ``tree_weights_`` array these were built from (to notice a refit).
-        feature, threshold, left, right: per node, over all trees (child indices are global).
-        value: (nodes, classes) each node's class fractions.
-        roots, weights: each tree's root node and weight, trees of weight 0 left out.
-    """
-
-    source: tuple[object, object]
-    feature: NDArray[np.int64]
-    threshold: NDArray[np.float64]
-    left: NDArray[np.int64]
-    right: NDArray[np.int64]
-    value: NDArray[np.float64]
-    roots: NDArray[np.int64]
-    weights: NDArray[np.float64]
-
-    @classmethod
-    def of(cls, estimators: list[DecisionTreeClassifier], weights: NDArray[np.float64]) -> _FlatTrees:
-        parts, roots, kept, offset = [], [], [], 0
-        for weight, estimator in zip(weights, estimators, strict=True):
-            if weight <= 0:
-                continue
-            tree = estimator.tree_
-            children_left, children_right = tree.children_left.astype(np.int64), tree.children_right.astype(np.int64)
-            leaf = children_left == -1
-            parts.append(
-                (
-                    tree.feature.astype(np.int64),
-                    tree.threshold.astype(np.float64),
-                    np.where(leaf, -1, children_left + offset),
-                    np.where(leaf, -1, children_right + offset),
-                    tree.value.reshape(tree.node_count, -1).astype(np.float64),
-                )
-            )
-            roots.append(offset)
-            kept.append(weight)
-            offset += tree.node_count
-        feature, threshold, left, right, value = (np.concatenate(arrays) for arrays in zip(*parts, strict=True))
-        return cls(
-            source=(estimators, weights),
-            feature=feature,
-            threshold=threshold,
-            left=left,
-            right=right,
-            value=value,
-            roots=np.array(roots, dtype=np.int64),
-            weights=np.array(kept, dtype=np.float64),
-        )
-
-    def predict_proba(self, X: NDArray[np.float32]) -> NDArray[np.float64]:
-        """Σ_t w_t · p_t(x) for rows (n, features) float32."""
-        out = np.zeros((X.shape[0], self.value.shape[1]))
-        _walk_trees(X, self.feature, self.threshold, self.left, self.right, self.value, self.roots, self.weights, out)
-        return out
-
-
-@jit
-def _walk_trees(
-    X: NDArray[np.float32],
-    feature: NDArray[np.int64],
-    threshold: NDArray[np.float64],
-    left: NDArray[np.int64],
-    right: NDArray[np.int64],
-    value: NDArray[np.float64],
-    roots: NDArray[np.int64],
-    weights: NDArray[np.float64],
-    out: NDArray[np.float64],
-) -> None:
-    """Add each tree's weighted leaf fractions to ``out``, tree by tree; a row goes left when its float32 value,
-    compared in float64, is ≤ the node's threshold (scikit-learn's rule)."""
-    for t in range(roots.size):
-        for i in range(X.shape[0]):
-            node = roots[t]
-            while left[node] != -1:
-                node = left[node] if X[i, feature[node]] <= threshold[node] else right[node]
-            for c in range(value.shape[1]):
-                out[i, c] += weights[t] * value[node, c]
-
-
-#: Node arrays per fitted forest, built on first use (a weak key: they go with the forest).
-_FLAT_TREES: weakref.WeakKeyDictionary[object, _FlatTrees] = weakref.WeakKeyDictionary()
 
 
 def _grow(
@@ -284,12 +188,16 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
         """Weighted mean of the trees' class probabilities, (n, n_classes)."""
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float32, order="C", reset=False)
-        flat = _FLAT_TREES.get(self)
-        if flat is None or flat.source[0] is not self.estimators_ or flat.source[1] is not self.tree_weights_:
-            flat = _FlatTrees.of(self.estimators_, self.tree_weights_)
-            _FLAT_TREES[self] = flat
-        # Leaf values of a classifier are class fractions (scikit-learn ≥ 1.4): each tree's predict_proba.
-        return flat.predict_proba(X)
+        n_classes = len(self.classes_)
+        proba = np.zeros((X.shape[0], n_classes))
+        for weight, tree in zip(self.tree_weights_, self.estimators_, strict=True):
+            if weight > 0:
+                # The Cython tree's own predict: a classifier's leaf values are class fractions (scikit-learn ≥
+                # 1.4), which is what DecisionTreeClassifier.predict_proba returns after its per-call checks and
+                # renormalisation; skipping those: 1.1 ms against 1.5 ms for 100 rows of real features, 64 trees.
+                # (A compiled walk over all trees' nodes was slower still, 2.0 ms: kept out.)
+                proba += weight * tree.tree_.predict(X).reshape(X.shape[0], -1)[:, :n_classes]
+        return proba
 
     def predict(self, X: ArrayLike) -> NDArray:
         """The class with the highest weighted probability."""

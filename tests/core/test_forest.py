@@ -124,7 +124,7 @@ def test_truncated_forest_is_the_forest_of_its_first_trees(data) -> None:
         big.truncated(33)
 
 
-def test_compiled_walk_gives_the_trees_own_probabilities_bit_for_bit(data) -> None:
+def test_prediction_is_the_weighted_sum_of_the_trees_probabilities(data) -> None:
     X, y = data
     forest = WeightedRandomForestClassifier(n_estimators=24, weighting="thesis", random_state=2).fit(X[:400], y[:400])
     rows = X[400:].astype(np.float32)
