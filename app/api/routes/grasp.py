@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import Annotated, Literal
 
 import cv2
@@ -24,6 +25,8 @@ from app.datasets.render import draw_rectangles
 from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, UploadTooLargeError
 
 router = APIRouter(tags=["grasp"])
+#: Decodes a request's depth while its colour image decodes: the PNG takes ~6 ms, the depth ~1.3 ms.
+_DECODE_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="decode-depth")
 
 _ERRORS = {
     413: {"model": ErrorResponse, "description": "An uploaded part is larger than GRASP_MAX_UPLOAD_BYTES."},
@@ -118,12 +121,22 @@ def grasp(
     if state.model is None or state.detector is None:
         raise ModelNotLoaded(state.not_ready_reason or "no model loaded")
     limit = settings.max_upload_bytes
-    rgb_image = decode_rgb(_read(rgb, limit, "rgb"))  # type: ignore[arg-type]
+    rgb_bytes = _read(rgb, limit, "rgb")
     camera = parse_intrinsics(intrinsics)
     depth_bytes = _read(depth, limit, "depth")
-    depth_m = None
+    # The depth decodes on another thread while this one decodes the colour image (OpenCV releases the GIL).
+    pending = None
     if depth_bytes is not None:
-        depth_m = decode_depth(depth_bytes, depth_scale=depth_scale, kind=depth_kind, intrinsics=camera)
+        pending = _DECODE_POOL.submit(
+            decode_depth, depth_bytes, depth_scale=depth_scale, kind=depth_kind, intrinsics=camera
+        )
+    try:
+        rgb_image = decode_rgb(rgb_bytes)  # type: ignore[arg-type]
+    except Exception:
+        if pending is not None:
+            wait([pending])  # the colour image's error is the one reported, as when they decoded in turn
+        raise
+    depth_m = None if pending is None else pending.result()
     background_bytes = _read(background, limit, "background")
     mask_bytes = _read(mask, limit, "mask")
     frame = RGBDFrame(
