@@ -16,7 +16,7 @@ from app.api.routes import grasp, health
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
 from app.core.detector import GraspDetector
-from app.errors import ModelStoreError
+from app.errors import ModelStoreError, NoObjectFound
 from app.store import ModelStore
 
 logger = logging.getLogger(__name__)
@@ -34,7 +34,10 @@ def _load_model(settings: Settings) -> ServiceState:
         return ServiceState(model=None, not_ready_reason=f"{error.code}: {error}")
     logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
     detector = GraspDetector(stored.model)
-    logger.info("detector warmed up in %.1f s", detector.warm_up())
+    try:
+        logger.info("detector warmed up in %.1f s", detector.warm_up())
+    except NoObjectFound as error:  # e.g. a model whose rectangles do not fit the small warm-up frame
+        logger.warning("detector warm-up found no grasp (%s); the first request may compile some kernels", error)
     return ServiceState(model=stored, not_ready_reason="", detector=detector)
 
 

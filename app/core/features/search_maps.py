@@ -13,9 +13,9 @@ channels, two texture maps and six edge maps (:func:`score_components`); an angl
 additions (:func:`angle_score_maps`). :func:`rotated_integrals` turns them into the rectangle frame (closing axis
 vertical) and takes integral images; any axis-aligned strip sum in that frame is then four look-ups.
 
-The maps may be built on a coarser grid: ``step_px = 2`` reads every second pixel's bins in each direction, so each
-map pixel stands for a 2 × 2 block. A rectangle's sum then has a quarter of the samples (still ≥ 200 for the
-searched sizes, as many as the second step's 24 × 12 strip grid) and every per-angle operation costs a quarter.
+The maps may be built on a coarser grid: ``step_px = 2`` averages the per-pixel scores over 2 × 2 blocks, so every
+per-angle operation costs a quarter and box edges fall on the block grid. (Reading every second pixel's bins
+instead was tried: its rectangle scores were off the exact ones by 0.8–3 log-odds, the block means by ~0.08.)
 
 Missing cloud cues score 0. Rotation of the float score maps is bilinear; the permutation of the oriented channels
 is exact at multiples of 30° and uses the nearest multiple otherwise.
