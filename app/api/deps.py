@@ -9,13 +9,16 @@ from fastapi import Depends, Request
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
 
+# Async although they do not await: FastAPI runs a plain ``def`` dependency on its thread pool, a thread hop per
+# dependency per request for an attribute read.
 
-def get_service_state(request: Request) -> ServiceState:
+
+async def get_service_state(request: Request) -> ServiceState:
     """The state the lifespan put on the application."""
     return request.app.state.service
 
 
-def get_app_settings(request: Request) -> Settings:
+async def get_app_settings(request: Request) -> Settings:
     """The settings the application was built with (``create_app(settings)``), else the process-wide ones."""
     return getattr(request.app.state, "settings", None) or get_settings()
 
