@@ -18,6 +18,11 @@ class Settings(BaseSettings):
     model_name: str = Field(default="grasp-forest", min_length=1, description="Model to load at start-up.")
     model_version: str = Field(default="latest", min_length=1, description="Version to load, or 'latest'.")
     max_upload_bytes: int = Field(default=32 * 1024 * 1024, gt=0, description="Largest accepted upload.")
+    detection_threads: int | None = Field(
+        default=None,
+        ge=1,
+        description="Threads one detection may use (the request's own included); unset = one per available core.",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name.")
 
 

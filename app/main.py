@@ -15,6 +15,7 @@ from app.api.errors import install_error_handlers
 from app.api.routes import grasp, health
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
+from app.core import parallel
 from app.core.detector import GraspDetector
 from app.errors import ModelStoreError, NoObjectFound
 from app.store import ModelStore
@@ -48,6 +49,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         logging.basicConfig(level=settings.log_level)
+        parallel.set_threads(settings.detection_threads)
         app.state.service = _load_model(settings)
         if not app.state.service.ready:
             logger.warning("service not ready: %s", app.state.service.not_ready_reason)

@@ -3,9 +3,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from fastapi.testclient import TestClient
 from pydantic import ValidationError
 
 from app.config import Settings, get_settings
+from app.core import parallel
+from app.main import create_app
 
 
 def test_defaults() -> None:
@@ -28,3 +31,17 @@ def test_invalid_values_are_refused(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("GRASP_MAX_UPLOAD_BYTES", "-1")
     with pytest.raises(ValidationError):
         Settings()
+
+
+def test_detection_threads_reach_the_core(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("GRASP_DETECTION_THREADS", "0")
+    with pytest.raises(ValidationError):
+        Settings()
+    monkeypatch.delenv("GRASP_DETECTION_THREADS")
+    try:
+        with TestClient(create_app(Settings(model_store_dir=tmp_path, detection_threads=1))):
+            assert parallel.threads() == 1
+        with TestClient(create_app(Settings(model_store_dir=tmp_path))):
+            assert parallel.threads() == parallel.available_cores()
+    finally:
+        parallel.set_threads(None)

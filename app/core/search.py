@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core import parallel
 from app.core.compiled import jit
 from app.core.features.maps import FrameMaps
 from app.core.features.search_maps import rotated_integrals, rotation_to_map, score_components
@@ -184,40 +185,50 @@ def first_step(
     jaws = np.maximum(1, np.rint(sizes_px[:, 1] / step)).astype(np.int64)
     angles = config.angles_rad
     canvases = [rotation_to_map(components.shape, float(angle))[1] for angle in angles]
-    capacity = sum(
-        ((height - 3 * t) // stride + 1) * ((width - j) // stride + 1)
+    capacities = [
+        sum(
+            ((height - 3 * t) // stride + 1) * ((width - j) // stride + 1)
+            for t, j in zip(thirds, jaws, strict=True)
+            if 3 * t <= height and j <= width
+        )
         for width, height in canvases
-        for t, j in zip(thirds, jaws, strict=True)
-        if 3 * t <= height and j <= width
-    )
-    # One buffer for every angle's boxes, filled in place by the compiled scorer.
+    ]
+    # One buffer for every angle's boxes, each angle its own slice from `starts`, filled in place by the compiled
+    # scorer; the angles run side by side (:mod:`app.core.parallel`), the largest canvases first.
+    starts = np.concatenate([[0], np.cumsum(capacities)]).astype(np.intp)
+    capacity = int(starts[-1])
     scores, centres, sizes = np.empty(capacity), np.empty((capacity, 2)), np.empty(capacity, np.int64)
-    angle_index = np.empty(capacity, np.int64)
     to_image = np.empty((len(angles), 2, 3))
-    written = 0
-    for a, angle in enumerate(angles):
-        rotated = rotated_integrals(components, float(angle))
+    written = np.zeros(len(angles), np.intp)
+    by_area = sorted(range(len(angles)), key=lambda a: -canvases[a][0] * canvases[a][1])
+
+    def score_angle(order: int) -> None:
+        a = by_area[order]
+        rotated = rotated_integrals(components, float(angles[a]))
         to_image[a] = rotated.to_image
-        allowed_here = rotated.warp(allowed, nearest=True)
-        end = written + _score_grid(
+        start = starts[a]
+        written[a] = _score_grid(
             rotated.integrals,
-            allowed_here,
+            rotated.warp(allowed, nearest=True),
             thirds,
             jaws,
             stride,
             scorer.bias,
-            scores[written:],
-            centres[written:],
-            sizes[written:],
+            scores[start:],
+            centres[start:],
+            sizes[start:],
         )
-        angle_index[written:end] = a
-        written = end
-    evaluated = written
-    chosen = np.arange(written)
-    if written > PREFILTER * config.top_k:  # only the best few thousand can win a cell that matters
-        chosen = np.argpartition(-scores[:written], PREFILTER * config.top_k)[: PREFILTER * config.top_k]
+
+    parallel.for_each(score_angle, len(angles))
+    evaluated = int(written.sum())
+    # The written boxes in angle order, as if one angle had followed the other in one buffer.
+    chosen = np.concatenate([np.arange(starts[a], starts[a] + written[a]) for a in range(len(angles))])
+    angle_index = np.repeat(np.arange(len(angles)), written)
+    if evaluated > PREFILTER * config.top_k:  # only the best few thousand can win a cell that matters
+        best = np.argpartition(-scores[chosen], PREFILTER * config.top_k)[: PREFILTER * config.top_k]
+        chosen, angle_index = chosen[best], angle_index[best]
     # The chosen boxes' centres into the image, each by its angle's affine map.
-    affine = to_image[angle_index[chosen]]
+    affine = to_image[angle_index]
     x, y = centres[chosen, 0], centres[chosen, 1]
     image_x = affine[:, 0, 0] * x + affine[:, 0, 1] * y + affine[:, 0, 2]
     image_y = affine[:, 1, 0] * x + affine[:, 1, 1] * y + affine[:, 1, 2]
@@ -226,14 +237,14 @@ def first_step(
         col = np.clip(np.rint(image_x).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
         row = np.clip(np.rint(image_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
         keep = on_object[row, col] > 0
-        chosen, image_x, image_y = chosen[keep], image_x[keep], image_y[keep]
+        chosen, angle_index, image_x, image_y = chosen[keep], angle_index[keep], image_x[keep], image_y[keep]
     if chosen.size == 0:
         return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
     # Candidates carry the sizes a full-resolution box has, whole pixels with thirds of whole pixels, whatever the
     # map grid (the fractional percentiles themselves gave 88.6 % rather than 92.9 % at 15° on full-resolution
     # maps in one image-wise CV; with the differences within a few images, kept as the earlier code had it).
     whole = np.column_stack([3.0 * np.maximum(1, np.rint(sizes_px[:, 0] / 3)), np.maximum(1, np.rint(sizes_px[:, 1]))])
-    params = np.column_stack([image_x, image_y, angles[angle_index[chosen]], whole[sizes[chosen]]])
+    params = np.column_stack([image_x, image_y, angles[angle_index], whole[sizes[chosen]]])
     scores = scores[chosen]
     kept = cell_nms(params, scores, config.cell_px, np.radians(config.angle_step_deg))[: config.top_k]
     return Candidates(params=params[kept], scores=scores[kept], evaluated=evaluated)

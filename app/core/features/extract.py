@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core import parallel
 from app.core.features.context import context_features
 from app.core.features.fpfh import FPFH_LENGTH, fpfh
 from app.core.features.maps import N_IMAGE_CHANNELS, FrameMaps, Region, frame_maps
@@ -87,18 +88,26 @@ def extract(
     if layout.context and maps.foreground is None:
         maps = dataclasses.replace(maps, foreground=maps.region.cut(_foreground_or_nothing(frame)))
     samples = strip_samples(params, maps.region)
-    histograms = strip_histograms(maps, params, samples)  # (n, 20, 3, 15)
-    ratios = ratio_features(histograms)
+
+    def strip_blocks() -> list[NDArray[np.floating]]:
+        histograms = strip_histograms(maps, params, samples)  # (n, 20, 3, 15)
+        ratios = ratio_features(histograms)
+        context = [context_features(frame, maps, params, samples)] if layout.context else []
+        return [histograms, ratios, *context]
+
+    # The cloud descriptor, about half of the work, beside the rest (:mod:`app.core.parallel`).
+    (histograms, ratios, *context), cloud = parallel.run_all(
+        [strip_blocks, lambda: [_cloud_descriptor(maps, samples, layout.cloud_descriptor)]]
+    )
     blocks = [
         histograms[:, :N_IMAGE_CHANNELS].reshape(n, -1),
         ratios[:, :N_IMAGE_CHANNELS].reshape(n, -1),
         histograms[:, N_IMAGE_CHANNELS:].reshape(n, -1),
         ratios[:, N_IMAGE_CHANNELS:].reshape(n, -1),
-        _cloud_descriptor(maps, samples, layout.cloud_descriptor),
+        *cloud,
         params[:, 3:5],
+        *context,
     ]
-    if layout.context:
-        blocks.append(context_features(frame, maps, params, samples))
     features = np.concatenate([b.astype(np.float32) for b in blocks], axis=1)
     if features.shape[1] != layout.size:
         raise AssertionError(f"feature layout {layout.name} expects {layout.size} values, built {features.shape[1]}")

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core import parallel
 from app.core.features.cloud_cues import CLOUD_CUES, MISSING_BIN, RELIEF_WINDOW_PX, CloudCues, cloud_cues, relief_map
 from app.core.features.image_filters import filter_maps, filter_names
 from app.core.features.surface import WINDOW_PX, SurfaceMaps, surface_maps
@@ -122,17 +123,27 @@ def frame_maps(
     local = region.padded(_LOCAL_PAD_PX, shape)
     inner = region.slices_in(local)
     bins = np.full((N_CHANNELS, *region.shape), MISSING_BIN, dtype=np.uint8)
-    bins[:N_IMAGE_CHANNELS] = filter_maps(local.cut(frame.rgb)).bins[(slice(None), *inner)]
+
+    def image_bins() -> None:
+        bins[:N_IMAGE_CHANNELS] = filter_maps(local.cut(frame.rgb)).bins[(slice(None), *inner)]
+
     if frame.depth_m is None:
+        image_bins()
         return FrameMaps(region=region, bins=bins, cues=None, points_m=None, foreground=fg)
-    wide = region.padded(_RELIEF_PAD_PX, shape)
-    relief = relief_map(wide.cut(frame.depth_m))[region.slices_in(wide)]
-    surface = points = None
-    if frame.intrinsics is not None:
-        local_points = frame.point_cloud_window(local.x0, local.y0, local.x1, local.y1)
-        full_surface = surface_maps(local_points)
-        surface = SurfaceMaps(normals=full_surface.normals[inner], curvature=full_surface.curvature[inner])
-        points = local_points[inner]
-    cues = cloud_cues(relief, surface)
+    depth_m = frame.depth_m
+
+    def cloud() -> tuple[CloudCues, NDArray[np.float32] | None]:
+        wide = region.padded(_RELIEF_PAD_PX, shape)
+        relief = relief_map(wide.cut(depth_m))[region.slices_in(wide)]
+        surface = points = None
+        if frame.intrinsics is not None:
+            local_points = frame.point_cloud_window(local.x0, local.y0, local.x1, local.y1)
+            full_surface = surface_maps(local_points)
+            surface = SurfaceMaps(normals=full_surface.normals[inner], curvature=full_surface.curvature[inner])
+            points = local_points[inner]
+        return cloud_cues(relief, surface), points
+
+    # The image filters beside the cloud (:mod:`app.core.parallel`); the cloud's surface fit splits further.
+    (cues, points), _ = parallel.run_all([cloud, image_bins])
     bins[N_IMAGE_CHANNELS:] = cues.bins
     return FrameMaps(region=region, bins=bins, cues=cues, points_m=points, foreground=fg)

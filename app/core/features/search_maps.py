@@ -30,6 +30,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core import parallel
+from app.core.compiled import jit
 from app.core.features.image_filters import N_BINS
 from app.core.features.maps import N_CHANNELS, N_IMAGE_CHANNELS, FrameMaps, Region
 from app.core.features.orientation import EDGE_CHANNELS, TRANSPOSED, TURNING_TEXTURES, edge_shift, quarter_turned
@@ -138,13 +140,33 @@ class _StripScorer:
             self._tables[rect_channels] = table.reshape(-1, len(STRIPS) + 1)
         return self._tables[rect_channels]
 
-    def __call__(self, image_to_rect: list[tuple[int, int]]) -> NDArray[np.float32]:
-        out = np.zeros((*self.bins.shape[1:], len(STRIPS) + 1), dtype=np.float32)
-        for start in range(0, len(image_to_rect), _GROUP):
-            group = image_to_rect[start : start + _GROUP]
-            index = self._index(tuple(i for i, _ in group))
-            out += np.take(self._table(tuple(r for _, r in group)), index, axis=0)
-        return out
+    def __call__(self, image_to_rect: list[tuple[int, int]], out: NDArray[np.float32]) -> None:
+        """Write the score planes of ``image_to_rect`` (image channel, rectangle channel) pairs to ``out``."""
+        groups = [image_to_rect[start : start + _GROUP] for start in range(0, len(image_to_rect), _GROUP)]
+        indices = [self._index(tuple(i for i, _ in group)) for group in groups]
+        tables = [self._table(tuple(r for _, r in group)) for group in groups]
+        _gather_sum(tuple(tables), tuple(indices), out)
+
+
+@jit
+def _gather_sum(
+    tables: tuple[NDArray[np.float32], ...], indices: tuple[NDArray[np.uint16], ...], out: NDArray[np.float32]
+) -> None:
+    """out[y, x] = Σ_g tables[g][indices[g][y, x]] for (R, 4) tables: one pass over the pixels for all groups.
+
+    Compiled (:mod:`app.core.compiled`) rather than ``np.take`` per group: numpy's take holds the GIL, so the
+    score planes' gathers could not run side by side, and each take plus its sum was two passes over memory."""
+    h, w = out.shape[0], out.shape[1]
+    for y in range(h):
+        for x in range(w):
+            s0 = s1 = s2 = s3 = np.float32(0.0)
+            for g in range(len(tables)):
+                row = indices[g][y, x]
+                s0 += tables[g][row, 0]
+                s1 += tables[g][row, 1]
+                s2 += tables[g][row, 2]
+                s3 += tables[g][row, 3]
+            out[y, x, 0], out[y, x, 1], out[y, x, 2], out[y, x, 3] = s0, s1, s2, s3
 
 
 def score_components(maps: FrameMaps, weights: NDArray[np.floating], step_px: int = 1) -> ScoreComponents:
@@ -158,22 +180,24 @@ def score_components(maps: FrameMaps, weights: NDArray[np.floating], step_px: in
     h, w_px = (n - n % step_px for n in maps.region.shape)
     strip_score = _StripScorer(maps.bins[:, :h, :w_px], w)
     fixed = [c for c in range(N_CHANNELS) if c not in EDGE_CHANNELS and c not in TURNING_TEXTURES]
-    texture = np.stack(
-        [
-            strip_score([(c, c) for c in TURNING_TEXTURES]),
-            strip_score([(int(TRANSPOSED[c]), c) for c in TURNING_TEXTURES]),
-        ]
-    )
-    # Shift k: rectangle edge j reads image edge (j + k) mod 6.
     first = EDGE_CHANNELS[0]
-    edges = np.stack(
-        [strip_score([(first + (j + k) % _N_EDGES, first + j) for j in range(_N_EDGES)]) for k in range(_N_EDGES)]
-    )
-    fixed_scores = strip_score([(c, c) for c in fixed])
-    fixed_scores[..., len(STRIPS)] = 1.0
+    # Planes in one array: 0 the fixed channels, 1–2 the textures straight and transposed, 3 + k edge shift k
+    # (rectangle edge j reads image edge (j + k) mod 6). Nine independent gathers, run side by side; the two
+    # shifts k and k + 3 that share index maps are far apart in the order, so they rarely build one twice.
+    jobs = [
+        [(c, c) for c in fixed],
+        [(c, c) for c in TURNING_TEXTURES],
+        [(int(TRANSPOSED[c]), c) for c in TURNING_TEXTURES],
+        *([(first + (j + k) % _N_EDGES, first + j) for j in range(_N_EDGES)] for k in range(_N_EDGES)),
+    ]
+    planes = np.empty((len(jobs), h, w_px, len(STRIPS) + 1), dtype=np.float32)
+    parallel.for_each(lambda i: strip_score(jobs[i], planes[i]), len(jobs))
+    planes[0, ..., len(STRIPS)] = 1.0
     if step_px > 1:
-        fixed_scores, texture, edges = (_block_means(a, step_px) for a in (fixed_scores, texture, edges))
-    return ScoreComponents(region=maps.region, step_px=step_px, fixed=fixed_scores, texture=texture, edges=edges)
+        planes = _block_means(planes, step_px)
+    return ScoreComponents(
+        region=maps.region, step_px=step_px, fixed=planes[0], texture=planes[1:3], edges=planes[3 : 3 + _N_EDGES]
+    )
 
 
 def _block_means(planes: NDArray[np.float32], step_px: int) -> NDArray[np.float32]:

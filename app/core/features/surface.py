@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core import parallel
 from app.core.compiled import jit
 
 WINDOW_PX = 7
@@ -37,6 +38,8 @@ MIN_NEIGHBOURS = 10
 #: Newton steps at most for λ₀; a simple root needs ~5, a triple one (isotropic noise, λ ≈ 1/3 each) converges
 #: linearly and stops here within ~1e-9 of it.
 NEWTON_STEPS = 64
+#: Rows per task of the eigen step.
+_BAND_ROWS = 48
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,5 +158,12 @@ def surface_maps(cloud_m: NDArray[np.floating], window_px: int = WINDOW_PX) -> S
     sums = cv2.boxFilter(planes, cv2.CV_64F, size, normalize=False, borderType=cv2.BORDER_CONSTANT)
     normals = np.empty(cloud_m.shape, dtype=np.float32)
     curvature = np.empty(cloud_m.shape[:2], dtype=np.float32)
-    _normals_from_sums(sums, planes, float(MIN_NEIGHBOURS), normals, curvature)
+    # Bands of rows side by side (:mod:`app.core.parallel`): the eigen step is most of the surface's time.
+    bands = [slice(start, start + _BAND_ROWS) for start in range(0, cloud_m.shape[0], _BAND_ROWS)]
+    parallel.for_each(
+        lambda k: _normals_from_sums(
+            sums[bands[k]], planes[bands[k]], float(MIN_NEIGHBOURS), normals[bands[k]], curvature[bands[k]]
+        ),
+        len(bands),
+    )
     return SurfaceMaps(normals=normals, curvature=curvature)

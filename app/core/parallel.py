@@ -1,0 +1,108 @@
+"""One frame's work spread over the machine's cores: a small shared thread pool for the detector's hot loops.
+
+The hot loops are OpenCV calls, numpy array passes and the compiled kernels of :mod:`app.core.compiled`, all of
+which release the GIL, so threads run them side by side. The calling thread always takes part (on a 2-core machine
+the pool holds one worker), and a task never submits to the pool itself: a worker that waited on the pool could
+deadlock it, so calls made from inside a worker run serially.
+
+Results never depend on the split: each task writes its own outputs, and callers combine them in a fixed order.
+``set_threads(1)`` makes everything serial (as do machines with one core).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
+
+_lock = threading.Lock()
+_local = threading.local()
+_pool: ThreadPoolExecutor | None = None
+_threads = 0
+
+
+def available_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
+
+
+def set_threads(threads: int | None) -> None:
+    """Use ``threads`` threads per call (the caller's included); ``None`` = one per available core."""
+    global _pool, _threads
+    wanted = available_cores() if threads is None else threads
+    if wanted < 1:
+        raise ValueError(f"threads must be at least 1, got {wanted}")
+    with _lock:
+        old, _pool, _threads = _pool, None, wanted
+    if old is not None:
+        old.shutdown(wait=False)
+
+
+def threads() -> int:
+    """Threads a call may use, the caller's included."""
+    if _threads == 0:
+        set_threads(None)
+    return _threads
+
+
+def _worker_pool() -> ThreadPoolExecutor | None:
+    global _pool
+    if threads() == 1 or getattr(_local, "worker", False):
+        return None
+    with _lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(
+                max_workers=_threads - 1, thread_name_prefix="grasp-core", initializer=_mark_worker
+            )
+        return _pool
+
+
+def _mark_worker() -> None:
+    _local.worker = True
+
+
+def run_all(tasks: Sequence[Callable[[], T]]) -> list[T]:
+    """Run the tasks, the first on the calling thread and the rest on the pool; their results in order.
+
+    An exception from any task is raised here after all of them have finished."""
+    pool = _worker_pool()
+    if pool is None or len(tasks) < 2:
+        return [task() for task in tasks]
+    futures: list[Future[T]] = [pool.submit(task) for task in tasks[1:]]
+    try:
+        first = tasks[0]()
+    finally:
+        rest = [future.exception() for future in futures]  # waits for every task
+    for error in rest:
+        if error is not None:
+            raise error
+    return [first, *(future.result() for future in futures)]
+
+
+def for_each(function: Callable[[int], None], count: int) -> None:
+    """Call ``function(i)`` for i in 0…count−1, items handed out one at a time to whichever thread is free (the
+    items may take very different times). ``function`` writes its own outputs; nothing is returned."""
+    if count <= 0:
+        return
+    pool = _worker_pool()
+    if pool is None or count == 1:
+        for i in range(count):
+            function(i)
+        return
+    counter = itertools.count()  # next() on it is atomic under the GIL
+
+    def drain() -> None:
+        for i in iter(counter.__next__, None):
+            if i >= count:
+                return
+            function(i)
+
+    run_all([drain] * min(threads(), count))
