@@ -30,6 +30,8 @@ from sklearn.utils import check_random_state
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
+from app.core.forest_walk import PackedForest
+
 Weighting = Literal["none", "accuracy", "thesis"]
 _MAX_SEED = np.iinfo(np.int32).max
 
@@ -136,6 +138,7 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
             ]
         )
         self.tree_weights_ = self._weights()
+        self._pack()
         return self
 
     @staticmethod
@@ -182,22 +185,34 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
         copy.feature_importances_ = _mean_importance(copy.estimators_)
         copy.tree_scores_ = self.tree_scores_[:n_estimators]
         copy.tree_weights_ = copy._weights()
+        copy._pack()
         return copy
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Weighted mean of the trees' class probabilities, (n, n_classes)."""
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float32, order="C", reset=False)
-        n_classes = len(self.classes_)
-        proba = np.zeros((X.shape[0], n_classes))
-        for weight, tree in zip(self.tree_weights_, self.estimators_, strict=True):
-            if weight > 0:
-                # The Cython tree's own predict: a classifier's leaf values are class fractions (scikit-learn ≥
-                # 1.4), which is what DecisionTreeClassifier.predict_proba returns after its per-call checks and
-                # renormalisation; skipping those: 1.1 ms against 1.5 ms for 100 rows of real features, 64 trees.
-                # (A compiled walk over all trees' nodes was slower still, 2.0 ms: kept out.)
-                proba += weight * tree.tree_.predict(X).reshape(X.shape[0], -1)[:, :n_classes]
-        return proba
+        # A compiled walk of the trees packed into flat arrays (:mod:`app.core.forest_walk`): the same bits as summing
+        # each tree's own ``tree_.predict`` × its weight in order, 0.8 against 1.5 ms on 100 rows in cache and 1.6
+        # against 2.8 ms inside a detection.
+        packed = getattr(self, "_packed", None)
+        if packed is None:  # trees or weights set by hand rather than by fit
+            packed = PackedForest.pack(self.estimators_, self.tree_weights_, len(self.classes_))
+        return packed.predict_proba(X)
+
+    def _pack(self) -> None:
+        self._packed = PackedForest.pack(self.estimators_, self.tree_weights_, len(self.classes_))
+
+    # The packed trees are derived data: left out of the saved state and rebuilt on loading.
+    def __getstate__(self) -> dict:
+        state = super().__getstate__()
+        state.pop("_packed", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        if "tree_weights_" in state:
+            self._pack()
 
     def predict(self, X: ArrayLike) -> NDArray:
         """The class with the highest weighted probability."""
