@@ -15,7 +15,7 @@ import itertools
 import os
 import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -55,13 +55,14 @@ def threads() -> int:
 
 def _worker_pool() -> ThreadPoolExecutor | None:
     global _pool
-    if threads() == 1 or getattr(_local, "worker", False):
+    if getattr(_local, "worker", False):
+        return None
+    count = threads()
+    if count == 1:
         return None
     with _lock:
         if _pool is None:
-            _pool = ThreadPoolExecutor(
-                max_workers=_threads - 1, thread_name_prefix="grasp-core", initializer=_mark_worker
-            )
+            _pool = ThreadPoolExecutor(max_workers=count - 1, thread_name_prefix="grasp-core", initializer=_mark_worker)
         return _pool
 
 
@@ -72,19 +73,38 @@ def _mark_worker() -> None:
 def run_all(tasks: Sequence[Callable[[], T]]) -> list[T]:
     """Run the tasks, the first on the calling thread and the rest on the pool; their results in order.
 
-    An exception from any task is raised here after all of them have finished."""
+    A task the pool has not started by the time the caller is free is taken back and run by the caller, so a busy
+    pool (another request's work) never holds a call up. An exception from a task is raised here once no task of
+    this call runs any more."""
     pool = _worker_pool()
     if pool is None or len(tasks) < 2:
         return [task() for task in tasks]
     futures: list[Future[T]] = [pool.submit(task) for task in tasks[1:]]
     try:
         first = tasks[0]()
-    finally:
-        rest = [future.exception() for future in futures]  # waits for every task
-    for error in rest:
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        wait(futures)
+        raise
+    results = [first]
+    error: BaseException | None = None
+    for task, future in zip(tasks[1:], futures, strict=True):
         if error is not None:
-            raise error
-    return [first, *(future.result() for future in futures)]
+            future.cancel()
+        elif future.cancel():  # not started: run it here
+            try:
+                results.append(task())
+            except BaseException as raised:
+                error = raised
+        elif future.exception() is not None:
+            error = future.exception()
+        else:
+            results.append(future.result())
+    if error is not None:
+        wait(futures)
+        raise error
+    return results
 
 
 def for_each(function: Callable[[int], None], count: int) -> None:
@@ -100,9 +120,7 @@ def for_each(function: Callable[[int], None], count: int) -> None:
     counter = itertools.count()  # next() on it is atomic under the GIL
 
     def drain() -> None:
-        for i in iter(counter.__next__, None):
-            if i >= count:
-                return
+        while (i := next(counter)) < count:
             function(i)
 
     run_all([drain] * min(threads(), count))

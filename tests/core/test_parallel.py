@@ -35,21 +35,24 @@ def test_run_all_uses_the_caller_and_a_worker(two_threads) -> None:
     assert names[0] == threading.current_thread().name and names[1].startswith("grasp-core")
 
 
-def test_run_all_raises_a_tasks_error_after_all_finished(two_threads) -> None:
-    finished = []
+def test_run_all_raises_a_tasks_error_once_none_runs(two_threads) -> None:
+    running = []
 
     def fail() -> None:
         raise KeyError("boom")
 
     def slow() -> None:
+        running.append(True)
         threading.Event().wait(0.05)
-        finished.append(True)
+        running.pop()
 
     with pytest.raises(KeyError, match="boom"):
         parallel.run_all([slow, fail])
-    with pytest.raises(KeyError, match="boom"):
-        parallel.run_all([fail, slow])
-    assert finished == [True, True]
+    assert running == []
+    for _ in range(5):  # the slow task is either never started or has finished when the error comes
+        with pytest.raises(KeyError, match="boom"):
+            parallel.run_all([fail, slow])
+        assert running == []
 
 
 @pytest.mark.parametrize("count", [0, 1, 2, 7, 64])
@@ -100,3 +103,17 @@ def test_detection_does_not_depend_on_the_thread_count(two_threads) -> None:
         np.testing.assert_array_equal(params, results[0][0])
         np.testing.assert_array_equal(scores, results[0][1])
         assert grasps == results[0][2]
+
+
+def test_a_busy_pool_does_not_hold_up_the_caller(two_threads) -> None:
+    release = threading.Event()
+    blocker = parallel._worker_pool().submit(release.wait, 5)  # the pool's one worker is busy elsewhere
+    try:
+        names = parallel.run_all([lambda: threading.current_thread().name] * 3)
+        assert names == [threading.current_thread().name] * 3  # taken back and run by the caller
+        seen = []
+        parallel.for_each(seen.append, 5)
+        assert sorted(seen) == [0, 1, 2, 3, 4]
+    finally:
+        release.set()
+    assert blocker.result() is True
