@@ -20,10 +20,10 @@ import numpy as np
 import tifffile
 from numpy.typing import NDArray
 
+from app.core.png import PNG_MAGIC, decode_png
 from app.core.rgbd import CameraIntrinsics, range_to_depth
 from app.errors import FrameDtypeError, FrameShapeError, ImageDecodeError, IntrinsicsError
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 JPEG_MAGIC = b"\xff\xd8\xff"
 TIFF_MAGICS = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
 NPY_MAGIC = b"\x93NUMPY"
@@ -56,15 +56,36 @@ def _imdecode(data: bytes, flags: int, what: str) -> NDArray:
     return image
 
 
+def _png_as_stored(data: bytes, what: str) -> NDArray:
+    """A PNG's samples unconverted: (H, W) for grey, else (H, W, C) (for depth and masks, where no colour order
+    matters)."""
+    image = decode_png(data)  # the fast path (app/core/png.py), None for formats it leaves to OpenCV
+    return _imdecode(data, cv2.IMREAD_UNCHANGED, what) if image is None else image
+
+
+def _as_rgb(image: NDArray) -> NDArray:
+    """Grey repeated to three channels, alpha dropped (as OpenCV's IMREAD_COLOR does)."""
+    if image.ndim == 2:
+        return np.repeat(image[:, :, None], 3, axis=2)
+    if image.shape[2] == 2:  # grey + alpha
+        return np.repeat(image[:, :, :1], 3, axis=2)
+    return np.ascontiguousarray(image[:, :, :3])
+
+
 def decode_rgb(data: bytes) -> NDArray[np.uint8]:
     """PNG/JPEG bytes → uint8 (H, W, 3) in RGB order."""
     fmt = sniff_format(data)
     if fmt not in ("png", "jpeg"):
         raise ImageDecodeError(f"rgb must be PNG or JPEG, got {fmt}")
-    # Straight to 3-channel RGB (grey is repeated, alpha dropped) at the file's bit depth, so that a 16-bit image
-    # is refused below rather than scaled; EXIF orientation is ignored, as the depth image is in sensor layout.
-    flags = cv2.IMREAD_COLOR_RGB | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_IGNORE_ORIENTATION
-    image = _imdecode(data, flags, "rgb")
+    stored = decode_png(data) if fmt == "png" else None  # the fast path (app/core/png.py), or None
+    if stored is not None:
+        image = _as_rgb(stored)
+    else:
+        # Straight to 3-channel RGB (grey is repeated, alpha dropped) at the file's bit depth, so that a 16-bit
+        # image is refused below rather than scaled; EXIF orientation is ignored, as the depth image is in sensor
+        # layout.
+        flags = cv2.IMREAD_COLOR_RGB | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_IGNORE_ORIENTATION
+        image = _imdecode(data, flags, "rgb")
     if image.dtype != np.uint8:
         raise FrameDtypeError(f"rgb must be an 8-bit image, got {image.dtype}")
     return image
@@ -115,7 +136,7 @@ def decode_depth(
     kind = DepthKind(kind)
     fmt = sniff_format(data)
     if fmt == "png":
-        raw = _imdecode(data, cv2.IMREAD_UNCHANGED, "depth PNG")
+        raw = _png_as_stored(data, "depth PNG")
     elif fmt == "tiff":
         raw = _read_tiff(data)
     elif fmt == "npy":
@@ -135,5 +156,5 @@ def decode_mask(data: bytes) -> NDArray[np.bool_]:
     """PNG bytes → bool (H, W), True where the pixel is non-zero in any channel."""
     if sniff_format(data) != "png":
         raise ImageDecodeError("mask must be a PNG")
-    image = _imdecode(data, cv2.IMREAD_UNCHANGED, "mask")
+    image = _png_as_stored(data, "mask")
     return image.any(axis=2) if image.ndim == 3 else image != 0
