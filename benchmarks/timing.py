@@ -7,6 +7,7 @@ import platform
 import pstats
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +72,29 @@ def speed_reference() -> dict[str, float]:
     return {
         "numpy_ms": time_ms(numpy_passes, repeats=15)["median_ms"],
         "python_ms": time_ms(python_loop, repeats=15)["median_ms"],
+        "two_threads_ratio": two_threads_ratio(),
     }
+
+
+def two_threads_ratio() -> float:
+    """Wall time of a cache-resident compute workload run on two threads at once ÷ the same run on one: ~1 when
+    both cores are free, ~2 when only one is (detection spreads its work over both, :mod:`app.core.parallel`)."""
+    x = np.linspace(0.0, 1.0, 32_768)
+
+    def work() -> None:
+        for _ in range(40):
+            np.sin(x)  # releases the GIL
+
+    alone = time_ms(work, repeats=15)["median_ms"]
+    with ThreadPoolExecutor(max_workers=1) as pool:
+
+        def together() -> None:
+            other = pool.submit(work)
+            work()
+            other.result()
+
+        both = time_ms(together, repeats=15)["median_ms"]
+    return round(both / alone, 2)
 
 
 def machine() -> dict[str, Any]:

@@ -107,8 +107,8 @@ class _StripScorer:
     Channels are read three at a time: the index (b₁·16 + b₂)·16 + b₃ picks a row of a table that holds the sum
     of the three channels' weights, so one gather does the work of three (measured: the per-frame components took
     4.2 ms on a 164 × 216 region with one gather per channel; 2.6–2.9 ms so on the 200 × 200 region of
-    ``make bench``). Index maps and tables are cached per channel triple, since the edge shifts and the texture
-    transposes reuse them."""
+    ``make bench`` with one ``np.take`` per group, 1.5 ms with all groups summed in one compiled pass). Index maps
+    and tables are cached per channel triple, since the edge shifts and the texture transposes reuse them."""
 
     def __init__(self, bins: NDArray[np.uint8], weights: NDArray[np.float32]) -> None:
         self.bins = bins
