@@ -39,7 +39,12 @@ class GraspOut(BaseModel):
     opening_px: float = Field(description="Length along the closing axis (jaw opening), pixels.", examples=[54.0])
     jaw_px: float = Field(description="Length across it (plate size), pixels.", examples=[28.0])
     corners: list[list[float]] = Field(description="Four vertices [x, y], Cornell order (v0→v1 = closing axis).")
-    probability: float = Field(description="Forest probability that the grasp holds.", examples=[0.93])
+    probability: float = Field(
+        description="Probability that the grasp holds, which ranks the grasps: the forest's, blended with a little of "
+        "the first step's σ(log-odds).",
+        examples=[0.91],
+    )
+    forest_probability: float = Field(description="The weighted forest's own probability.", examples=[0.93])
     first_step_score: float = Field(description="First-step linear log-odds.", examples=[2.1])
 
 

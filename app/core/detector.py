@@ -5,8 +5,16 @@
 2. **maps** of that region only (:mod:`app.core.features.maps`);
 3. **first step** (:mod:`app.core.search`): the linear scorer over every grid rectangle, top ``top_k`` after cell
    non-maximum suppression;
-4. **second step**: full feature vectors of those candidates, the weighted forest's probability, ranked; the
-   returned grasps are thinned so no two are within ``nms_distance_px`` and ``nms_angle_deg`` of each other.
+4. **second step**: full feature vectors of those candidates and the weighted forest's probability, blended with
+   the first step's own probability σ(log-odds) (``first_step_weight``, below), ranked; the returned grasps are
+   thinned so no two are within ``nms_distance_px`` and ``nms_angle_deg`` of each other.
+
+The two models judge a rectangle differently — the forest from all 2110+ features, the first step from its strip
+histograms alone — and a little of the second's vote fixes some of the first's ranking errors. Measured (5-fold CV
+on the 70 dev images, plus-v1, the same per-fold models ranked both ways; top-1 under the rectangle metric): the
+forest alone 92.9 % image-wise / 91.4 % object-wise; blended with weight w, 94.3–97.1 % / 92.9–94.3 % for every w
+from 0.02 to 0.3, 90.0 % / 87.1 % at 0.5. The default 0.075 sits in the middle of that plateau (on a log scale),
+not at its best point; ``first_step_weight = 0`` ranks by the forest alone, as the thesis does.
 """
 
 from __future__ import annotations
@@ -30,24 +38,33 @@ from app.errors import NoObjectFound
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Detection parameters: the first step's, and how the returned grasps are thinned."""
+    """Detection parameters: the first step's, how much its probability weighs in the ranking (the module
+    docstring), and how the returned grasps are thinned."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
     nms_angle_deg: float = 20.0
+    first_step_weight: float = 0.075
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.first_step_weight <= 1.0:
+            raise ValueError(f"first_step_weight must be in [0, 1], got {self.first_step_weight}")
 
 
 @dataclass(frozen=True)
 class Grasp:
-    """A ranked grasp: the rectangle, the forest's probability that it holds, and its first-step log-odds."""
+    """A ranked grasp: the rectangle, the probability that it holds that ranks it (the forest's blended with the
+    first step's, see the module docstring), the forest's own, and the first step's log-odds."""
 
     rectangle: GraspRectangle
     probability: float
+    forest_probability: float
     first_step_score: float
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.probability <= 1.0:
-            raise ValueError(f"probability must be in [0, 1], got {self.probability}")
+        for name in ("probability", "forest_probability"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -102,6 +119,16 @@ def thin(
                 continue
         kept.append(int(index))
     return kept
+
+
+def ranking_probability(
+    forest: NDArray[np.float64], first_step_log_odds: NDArray[np.float64], first_step_weight: float
+) -> NDArray[np.float64]:
+    """(1 − w) · forest probability + w · σ(first-step log-odds), per candidate; the forest's own bits at w = 0."""
+    if first_step_weight == 0.0:
+        return forest
+    first_step = 0.5 * (1.0 + np.tanh(0.5 * first_step_log_odds))  # σ(s), without overflow for large |s|
+    return (1.0 - first_step_weight) * forest + first_step_weight * first_step
 
 
 class GraspDetector:
@@ -178,7 +205,8 @@ class GraspDetector:
         foreground, maps, candidates, timings = self._first_step(frame, mask, roi, search or self.config.search)
         mark = time.perf_counter()
         features = extract(frame, candidates.params, feature_set_name=self.model.feature_set_name, maps=maps)
-        probability = self.model.probability(features)
+        forest = self.model.probability(features)
+        probability = ranking_probability(forest, candidates.scores, self.config.first_step_weight)
         order = np.lexsort((-candidates.scores, -probability))
         kept = thin(candidates.params, order, self.config.nms_distance_px, self.config.nms_angle_deg, top_k)
         timings["step2"] = time.perf_counter() - mark
@@ -187,6 +215,7 @@ class GraspDetector:
             Grasp(
                 rectangle=GraspRectangle(*candidates.params[i]),
                 probability=float(probability[i]),
+                forest_probability=float(forest[i]),
                 first_step_score=float(candidates.scores[i]),
             )
             for i in kept

@@ -13,9 +13,10 @@ and the top ``top_k`` are kept.
 
 Angles sweep [0°, 180°) (a rectangle is symmetric under a half turn, so the thesis's 360° sweep is redundant),
 every 20° by default as in the thesis. Measured (image-wise 5-fold CV on the 70 dev images, each fold's model mined
-with the same search): every 20° on full-resolution maps 92.9 % top-1 (94.3 % with float64 integral images),
-every 15° 92.9 % (float64); on 2 × 2 block maps (``map_step_px = 2``, a quarter of the per-angle work) every 15°
-88.6–91.4 % over two variants. Full resolution is the default; the coarser grid stays selectable for speed.
+with the same search, ranked by the forest alone): every 20° on full-resolution maps 92.9 % top-1 (94.3 % with
+float64 integral images), every 15° 92.9 % (float64); on 2 × 2 block maps (``map_step_px = 2``, a quarter of the
+per-angle work) every 15° 88.6–91.4 % over two variants. Full resolution is the default; the coarser grid stays
+selectable for speed.
 """
 
 from __future__ import annotations

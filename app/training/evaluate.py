@@ -2,6 +2,7 @@
 
     python -m app.training.evaluate --dataset PATH --model latest|VERSION [--store DIR] [--name NAME]
     python -m app.training.evaluate --dataset PATH --folds 5 [--split image|object] [--config FILE]
+                                    [--first-step-weight W]
 
 Per image: is the best grasp right under the rectangle metric (30° / IoU 0.25) and the thesis's (20° / 0.30), under
 the point metric (centre within 20 px of a labelled positive's), is some top-k grasp right, and does some first-step
@@ -105,7 +106,8 @@ def _markdown(summary: dict, meta: dict) -> str:
     lines = [
         f"# Detection — {meta['mode']}, search every {meta['angle_step_deg']:g}°",
         "",
-        f"{summary['images']} images of {meta['dataset']}; model: {meta['model']}.",
+        f"{summary['images']} images of {meta['dataset']}; model: {meta['model']}; first-step weight in the ranking "
+        f"{meta['first_step_weight']:g}.",
         "",
         "| metric | value |",
         "|---|---:|",
@@ -163,6 +165,12 @@ def main(argv: list[str] | None = None) -> int:
         default=str(SearchConfig().angle_step_deg),
         help="search angle step in degrees, or a comma list to compare (each gets its own report folder)",
     )
+    parser.add_argument(
+        "--first-step-weight",
+        type=float,
+        default=DetectorConfig().first_step_weight,
+        help="weight of the first step's probability in the ranking (0: the forest alone, as the thesis ranks)",
+    )
     parser.add_argument("--top-k", type=int, default=5)
     parser.add_argument("--out", type=Path, default=Path("reports/eval"))
     parser.add_argument("--overlays", type=int, default=12, help="failure overlays to write (0: none)")
@@ -170,7 +178,10 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     try:
         steps = [float(v) for v in args.angle_step.split(",")]
-        configs = {step: DetectorConfig(search=SearchConfig(angle_step_deg=step)) for step in steps}
+        configs = {
+            step: DetectorConfig(search=SearchConfig(angle_step_deg=step), first_step_weight=args.first_step_weight)
+            for step in steps
+        }
         samples = [s for s in open_dataset(args.dataset) if s.positives]
         if args.model is not None:
             stored = ModelStore(args.store).load(args.name, args.model)
@@ -194,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _write(rows: list[dict], samples: list[GraspSample], out: Path, meta: dict, step: float, args) -> None:
     summary = summarise(rows)
-    meta = {**meta, "angle_step_deg": step, "top_k": args.top_k, "candidates": SearchConfig().top_k}
+    meta = {**meta, "angle_step_deg": step, "first_step_weight": args.first_step_weight, "top_k": args.top_k}
+    meta["candidates"] = SearchConfig().top_k
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps({"meta": meta, **summary}, indent=2))
     (out / "summary.md").write_text(_markdown(summary, meta))

@@ -53,8 +53,8 @@ class TrainingConfig:
     """Everything a training run depends on; recorded in the model's metadata."""
 
     seed: int = 0
-    # Beyond the thesis, chosen by 5-fold CV on the dev images (top-1 92.9 % image-wise and 91.4 % object-wise,
-    # against 91.4 % and 90.0 % for thesis-v1; README "Results");
+    # Beyond the thesis, chosen by 5-fold CV on the dev images (ranked by the forest alone, top-1 92.9 % image-wise
+    # and 91.4 % object-wise, against 91.4 % and 90.0 % for thesis-v1; README "Results");
     # {"feature_set": "thesis-v1"} reproduces the thesis's features.
     feature_set: str = "plus-v1"
     examples: ExampleConfig = field(default_factory=ExampleConfig)

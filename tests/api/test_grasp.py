@@ -75,7 +75,7 @@ def test_grasp_answers_what_the_detector_finds_with_its_pose(client: TestClient,
     ys, xs = np.nonzero(scene.sample.mask)
     assert xs.min() - 40 <= best["x"] <= xs.max() + 40 and ys.min() - 40 <= best["y"] <= ys.max() + 40
     assert 1 <= len(body["grasps"]) <= 3 and body["grasps"][0] == best
-    assert len(best["corners"]) == 4 and 0 <= best["probability"] <= 1
+    assert len(best["corners"]) == 4 and 0 <= best["probability"] <= 1 and 0 <= best["forest_probability"] <= 1
     pose = body["pose"]
     assert pose["frame_id"] == "camera_optical" and 0.4 < pose["position_m"][2] < 1.0
     assert pose["opening_m"] > 0 and len(pose["quaternion_xyzw"]) == 4

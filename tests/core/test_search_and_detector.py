@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.detector import Detection, Grasp, GraspDetector, thin
+from app.core.detector import Detection, DetectorConfig, Grasp, GraspDetector, ranking_probability, thin
 from app.core.features.maps import Region, frame_maps
 from app.core.features.search_maps import angle_score_maps, score_components
 from app.core.foreground import find_foreground
@@ -108,6 +108,33 @@ def test_detector_finds_held_out_grasps(model, held_out) -> None:
     assert recall >= 7 and hits >= 3, (hits, recall)
 
 
+def test_ranking_blends_the_forest_with_the_first_step() -> None:
+    forest = np.array([0.2, 0.7, 0.5])
+    log_odds = np.array([3.0, -2.0, 1000.0])  # σ must not overflow on a large score
+    assert ranking_probability(forest, log_odds, 0.0) is forest  # the forest's own bits: the thesis's ranking
+    blended = ranking_probability(forest, log_odds, 0.25)
+    np.testing.assert_allclose(blended, 0.75 * forest + 0.25 / (1 + np.exp(-np.clip(log_odds, -50, 50))))
+    np.testing.assert_allclose(
+        ranking_probability(forest, log_odds, 1.0), [1 / (1 + np.exp(-3)), 1 / (1 + np.exp(2)), 1]
+    )
+    for weight in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="first_step_weight"):
+            DetectorConfig(first_step_weight=weight)
+
+
+@pytest.mark.parametrize("weight", [0.0, DetectorConfig().first_step_weight, 0.5])
+def test_grasps_are_ranked_by_the_blended_probability(model, held_out, weight: float) -> None:
+    detection = GraspDetector(model, DetectorConfig(first_step_weight=weight)).detect(held_out[2].frame, top_k=5)
+    for grasp in detection.grasps:
+        first_step = 1 / (1 + np.exp(-grasp.first_step_score))
+        expected = (1 - weight) * grasp.forest_probability + weight * first_step
+        assert grasp.probability == pytest.approx(expected, abs=1e-12)
+    probabilities = [g.probability for g in detection.grasps]
+    assert probabilities == sorted(probabilities, reverse=True)
+    if weight == 0.0:
+        assert all(g.probability == g.forest_probability for g in detection.grasps)
+
+
 def test_roi_restricts_the_search(model, held_out) -> None:
     sample = held_out[1]
     ys, xs = np.nonzero(sample.mask)
@@ -131,9 +158,11 @@ def test_detection_is_validated() -> None:
     with pytest.raises(ValueError, match="at least one"):
         Detection(grasps=(), **common)
     with pytest.raises(ValueError, match="best first"):
-        Detection(grasps=(Grasp(rect, 0.2, 0.0), Grasp(rect, 0.9, 0.0)), **common)
+        Detection(grasps=(Grasp(rect, 0.2, 0.2, 0.0), Grasp(rect, 0.9, 0.9, 0.0)), **common)
     with pytest.raises(ValueError, match="probability"):
-        Grasp(rect, 1.5, 0.0)
+        Grasp(rect, 1.5, 0.5, 0.0)
+    with pytest.raises(ValueError, match="forest_probability"):
+        Grasp(rect, 0.5, -0.1, 0.0)
 
 
 def test_compiled_grid_scorer_matches_box_sums() -> None:

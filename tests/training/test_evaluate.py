@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from app.core.detector import DetectorConfig
 from app.datasets.synthetic import write_cornell_folder
 from app.store import ModelStore
 from app.training.evaluate import main
@@ -27,7 +28,7 @@ def test_evaluate_a_stored_model(dataset: Path, tmp_path: Path) -> None:
     argv = ["--dataset", str(dataset), "--model", "latest", "--store", str(tmp_path / "store"), "--out", str(out)]
     assert main(argv) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["images"] == 6
+    assert summary["images"] == 6 and summary["meta"]["first_step_weight"] == DetectorConfig().first_step_weight
     rates = summary["rates"]
     assert 0.0 <= rates["correct"] <= rates["correct_top_k"] <= 1.0
     assert rates["correct"] <= rates["recall_at_k"]  # a right best grasp is a right candidate
@@ -43,9 +44,13 @@ def test_evaluate_by_cross_validation(dataset: Path, tmp_path: Path) -> None:
     config.write_text(json.dumps({"forest": {"n_estimators": 8}, "n_jobs": 1, "search_rounds": 0}))
     out = tmp_path / "cv"
     argv = ["--dataset", str(dataset), "--folds", "3", "--config", str(config), "--out", str(out), "--overlays", "0"]
-    assert main(argv) == 0
+    assert main([*argv, "--first-step-weight", "0"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["meta"]["mode"] == "3-fold image-wise CV" and summary["images"] == 6
+    assert (
+        summary["meta"]["first_step_weight"] == 0.0
+        and "first-step weight in the ranking 0." in (out / "summary.md").read_text()
+    )
     folds = {line.split(",")[2] for line in (out / "images.csv").read_text().splitlines()[1:]}
     assert folds == {"0", "1", "2"}
     assert not list(out.glob("failure_*.png"))

@@ -60,6 +60,7 @@ def _grasp_out(grasp: Grasp) -> GraspOut:
         jaw_px=r.jaw_px,
         corners=r.corners().round(2).tolist(),
         probability=grasp.probability,
+        forest_probability=grasp.forest_probability,
         first_step_score=grasp.first_step_score,
     )
 
