@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import skops.io as sio
 
+from app.core.forest_walk import PackedForest
 from app.errors import ModelIncompatibleError, ModelIntegrityError, ModelNotFoundError, ModelStoreError
 from app.store import ARTEFACT, LATEST, METADATA, ModelStore, environment
 from tests.factories import make_grasp_model
@@ -27,6 +28,8 @@ def test_publish_and_load_round_trip(tmp_path: Path) -> None:
     loaded = store.load("grasp-forest")
     assert loaded.version == "v0001"
     np.testing.assert_array_equal(loaded.model.probability(FEATURES), published.model.probability(FEATURES))
+    # The forest's packed trees (derived data, not in the artefact) are rebuilt on loading, not on every predict.
+    assert isinstance(loaded.model.forest._packed, PackedForest)
     meta = loaded.metadata
     assert meta["note"] == "seed 1" and meta["feature_set"] == "thesis-v1"
     assert meta["environment"] == environment()

@@ -3,7 +3,8 @@
 The hot loops are OpenCV calls, numpy array passes and the compiled kernels of :mod:`app.core.compiled`, all of
 which release the GIL, so threads run them side by side. The calling thread always takes part (on a 2-core machine
 the pool holds one worker), and a task never submits to the pool itself: a worker that waited on the pool could
-deadlock it, so calls made from inside a worker run serially.
+deadlock it, so calls made from inside a worker run serially. Requests share the pool: a task it has not started
+when its caller is free is run by the caller instead, so one request's work never waits behind another's.
 
 Results never depend on the split: each task writes its own outputs, and callers combine them in a fixed order.
 ``set_threads(1)`` makes everything serial (as do machines with one core).
