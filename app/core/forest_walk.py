@@ -3,9 +3,9 @@
 Why: the 64 trees of the shipped model hold ~285k nodes; scikit-learn stores each in a 64-byte record plus its
 class values, ~22 MB that the rest of a detection pushes out of the 2 MB caches, and its per-tree ``predict`` is a
 Python call with checks (64 per request) that holds the GIL. Measured on 100 candidates, 64 trees: 1.6 ms with the
-nodes in cache, 2.1–3.7 ms inside a detection. Here a node is 17 bytes (feature, threshold, children, where a
-missing value goes) and the leaves' weighted class values sit in their own array, one kernel walks every tree for a
-block of rows without the GIL, and blocks of rows run side by side (:mod:`app.core.parallel`).
+nodes in cache, 2.1–3.7 ms inside a detection. Here a node is one 16-byte record (feature with where a missing
+value goes, threshold, children) and the leaves' weighted class values sit in their own array; one kernel walks
+every tree for a block of rows without the GIL, and blocks of rows run side by side (:mod:`app.core.parallel`).
 
 The walk compares as scikit-learn does: a float32 feature value ``x`` goes left when ``x <= t`` for the tree's
 float64 threshold ``t``. Thresholds are stored as the largest float32 ``t32 <= t``, and for every float32 ``x``

@@ -58,7 +58,7 @@ def decode_png(data: bytes) -> NDArray[np.uint8] | NDArray[np.uint16] | None:
 
 
 def _chunks(data: bytes) -> tuple[bytes, bytes]:
-    """The IHDR payload and the concatenated IDAT payloads, every chunk's CRC checked."""
+    """The IHDR payload and the concatenated IDAT payloads, every critical chunk's CRC checked."""
     position, header, parts = len(PNG_MAGIC), b"", []
     while True:
         if position + 12 > len(data):

@@ -25,7 +25,7 @@ from app.datasets.render import draw_rectangles
 from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, UploadTooLargeError
 
 router = APIRouter(tags=["grasp"])
-#: Decodes a request's depth while its colour image decodes: the PNG takes ~6 ms, the depth ~1.3 ms.
+#: Decodes a request's depth while its colour image decodes: a Cornell RGB PNG takes ~3.5 ms, its range TIFF ~1.2 ms.
 _DECODE_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="decode-depth")
 
 _ERRORS = {
@@ -125,7 +125,7 @@ def grasp(
     rgb_bytes = _read(rgb, limit, "rgb")
     camera = parse_intrinsics(intrinsics)
     depth_bytes = _read(depth, limit, "depth")
-    # The depth decodes on another thread while this one decodes the colour image (OpenCV releases the GIL).
+    # The depth decodes on another thread while this one decodes the colour image (both decoders release the GIL).
     pending = None
     if depth_bytes is not None:
         pending = _DECODE_POOL.submit(
