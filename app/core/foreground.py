@@ -155,11 +155,14 @@ def _clean(
     # Other objects: the remaining candidates of at least MIN_OBJECT_SHARE of the primary's area, largest first.
     others = np.flatnonzero(candidate & ~keep & (areas >= MIN_OBJECT_SHARE * areas[keep].sum()))
     others = others[np.argsort(-areas[others], kind="stable")]
-    table = np.zeros(n, np.int32)  # label look-up table, row 0 = background
+    # One label look-up (row 0 = background): 1 the primary, 2 … the others, -1 a candidate that is neither; the
+    # three results follow from it by comparisons (one gather instead of three, a quarter of this function's time).
+    table = np.zeros(n, np.int32)
+    table[1:][candidate] = -1
     table[1:][keep] = 1
     table[1 + others] = np.arange(2, 2 + others.size, dtype=np.int32)
-    # Look-up tables: one gather each, where np.isin sorted the labels.
-    return np.r_[False, keep][labels], np.r_[False, candidate][labels], table[labels]
+    found = table[labels]
+    return found == 1, found != 0, np.maximum(found, 0)
 
 
 def from_background(frame: RGBDFrame) -> NDArray[np.bool_]:
@@ -185,7 +188,8 @@ def local_mean(
     h, w = weight.shape
     small = (max(1, w // COARSE), max(1, h // COARSE))
     size = (max(1, window_px // COARSE) | 1,) * 2
-    weighted = values * (weight[..., None] if values.ndim == 3 else weight)
+    # cv2.multiply: the same float32 products as numpy's broadcast, in a third of the time.
+    weighted = cv2.multiply(values, cv2.merge([weight] * values.shape[2]) if values.ndim == 3 else weight)
     total = cv2.blur(cv2.resize(weight, small, interpolation=cv2.INTER_AREA), size)
     sums = cv2.blur(cv2.resize(weighted, small, interpolation=cv2.INTER_AREA), size)
     ratio = sums / (np.maximum(total, 1e-3)[..., None] if sums.ndim == 3 else np.maximum(total, 1e-3))
@@ -283,7 +287,12 @@ def _flat_objects(candidates: NDArray[np.bool_], table: NDArray[np.bool_], min_a
             continue
         x0, y0, x1, y1 = max(0, x - RING_PX), max(0, y - RING_PX), min(w, x + bw + RING_PX), min(h, y + bh + RING_PX)
         keep[k] = _ring_on(labels[y0:y1, x0:x1] == k, table[y0:y1, x0:x1]) >= MIN_RING_TABLE
-    return keep[labels]
+    # Few components are kept: painting each into its box beats a gather over the whole image.
+    flat = np.zeros(candidates.shape, dtype=bool)
+    for k in np.flatnonzero(keep):
+        x, y, bw, bh, _ = stats[k]
+        flat[y : y + bh, x : x + bw] |= labels[y : y + bh, x : x + bw] == k
+    return flat
 
 
 def _depth_and_colour(
@@ -326,6 +335,18 @@ def _depth_and_colour(
     return raw
 
 
+def _every(image: NDArray, step: int) -> NDArray:
+    """Every ``step``-th pixel of ``image`` in both axes, contiguous (``image[::step, ::step]``). Where ``step``
+    divides both sides, OpenCV's nearest-neighbour resize picks exactly those pixels, several times faster than
+    numpy's strided copy of a colour image."""
+    h, w = image.shape[:2]
+    if step == 1:
+        return np.ascontiguousarray(image)
+    if h % step or w % step:
+        return np.ascontiguousarray(image[::step, ::step])
+    return cv2.resize(image, (w // step, h // step), interpolation=cv2.INTER_NEAREST)
+
+
 def _automatic(
     frame: RGBDFrame, config: ForegroundConfig
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int32], ForegroundSource]:
@@ -333,13 +354,13 @@ def _automatic(
     (windows and areas in working pixels, as at Cornell's step of 2)."""
     h, w = frame.shape
     step = working_step(frame.shape)
-    small_rgb = np.ascontiguousarray(frame.rgb[::step, ::step])
+    small_rgb = _every(frame.rgb, step)
     source: ForegroundSource
     if frame.background_rgb is not None:
         raw = from_background(frame)[::step, ::step]
         source = "background"
     elif frame.depth_m is not None:
-        small_depth = np.ascontiguousarray(frame.depth_m[::step, ::step])
+        small_depth = _every(frame.depth_m, step)
         camera = frame.intrinsics
         if camera is not None:  # the same camera seen every step-th pixel
             camera = CameraIntrinsics(camera.fx / step, camera.fy / step, camera.cx / step, camera.cy / step)

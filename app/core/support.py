@@ -56,7 +56,7 @@ def smooth_pixels(depth_m: NDArray[np.floating]) -> NDArray[np.bool_]:
     np.maximum(step[:, 1:], dx, out=step[:, 1:])
     np.maximum(step[:-1], dy, out=step[:-1])
     np.maximum(step[1:], dy, out=step[1:])
-    return valid & (step < STEP_ABS_M + STEP_REL * np.where(valid, z, 0))
+    return valid & (step < STEP_ABS_M + STEP_REL * filled)  # filled is z wherever valid
 
 
 def _coarse_normals(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics, step: int) -> NDArray[np.float32]:
