@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,32 +101,33 @@ def training_rows(
     progress: bool = False,
     rescaled: Sequence[bool] | None = None,
     foreground: ForegroundConfig | None = None,
+    workers: int | None = None,
 ) -> LabelledFeatures:
     """Labelled and mined rectangles of every sample (and of its mirror image), with features; ``rescaled`` marks
     the samples that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask.
 
-    Deterministic for a ``seed``: each image's draws come from its own generator seeded by (seed, image index).
+    Deterministic for a ``seed``: each image's draws come from its own generator seeded by (seed, image index),
+    so the images are worked on ``workers`` at a time (default: one per core; the maps, the search and OpenCV
+    release the GIL for much of their work) and the rows, stacked in image order, are the same as one at a time.
     """
-    parts = []
-    for index, sample in enumerate(tqdm(samples, desc="features", unit="image", disable=not progress)):
-        if not sample.positives:
-            continue
-        copies = [(sample, False), (mirror_sample(sample), True)] if mirror else [(sample, False)]
-        for copy_index, (copy, mirrored) in enumerate(copies):
-            rng = np.random.default_rng([seed, index, copy_index])
-            candidates = candidate_source(copy) if candidate_source is not None else None
-            examples = image_examples(copy, rng, config, candidates)
-            is_copy = bool(rescaled[index]) if rescaled is not None else False
-            parts.append(
-                _rows(
-                    copy,
-                    examples.params,
-                    examples.labels,
-                    examples.kinds,
-                    mirrored,
-                    feature_set_name,
-                    is_copy,
-                    foreground,
-                )
-            )
+    jobs = [
+        (index, copy_index, mirrored)
+        for index, sample in enumerate(samples)
+        if sample.positives
+        for copy_index, mirrored in enumerate((False, True) if mirror else (False,))
+    ]
+
+    def rows_of(job: tuple[int, int, bool]) -> LabelledFeatures:
+        index, copy_index, mirrored = job
+        copy = mirror_sample(samples[index]) if mirrored else samples[index]
+        rng = np.random.default_rng([seed, index, copy_index])
+        candidates = candidate_source(copy) if candidate_source is not None else None
+        examples = image_examples(copy, rng, config, candidates)
+        is_copy = bool(rescaled[index]) if rescaled is not None else False
+        return _rows(
+            copy, examples.params, examples.labels, examples.kinds, mirrored, feature_set_name, is_copy, foreground
+        )
+
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        parts = list(tqdm(pool.map(rows_of, jobs), total=len(jobs), desc="features", unit="copy", disable=not progress))
     return _stack(parts)
