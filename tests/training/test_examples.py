@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -78,3 +80,14 @@ def test_a_mirrored_grasp_sees_the_mirrored_image(sample) -> None:
     colour_b = b[:, groups["img.colour"]].reshape(-1, 2, 3, 15)[:, :, ::-1]
     np.testing.assert_allclose(colour_a, colour_b, atol=0.03)  # up to a sample or two of rounding at pixel edges
     np.testing.assert_allclose(a[:, groups["geom"]], b[:, groups["geom"]])
+
+
+def test_training_rows_in_parallel_equal_one_at_a_time() -> None:
+    """Images worked on concurrently give the rows one worker gives, in the same order."""
+    samples = [replace(make_scene(seed=s, n_objects=1).sample, sample_id=f"scene{s}") for s in (41, 42, 43)]
+    serial = training_rows(samples, seed=3, workers=1)
+    parallel = training_rows(samples, seed=3, workers=3)
+    np.testing.assert_array_equal(serial.features, parallel.features)
+    np.testing.assert_array_equal(serial.params, parallel.params)
+    np.testing.assert_array_equal(serial.sample_ids, parallel.sample_ids)
+    assert len(set(serial.sample_ids.tolist())) == 3
