@@ -39,7 +39,7 @@ from app.core.rectangles import GraspRectangle
 from app.core.rgbd import CameraIntrinsics, RGBDFrame
 from app.core.scale import ScaleConfig, ScaleEstimate, estimate_scale
 from app.core.search import Candidates, SearchConfig, first_step
-from app.core.sizes import SizePlan, gripper_sizes
+from app.core.sizes import SizePlan, gripper_sizes, within_gripper
 from app.errors import NoObjectFound
 
 #: View pixels beyond the search region that the crop keeps, for the maps' filter windows.
@@ -269,13 +269,12 @@ class GraspDetector:
         order = np.lexsort((-candidates.scores, -score))
         kept = thin(candidates.params, order, self.config.nms_distance_px, self.config.nms_angle_deg, top_k)
         shown = candidates.params
-        if plan.source == "gripper":
-            # The search tries whole thirds of openings and whole pixels of jaws (app.core.search), which may round
-            # a gripper's widest opening or its plate up by a pixel: the rectangles keep within the gripper.
+        if plan.source == "gripper" and gripper is not None and view.frame.intrinsics is not None:
+            # The search rounds sizes to whole pixels (app.core.search), and the pose measures an opening at its
+            # rectangle's own depth, not the object's: the rectangles keep within the gripper at theirs.
+            assert view.frame.depth_m is not None  # a gripper plan needs depth
             widest, plate = plan.sizes_px.max(axis=0)
-            shown = shown.copy()
-            shown[:, 3] = np.minimum(shown[:, 3], widest)
-            shown[:, 4] = np.minimum(shown[:, 4], plate)
+            shown = within_gripper(shown, gripper, view.frame.depth_m, view.frame.intrinsics, (widest, plate))
         params = shown if view.identity else view.to_frame(shown)
         timings["step2"] = timings.get("step2", 0.0) + time.perf_counter() - mark
         grasps = tuple(

@@ -12,6 +12,11 @@
   (``px_per_m`` = f / z, as :func:`app.core.gripper.metres_to_px` converts). Without intrinsics a gripper cannot
   be converted, and the label sizes
   are used (the detection says so).
+
+The object's median depth sets the searched sizes, but a rectangle's pose measures its opening at the depth of its
+own middle strip (:func:`app.core.pose.grasp_pose`), which may lie farther (a grasp across a rim, over the table):
+:func:`within_gripper` shortens each rectangle found with a gripper's sizes to what that gripper spans at its own
+depth, so that the opening a robot is told never exceeds the gripper's.
 """
 
 from __future__ import annotations
@@ -24,7 +29,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.features.geometry import rectangle_size_m
 from app.core.gripper import Gripper
+from app.core.rgbd import CameraIntrinsics
 
 SizeSource = Literal["labels", "gripper"]
 GRIPPER_OPENINGS = 5
@@ -78,3 +85,24 @@ def gripper_sizes(gripper: Gripper, px_per_m: float, smallest_opening_px: float)
     openings = np.geomspace(narrowest, widest, GRIPPER_OPENINGS) if widest > narrowest else np.array([widest])
     plate = max(gripper.plate_width_m * px_per_m, MIN_SIDE_PX)
     return np.column_stack([openings, np.full(openings.size, plate)])
+
+
+def within_gripper(
+    params: NDArray[np.float64],
+    gripper: Gripper,
+    depth_m: NDArray[np.floating],
+    intrinsics: CameraIntrinsics,
+    fallback_px: tuple[float, float],
+) -> NDArray[np.float64]:
+    """Rectangles (n, 5) with opening and jaw no longer than ``gripper``'s widest opening and plate at the depth
+    of each one's middle strip (``depth_m`` and ``intrinsics`` of the image the rectangles are in); where a strip
+    has no depth, no longer than ``fallback_px`` (opening, jaw). Twice: shortening a rectangle moves its middle
+    strip."""
+    limited = np.array(params, dtype=np.float64, copy=True).reshape(-1, 5)
+    limits_m = np.array([gripper.max_opening_m, gripper.plate_width_m])
+    for _ in range(2):
+        size_m = rectangle_size_m(limited, depth_m, intrinsics)  # metres per rectangle side, NaN without depth
+        metres_per_px = size_m / limited[:, 3:5]
+        limit_px = np.where(np.isfinite(metres_per_px), limits_m / metres_per_px, np.asarray(fallback_px))
+        limited[:, 3:5] = np.minimum(limited[:, 3:5], np.maximum(limit_px, MIN_SIDE_PX))
+    return limited

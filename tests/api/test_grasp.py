@@ -192,6 +192,10 @@ def test_the_gripper_sets_the_searched_sizes_at_the_objects_depth(client: TestCl
     # Never wider than the gripper opens (to within the crop's rounding: the view's x and y factors differ by a
     # fraction of a per cent).
     assert body["best"]["opening_px"] <= max(sizes["openings_px"]) * 1.005
+    # Nor in metres at the grasp's own depth, where the pose measures it (every grasp of the answer).
+    for grasp in body["grasps"]:
+        assert grasp["opening_px"] <= max(sizes["openings_px"]) * 1.005
+    assert body["pose"]["opening_m"] <= 0.085 * 1.005 and body["pose"]["jaw_m"] <= 0.022 * 1.005
 
 
 def test_a_custom_gripper_and_one_that_cannot_be_converted(client: TestClient, scene) -> None:

@@ -41,3 +41,19 @@ def test_shipped_model_answers_cornell_frames(cornell_dir: Path) -> None:
             assert 0.3 < body["pose"]["position_m"][2] < 1.8  # Cornell's camera z range
             assert 0.0 < body["pose"]["opening_m"] < 0.2
     assert correct >= 6, f"{correct} of {len(FRAMES)} correct"
+
+
+@pytest.mark.real_data
+@pytest.mark.parametrize("gripper", ["rethink_electric", "robotiq_2f85"])
+def test_a_grippers_grasps_never_open_wider_than_it(cornell_dir: Path, gripper: str) -> None:
+    """On pcd0100 Baxter's gripper once got a 0.083 m opening (its widest: 0.079 m): the sizes were converted at
+    the object's median depth, the pose measured them at the grasp's own, 4 cm farther."""
+    files = {
+        "rgb": ("r.png", (cornell_dir / "pcd0100r.png").read_bytes(), "image/png"),
+        "depth": ("d.tiff", (cornell_dir / "pcd0100d.tiff").read_bytes(), "image/tiff"),
+    }
+    data = {"intrinsics": "kinect_v1", "depth_kind": "range", "gripper": gripper}
+    with TestClient(create_app(Settings(model_store_dir=SHIPPED_STORE))) as client:
+        body = client.post("/grasp", files=files, data=data).json()
+    assert body["sizes"]["source"] == "gripper"
+    assert 0.0 < body["pose"]["opening_m"] <= body["gripper"]["max_opening_m"] * 1.001

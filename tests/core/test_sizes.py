@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from app.core.features.geometry import rectangle_size_m
 from app.core.gripper import Gripper
-from app.core.sizes import GRIPPER_OPENINGS, MIN_SIDE_PX, SizePlan, gripper_sizes, search_sizes
+from app.core.rgbd import CameraIntrinsics
+from app.core.sizes import GRIPPER_OPENINGS, MIN_SIDE_PX, SizePlan, gripper_sizes, search_sizes, within_gripper
 
 
 def positive_sizes(seed: int, n: int = 101) -> NDArray[np.float64]:
@@ -108,3 +110,39 @@ def test_size_plan_validation(sizes: Any, outcome: AbstractContextManager[Any]) 
 )
 def test_margin_px(sizes: list[list[float]], expected_margin_px: int) -> None:
     assert SizePlan(np.asarray(sizes), "labels").margin_px == expected_margin_px
+
+
+CAMERA = CameraIntrinsics(fx=500.0, fy=500.0, cx=100.0, cy=100.0)
+
+
+def _plane(z_m: float) -> NDArray[np.float32]:
+    return np.full((200, 200), z_m, np.float32)
+
+
+@pytest.mark.parametrize(
+    ("z_m", "opening_px", "jaw_px", "expected_opening_px", "expected_jaw_px"),
+    [
+        # 0.05 m at 1 m and f = 500 px spans 25 px; the plate's 0.02 m spans 10 px.
+        pytest.param(1.0, 40.0, 16.0, 25.0, 10.0, id="longer-than-gripper-shortened"),
+        pytest.param(1.0, 20.0, 8.0, 20.0, 8.0, id="within-gripper-kept"),
+        pytest.param(2.0, 40.0, 16.0, 12.5, 6.0, id="farther-fewer-pixels-plate-at-floor"),
+    ],
+)
+def test_within_gripper_at_the_rectangles_depth(
+    z_m: float, opening_px: float, jaw_px: float, expected_opening_px: float, expected_jaw_px: float
+) -> None:
+    gripper = Gripper(max_opening_m=0.05, plate_width_m=0.02)
+    params = np.array([[100.0, 100.0, 0.3, opening_px, jaw_px]])
+    limited = within_gripper(params, gripper, _plane(z_m), CAMERA, fallback_px=(99.0, 99.0))
+    np.testing.assert_allclose(limited[0, 3:5], [expected_opening_px, expected_jaw_px], rtol=1e-6)
+    np.testing.assert_array_equal(limited[0, :3], params[0, :3])
+    opening_m = rectangle_size_m(limited, _plane(z_m), CAMERA)[0, 0]
+    assert opening_m <= gripper.max_opening_m + 1e-9
+
+
+def test_within_gripper_without_depth_uses_the_fallback() -> None:
+    gripper = Gripper(max_opening_m=0.05, plate_width_m=0.02)
+    params = np.array([[100.0, 100.0, 0.0, 40.0, 16.0]])
+    depth = np.full((200, 200), np.nan, np.float32)
+    limited = within_gripper(params, gripper, depth, CAMERA, fallback_px=(30.0, 12.0))
+    np.testing.assert_array_equal(limited[0, 3:5], [30.0, 12.0])
