@@ -87,15 +87,14 @@ class ScaleEstimate:
 
 def _runs_sum(mask: NDArray[np.uint8]) -> tuple[float, float]:
     """(Σ r², Σ r) over the vertical runs of a 0/1 mask (one run: consecutive ones in a column)."""
-    padded = np.zeros((mask.shape[0] + 2, mask.shape[1]), np.int8)
-    padded[1:-1] = mask
-    steps = np.diff(padded, axis=0)
-    starts_r, starts_c = np.nonzero(steps == 1)
-    ends_r, ends_c = np.nonzero(steps == -1)
-    # Starts and ends pair up in the same column order when both are sorted by (column, row).
-    order_s = np.lexsort((starts_r, starts_c))
-    order_e = np.lexsort((ends_r, ends_c))
-    lengths = (ends_r[order_e] - starts_r[order_s]).astype(np.float64)
+    # Columns made rows: the starts and ends of runs then come out of np.nonzero in the same (column, row) order,
+    # and pair up without sorting.
+    padded = np.zeros((mask.shape[1], mask.shape[0] + 2), np.int8)
+    padded[:, 1:-1] = mask.T
+    steps = np.diff(padded, axis=1)
+    starts = np.flatnonzero(steps == 1)
+    ends = np.flatnonzero(steps == -1)
+    lengths = (ends - starts).astype(np.float64)  # a run never crosses a row of ``steps``: same row, so same offset
     return float((lengths**2).sum()), float(lengths.sum())
 
 
