@@ -217,6 +217,8 @@ def test_objects_carry_a_mask_and_a_best_grasp_each(client: TestClient, scene) -
         x0, y0, x1, y1 = found["bbox"]
         assert x0 <= found["best"]["x"] <= x1 and y0 - 1 <= found["best"]["y"] <= y1
     assert body["best"] in [found["best"] for found in objects]
+    chosen = next(found for found in objects if found["best"] == body["best"])
+    assert chosen["pose"] == body["pose"] and all(found["pose"] is not None for found in objects)
     assert 0 <= body["best"]["probability"] <= 1 and 0 <= body["best"]["ranking_score"] <= 1
     one = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "max_objects": "1"}).json()
     assert len(one["objects"]) == 1

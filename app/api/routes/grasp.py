@@ -81,14 +81,24 @@ def _pose_out(pose: GraspPose | None) -> PoseOut | None:
     )
 
 
-def _object_out(frame: RGBDFrame, found: DetectedObject, approach: str, transform: np.ndarray | None) -> ObjectOut:
+def _object_out(
+    frame: RGBDFrame,
+    found: DetectedObject,
+    approach: str,
+    transform: np.ndarray | None,
+    known: tuple[Grasp, GraspPose | None] | None = None,
+) -> ObjectOut:
+    """The object's answer; ``known`` is a grasp whose camera-frame pose is already computed (the overall best)."""
     x, y, w, h = cv2.boundingRect(found.mask.view(np.uint8))
     ok, mask_png = cv2.imencode(".png", found.mask.view(np.uint8) * np.uint8(255))
     assert ok  # a uint8 mask always encodes
-    try:
-        pose = grasp_pose(frame, found.best.rectangle, approach=approach, camera_to_base=transform)[0]
-    except PoseUnavailable:
-        pose = None
+    if known is not None and known[0] is found.best:
+        pose = known[1]
+    else:
+        try:
+            pose = grasp_pose(frame, found.best.rectangle, approach=approach, camera_to_base=transform)[0]
+        except PoseUnavailable:
+            pose = None
     return ObjectOut(
         label=found.label,
         bbox=[x, y, x + w, y + h],
@@ -215,7 +225,8 @@ def grasp(
         pose, pose_base = grasp_pose(frame, detection.best.rectangle, approach=approach, camera_to_base=transform)
     except PoseUnavailable as error:
         reason = str(error)
-    objects = [_object_out(frame, found, approach, transform) for found in detection.objects]
+    known = (detection.best, pose)
+    objects = [_object_out(frame, found, approach, transform, known) for found in detection.objects]
     scale_out, sizes_out = _scale_and_sizes(detection)
     timings = {"decode": round(decode_ms, 3), **detection.timings_ms}
     timings["pose"] = round((time.perf_counter() - mark) * 1e3, 3)
