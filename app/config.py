@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
+from typing import Annotated, Any
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 class Settings(BaseSettings):
@@ -24,6 +26,34 @@ class Settings(BaseSettings):
         description="Threads one detection may use (the request's own included); unset = one per available core.",
     )
     log_level: str = Field(default="INFO", description="Python logging level name.")
+    data_roots: Annotated[tuple[Path, ...], NoDecode] = Field(
+        default=(),
+        description=(
+            "Folders whose datasets /train may read, separated by ':' (os.pathsep); none (the default) disables "
+            "training through the API."
+        ),
+    )
+    api_key: SecretStr | None = Field(
+        default=None,
+        description="When set, /train and model activation need it in the X-API-Key header.",
+    )
+    api_key_all: bool = Field(
+        default=False, description="With api_key set: every endpoint needs the key, /grasp and /health included."
+    )
+
+    @field_validator("data_roots", mode="before")
+    @classmethod
+    def _split_roots(cls, value: Any) -> Any:
+        """``GRASP_DATA_ROOTS=/data/a:/data/b`` as the shell writes a search path (empty parts ignored)."""
+        if isinstance(value, str):
+            return tuple(Path(part) for part in value.split(os.pathsep) if part.strip())
+        return value
+
+    @field_validator("api_key", mode="before")
+    @classmethod
+    def _empty_key_is_none(cls, value: Any) -> Any:
+        """An empty ``GRASP_API_KEY=`` means no key, not a key anyone matches by sending nothing."""
+        return None if isinstance(value, str) and not value.strip() else value
 
 
 @lru_cache(maxsize=1)

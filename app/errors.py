@@ -18,13 +18,18 @@ HTTP status in one place, and each class carries the machine-readable ``code`` s
     ├── InvalidRectangleError           invalid_rectangle    (degenerate or malformed grasp rectangle)
     ├── DatasetError                    dataset_error        (a dataset on disk cannot be read)
     │   ├── DatasetNotFoundError        dataset_not_found
-    │   └── AnnotationFormatError       annotation_format    (a rectangle / grasp / PCD file is malformed)
+    │   ├── AnnotationFormatError       annotation_format    (a rectangle / grasp / PCD file is malformed)
+    │   └── DatasetPathRefused          dataset_path_refused (outside the data roots training may read)
     ├── NoObjectFound                   no_object_found      (nothing to grasp in the frame)
     ├── ModelNotLoaded                  model_not_loaded     (the service has no model yet)
     └── ModelStoreError                 model_store_error    (the model store is missing, corrupt or incompatible)
         ├── ModelNotFoundError          model_not_found      (no such model name or version)
         ├── ModelIntegrityError         model_integrity      (artefact altered, truncated or of untrusted types)
-        └── ModelIncompatibleError      model_incompatible   (made by other library or feature-set versions)
+        ├── ModelIncompatibleError      model_incompatible   (made by other library or feature-set versions)
+        └── ActivationRefused           activation_refused   (a version that fails its checks is not activated)
+    ApiKeyError                         api_key_error        (the request lacks the operator's key)
+    ├── ApiKeyMissing                   api_key_missing      (no X-API-Key header)
+    └── ApiKeyInvalid                   api_key_invalid      (a key, but not the configured one)
 
 Later capabilities add leaves under these families rather than new roots.
 """
@@ -104,6 +109,13 @@ class AnnotationFormatError(DatasetError, ValueError):
     code = "annotation_format"
 
 
+class DatasetPathRefused(DatasetError, PermissionError):  # noqa: N818 - the condition's name
+    """A dataset path lies outside every folder training may read (or training reads none), or gets out of one
+    through ``..`` or a symlink."""
+
+    code = "dataset_path_refused"
+
+
 class NoObjectFound(GraspError):  # noqa: N818 - the domain's name for the condition, not an "Error" suffix
     """The frame shows nothing that could be grasped."""
 
@@ -162,3 +174,27 @@ class GripperError(RequestFieldError):
     """A gripper description is an unknown preset, or its sizes are not plausible metres."""
 
     code = "invalid_gripper"
+
+
+class ActivationRefused(ModelStoreError):  # noqa: N818
+    """A version was not made active because its artefact fails the checks a load makes."""
+
+    code = "activation_refused"
+
+
+class ApiKeyError(GraspError):
+    """The request needs the operator's API key (``GRASP_API_KEY``)."""
+
+    code = "api_key_error"
+
+
+class ApiKeyMissing(ApiKeyError):  # noqa: N818 - the condition's name
+    """No ``X-API-Key`` header where one is required."""
+
+    code = "api_key_missing"
+
+
+class ApiKeyInvalid(ApiKeyError):  # noqa: N818
+    """An ``X-API-Key`` header that is not the configured key."""
+
+    code = "api_key_invalid"

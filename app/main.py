@@ -11,8 +11,9 @@ from fastapi import FastAPI
 from starlette.formparsers import MultiPartParser
 
 from app import __version__
+from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
-from app.api.routes import grasp, health
+from app.api.routes import grasp, health, models
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
 from app.core import parallel
@@ -71,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.service = ServiceState(not_ready_reason="starting")
     app.state.settings = settings
     install_error_handlers(app)
-    app.include_router(health.router)
-    app.include_router(grasp.router)
+    app.include_router(health.router, dependencies=[ApiKeyIfAll])
+    app.include_router(grasp.router, dependencies=[ApiKeyIfAll])
+    app.include_router(models.router)  # its routes say which need the key
     return app

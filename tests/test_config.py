@@ -45,3 +45,31 @@ def test_detection_threads_reach_the_core(monkeypatch: pytest.MonkeyPatch, tmp_p
             assert parallel.threads() == parallel.available_cores()
     finally:
         parallel.set_threads(None)
+
+
+@pytest.mark.parametrize(
+    ("value", "roots"),
+    [
+        pytest.param("/data/cornell", (Path("/data/cornell"),), id="one"),
+        pytest.param("/data/a:/data/b", (Path("/data/a"), Path("/data/b")), id="search-path"),
+        pytest.param("../shared/data::", (Path("../shared/data"),), id="relative-empty-parts"),
+        pytest.param("", (), id="empty-is-none"),
+    ],
+)
+def test_data_roots_from_the_environment(monkeypatch: pytest.MonkeyPatch, value: str, roots: tuple[Path, ...]) -> None:
+    monkeypatch.setenv("GRASP_DATA_ROOTS", value)
+    assert Settings().data_roots == roots
+
+
+def test_no_data_roots_and_no_key_by_default() -> None:
+    settings = Settings()
+    assert settings.data_roots == () and settings.api_key is None and settings.api_key_all is False
+
+
+@pytest.mark.parametrize(("value", "configured"), [("s3cret", True), ("", False), ("   ", False)])
+def test_an_empty_api_key_is_no_key(monkeypatch: pytest.MonkeyPatch, value: str, configured: bool) -> None:
+    monkeypatch.setenv("GRASP_API_KEY", value)
+    key = Settings().api_key
+    assert (key is not None) == configured
+    if configured:
+        assert key.get_secret_value() == value and value not in repr(Settings())

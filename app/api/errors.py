@@ -5,12 +5,18 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.errors import (
+    ActivationRefused,
+    ApiKeyInvalid,
+    ApiKeyMissing,
     DatasetError,
+    DatasetPathRefused,
     GraspError,
     InvalidFrameError,
     InvalidRectangleError,
+    ModelNotFoundError,
     ModelNotLoaded,
     ModelStoreError,
     NoObjectFound,
@@ -23,8 +29,13 @@ STATUS_BY_FAMILY: tuple[tuple[type[GraspError], int], ...] = (
     (InvalidFrameError, 422),
     (InvalidRectangleError, 422),
     (NoObjectFound, 422),
-    (DatasetError, 400),
+    (DatasetPathRefused, 403),
+    (DatasetError, 422),  # a dataset named in a request that cannot be read: the request is at fault
+    (ApiKeyMissing, 401),
+    (ApiKeyInvalid, 403),
     (ModelNotLoaded, 503),
+    (ModelNotFoundError, 404),  # a name or version in the request's path; the service's own model is checked at start
+    (ActivationRefused, 409),
     (ModelStoreError, 503),
 )
 
@@ -48,8 +59,21 @@ async def _validation_error_handler(_request: Request, exc: Exception) -> JSONRe
     return JSONResponse(status_code=422, content={"detail": problems, "code": "invalid_request"})
 
 
+#: Codes for the errors the framework raises itself (no route, wrong method), so every error body has a ``code``.
+HTTP_CODES = {404: "not_found", 405: "method_not_allowed"}
+
+
+async def _http_error_handler(_request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)  # registered for HTTPException only
+    code = HTTP_CODES.get(exc.status_code, "http_error")
+    return JSONResponse(
+        status_code=exc.status_code, content={"detail": str(exc.detail), "code": code}, headers=exc.headers
+    )
+
+
 def install_error_handlers(app: FastAPI) -> None:
     """Register the domain-error handler, and one that gives request-validation errors the same
     ``{"detail", "code"}`` shape as every other error."""
     app.add_exception_handler(GraspError, _grasp_error_handler)
     app.add_exception_handler(RequestValidationError, _validation_error_handler)
+    app.add_exception_handler(StarletteHTTPException, _http_error_handler)

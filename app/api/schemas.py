@@ -131,3 +131,37 @@ class GraspResponse(BaseModel):
         examples=[{"decode": 6.1, "foreground": 6.0, "features": 8.2, "step1": 9.5, "step2": 11.0, "total": 41.3}],
     )
     overlay_png_base64: str | None = Field(default=None, description="With overlay=true: the frame with the grasps.")
+
+
+class ModelVersionOut(BaseModel):
+    """One published version of a model, in a listing."""
+
+    version: str = Field(examples=["v0003"])
+    active: bool = Field(description="Whether the name's `latest` pointer names this version.")
+    created_at: str | None = Field(default=None, description="When it was published (ISO 8601, UTC).")
+    feature_set: str | None = None
+    artefact_bytes: int | None = None
+    training_job: str | None = Field(default=None, description="The /train job that made it, if one did.")
+
+
+class ModelOut(BaseModel):
+    """A model name and its versions, oldest first."""
+
+    name: str = Field(examples=["grasp-forest"])
+    active_version: str | None = Field(description="The version `latest` names (null if the pointer is broken).")
+    versions: list[ModelVersionOut]
+
+
+class ModelsResponse(BaseModel):
+    """Every model in the store, and the one this replica serves."""
+
+    models: list[ModelOut]
+    serving: str | None = Field(description="`name/version` this replica answers /grasp with (null: none loaded).")
+
+
+class ActivationResponse(BaseModel):
+    """The result of an activation: the pointer's old and new version."""
+
+    name: str
+    version: str
+    previous_version: str | None

@@ -168,6 +168,19 @@ class CornellDataset:
             dataset="cornell",
         )
 
+    def check_annotations(self) -> int:
+        """Without decoding an image: every sample has its depth (TIFF or PCD) and its positives file, and every
+        rectangle file parses (:class:`AnnotationFormatError` names the file and line). Returns the number of valid
+        positives, for a caller checking a dataset before a job reads it all."""
+        positives = 0
+        for sample_id, rgb_path in self._rgb_paths.items():
+            folder = rgb_path.parent
+            if not ((folder / f"{sample_id}d.tiff").is_file() or (folder / f"{sample_id}.txt").is_file()):
+                raise DatasetError(f"{sample_id}: neither {sample_id}d.tiff nor {sample_id}.txt in {folder}")
+            positives += len(self._read_optional_rectangles(folder / f"{sample_id}cpos.txt", required=True)[0])
+            self._read_optional_rectangles(folder / f"{sample_id}cneg.txt", required=False)
+        return positives
+
     def _read_range(self, folder: Path, sample_id: str, shape: tuple[int, int]) -> NDArray[np.float32]:
         tiff = folder / f"{sample_id}d.tiff"
         if tiff.is_file():

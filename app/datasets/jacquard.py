@@ -86,10 +86,19 @@ class JacquardDataset:
     def __iter__(self) -> Iterator[GraspSample]:
         return (self.load(sample_id) for sample_id in self._views)
 
-    def load(self, sample_id: str) -> GraspSample:
-        """Read one view."""
+    def check_annotations(self) -> int:
+        """Without decoding an image: every view has its depth and grasps files, and every grasps file parses
+        (:class:`AnnotationFormatError` names the file and line). Returns the number of valid positives."""
+        positives = 0
+        for sample_id in self._views:
+            _, grasp_path = self._required_paths(sample_id)
+            positives += len(read_grasps(grasp_path)[0])
+        return positives
+
+    def _required_paths(self, sample_id: str) -> tuple[Path, Path]:
+        """The view's depth and grasps files; :class:`DatasetError` when one is missing."""
         try:
-            prefix, object_id = self._views[sample_id]
+            prefix, _ = self._views[sample_id]
         except KeyError:
             raise DatasetNotFoundError(f"no Jacquard view {sample_id!r} under {self.root}") from None
         depth_path = prefix.with_name(f"{prefix.name}{self.depth}_depth.tiff")
@@ -97,6 +106,12 @@ class JacquardDataset:
         for required in (depth_path, grasp_path):
             if not required.is_file():
                 raise DatasetError(f"{sample_id}: missing {required.name}")
+        return depth_path, grasp_path
+
+    def load(self, sample_id: str) -> GraspSample:
+        """Read one view."""
+        depth_path, grasp_path = self._required_paths(sample_id)
+        prefix, object_id = self._views[sample_id]
         mask_path = prefix.with_name(f"{prefix.name}mask.png")
         frame = RGBDFrame(
             rgb=decode_rgb(prefix.with_name(f"{prefix.name}RGB.png").read_bytes()),

@@ -9,9 +9,15 @@ from fastapi.testclient import TestClient
 from app.api.errors import status_for
 from app.config import Settings
 from app.errors import (
+    ActivationRefused,
+    ApiKeyInvalid,
+    ApiKeyMissing,
+    DatasetNotFoundError,
+    DatasetPathRefused,
     EmptyDepthError,
     GraspError,
     ImageDecodeError,
+    ModelNotFoundError,
     ModelNotLoaded,
     ModelStoreError,
     NoObjectFound,
@@ -49,6 +55,12 @@ def test_ready_is_503_without_a_model(client: TestClient, tmp_path: Path) -> Non
         pytest.param(NoObjectFound("nothing"), 422, "no_object_found", id="no-object"),
         pytest.param(ModelNotLoaded("none"), 503, "model_not_loaded", id="no-model"),
         pytest.param(ModelStoreError("corrupt"), 503, "model_store_error", id="store"),
+        pytest.param(ModelNotFoundError("no v9"), 404, "model_not_found", id="no-version"),
+        pytest.param(ActivationRefused("tampered"), 409, "activation_refused", id="activation"),
+        pytest.param(DatasetPathRefused("outside"), 403, "dataset_path_refused", id="outside-roots"),
+        pytest.param(DatasetNotFoundError("missing"), 422, "dataset_not_found", id="no-dataset"),
+        pytest.param(ApiKeyMissing("no key"), 401, "api_key_missing", id="no-key"),
+        pytest.param(ApiKeyInvalid("wrong key"), 403, "api_key_invalid", id="wrong-key"),
         pytest.param(GraspError("other"), 500, "grasp_error", id="root"),
     ],
 )
