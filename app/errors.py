@@ -27,6 +27,10 @@ HTTP status in one place, and each class carries the machine-readable ``code`` s
         ├── ModelIntegrityError         model_integrity      (artefact altered, truncated or of untrusted types)
         ├── ModelIncompatibleError      model_incompatible   (made by other library or feature-set versions)
         └── ActivationRefused           activation_refused   (a version that fails its checks is not activated)
+    TrainingJobError                    training_job_error   (a /train job cannot be started, found or cancelled)
+    ├── TrainingJobRunning              training_job_running (one job per model name at a time)
+    ├── TrainingJobNotFound             training_job_not_found
+    └── TrainingJobFinished             training_job_finished (a finished job cannot be cancelled)
     ApiKeyError                         api_key_error        (the request lacks the operator's key)
     ├── ApiKeyMissing                   api_key_missing      (no X-API-Key header)
     └── ApiKeyInvalid                   api_key_invalid      (a key, but not the configured one)
@@ -180,6 +184,34 @@ class ActivationRefused(ModelStoreError):  # noqa: N818
     """A version was not made active because its artefact fails the checks a load makes."""
 
     code = "activation_refused"
+
+
+class TrainingJobError(GraspError):
+    """A training job cannot be started, found or cancelled. ``fields`` join the error body."""
+
+    code = "training_job_error"
+
+    def __init__(self, message: str, **fields: str | None) -> None:
+        super().__init__(message)
+        self.fields = fields
+
+
+class TrainingJobRunning(TrainingJobError):  # noqa: N818 - the condition's name
+    """A job for this model name is running; ``fields["job_id"]`` names it."""
+
+    code = "training_job_running"
+
+
+class TrainingJobNotFound(TrainingJobError):  # noqa: N818
+    """No job with that id in the store."""
+
+    code = "training_job_not_found"
+
+
+class TrainingJobFinished(TrainingJobError):  # noqa: N818
+    """The job has already finished; there is nothing to cancel."""
+
+    code = "training_job_finished"
 
 
 class ApiKeyError(GraspError):

@@ -13,13 +13,14 @@ from starlette.formparsers import MultiPartParser
 from app import __version__
 from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
-from app.api.routes import grasp, health, models
+from app.api.routes import grasp, health, models, train
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
 from app.core import parallel
 from app.core.detector import GraspDetector
 from app.errors import ModelStoreError, NoObjectFound
 from app.store import ModelStore
+from app.training.jobs import JobStore
 
 logger = logging.getLogger(__name__)
 
@@ -51,6 +52,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         logging.basicConfig(level=settings.log_level)
         parallel.set_threads(settings.detection_threads)
+        failed = JobStore(settings.model_store_dir).reconcile()
+        if failed:
+            logger.warning("training jobs whose worker stopped without a result, now failed: %s", ", ".join(failed))
         app.state.service = _load_model(settings)
         if not app.state.service.ready:
             logger.warning("service not ready: %s", app.state.service.not_ready_reason)
@@ -74,5 +78,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(health.router, dependencies=[ApiKeyIfAll])
     app.include_router(grasp.router, dependencies=[ApiKeyIfAll])
-    app.include_router(models.router)  # its routes say which need the key
+    app.include_router(models.router)  # these two routers' routes say which need the key
+    app.include_router(train.router)
     return app

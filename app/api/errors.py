@@ -20,6 +20,9 @@ from app.errors import (
     ModelNotLoaded,
     ModelStoreError,
     NoObjectFound,
+    TrainingJobFinished,
+    TrainingJobNotFound,
+    TrainingJobRunning,
     UploadTooLargeError,
 )
 
@@ -31,6 +34,9 @@ STATUS_BY_FAMILY: tuple[tuple[type[GraspError], int], ...] = (
     (NoObjectFound, 422),
     (DatasetPathRefused, 403),
     (DatasetError, 422),  # a dataset named in a request that cannot be read: the request is at fault
+    (TrainingJobRunning, 409),
+    (TrainingJobFinished, 409),
+    (TrainingJobNotFound, 404),
     (ApiKeyMissing, 401),
     (ApiKeyInvalid, 403),
     (ModelNotLoaded, 503),
@@ -47,7 +53,8 @@ def status_for(error: GraspError) -> int:
 
 async def _grasp_error_handler(_request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, GraspError)  # registered for GraspError only
-    return JSONResponse(status_code=status_for(exc), content={"detail": str(exc), "code": exc.code})
+    fields = getattr(exc, "fields", {})  # e.g. the running job's id beside a 409
+    return JSONResponse(status_code=status_for(exc), content={"detail": str(exc), "code": exc.code, **fields})
 
 
 async def _validation_error_handler(_request: Request, exc: Exception) -> JSONResponse:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, Field
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class HealthResponse(BaseModel):
@@ -165,3 +167,64 @@ class ActivationResponse(BaseModel):
     name: str
     version: str
     previous_version: str | None
+
+
+class TrainRequest(BaseModel):
+    """A training job: which dataset folders (under the data roots), the model name, the config, whether the
+    published version becomes the active one."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    dataset_paths: list[str] | None = Field(default=None, max_length=16, examples=[["cornell", "jacquard-more"]])
+    dataset_path: str | None = Field(default=None, description="One folder; instead of `dataset_paths`.")
+    name: str = Field(default="grasp-forest", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=100)
+    config: dict[str, Any] = Field(default_factory=dict, description="TrainingConfig fields; missing ones default.")
+    activate: bool = True
+
+    @model_validator(mode="after")
+    def _one_way_to_name_the_data(self) -> TrainRequest:
+        if (self.dataset_paths is None) == (self.dataset_path is None):
+            raise ValueError("give dataset_paths (a list) or dataset_path (one folder), not both or neither")
+        return self
+
+    @property
+    def paths(self) -> list[str]:
+        return self.dataset_paths if self.dataset_paths is not None else [self.dataset_path or ""]
+
+
+class TrainAccepted(BaseModel):
+    """A started job."""
+
+    job_id: str
+    status_url: str
+
+
+class TrainJobOut(BaseModel):
+    """A job's record (see `app/training/jobs.py`) and where to poll it."""
+
+    job_id: str
+    name: str
+    dataset_paths: list[str]
+    activate: bool
+    state: Literal["queued", "running", "succeeded", "failed", "cancelled"]
+    stages: list[str] = Field(description="The job's stages in order (known once the worker starts).")
+    stage: str | None = Field(description="The stage running now.")
+    progress: float = Field(ge=0.0, le=1.0, description="Share of the stages done.")
+    created_at: str
+    started_at: str | None
+    ended_at: str | None
+    heartbeat_at: str | None
+    pid: int | None
+    host: str | None
+    cancel_requested: bool
+    version: str | None = Field(description="The published version, once succeeded.")
+    cross_validation: dict[str, Any] | None = Field(description="Its per-rectangle CV, once succeeded.")
+    error: str | None = Field(description="Why it failed or was cancelled.")
+    status_url: str
+    log_tail: list[str] | None = Field(default=None, description="The log's last lines (GET /train/{job_id}).")
+
+
+class TrainJobsOut(BaseModel):
+    """Recent jobs, most recent first."""
+
+    jobs: list[TrainJobOut]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -51,6 +51,16 @@ class ForestConfig:
     bootstrap: bool = False
     weighting: Literal["none", "accuracy", "thesis"] = "thesis"
     validation_fraction: float = 0.2
+
+    def __post_init__(self) -> None:
+        _check_int("forest.n_estimators", self.n_estimators, 1, 4096)
+        _check_int("forest.min_samples_split", self.min_samples_split, 2, 10**6)
+        if self.max_depth is not None:
+            _check_int("forest.max_depth", self.max_depth, 1, 1000)
+        _check_choice("forest.criterion", self.criterion, ("gini", "entropy", "log_loss"))
+        _check_choice("forest.weighting", self.weighting, ("none", "accuracy", "thesis"))
+        if not (isinstance(self.validation_fraction, int | float) and 0.0 <= self.validation_fraction < 1.0):
+            raise ValueError(f"forest.validation_fraction must be in [0, 1), got {self.validation_fraction!r}")
 
 
 @dataclass(frozen=True)
@@ -94,6 +104,32 @@ class TrainingConfig:
     ranking_folds: int = 3
     calibration: CalibrationMethod = "platt"
 
+    def __post_init__(self) -> None:
+        """Values a run could only fail on later (a job minutes in), refused when the config is made."""
+        _check_int("seed", self.seed, 0, 2**32 - 1)
+        _check_int("search_rounds", self.search_rounds, 0, 10)
+        _check_int("cv_folds", self.cv_folds, 2, 50)
+        _check_int("ranking_folds", self.ranking_folds, 0, 50)
+        if self.ranking_folds == 1:
+            raise ValueError("ranking_folds must be 0 (no ranking study) or at least 2, got 1")
+        if not isinstance(self.n_jobs, int) or isinstance(self.n_jobs, bool) or self.n_jobs == 0:
+            raise ValueError(f"n_jobs must be a non-zero integer (-1: every core), got {self.n_jobs!r}")
+        try:
+            feature_set(self.feature_set)
+        except KeyError as error:
+            raise ValueError(error.args[0]) from None
+        _check_choice("calibration", self.calibration, ("platt", "isotonic"))
+        _check_choice("size_weighting", self.size_weighting, ("image", "positive"))
+        for key in ("opening_percentiles", "jaw_percentiles"):
+            values = getattr(self, key)
+            if not values or not all(isinstance(v, int | float) and 0 <= v <= 100 for v in values):
+                raise ValueError(f"{key} must be one or more percentiles in [0, 100], got {values!r}")
+        if not all(isinstance(f, int | float) and 0.1 <= f <= 10 for f in self.scale_augment):
+            raise ValueError(f"scale_augment factors must lie in [0.1, 10], got {self.scale_augment!r}")
+        weight = self.first_step_weight
+        if weight is not None and not (isinstance(weight, int | float) and 0.0 <= weight <= 1.0):
+            raise ValueError(f"first_step_weight must be null or in [0, 1], got {weight!r}")
+
     @classmethod
     def from_dict(cls, values: dict) -> TrainingConfig:
         """From a (nested) dict such as a parsed JSON or TOML file; unknown keys raise ``TypeError``."""
@@ -127,6 +163,16 @@ class TrainingConfig:
     def as_dict(self) -> dict:
         """Plain-data form (for metadata)."""
         return asdict(self)
+
+
+def _check_int(name: str, value: object, low: int, high: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
+        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+
+
+def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
 
 
 def _forest(config: TrainingConfig, weighting: str | None = None) -> WeightedRandomForestClassifier:
@@ -204,13 +250,26 @@ def fit_model(rows: LabelledFeatures, config: TrainingConfig, columns: NDArray[n
     )
 
 
+def training_stages(config: TrainingConfig) -> list[str]:
+    """The stages :func:`train_model` goes through, in order, as it reports them to ``on_stage``."""
+    rounds = [f"search round {k}" for k in range(1, config.search_rounds + 1)]
+    return ["features", *rounds, *(["ranking study"] if config.ranking_folds >= 2 else [])]
+
+
 def train_model(
-    samples: Sequence[GraspSample], config: TrainingConfig, *, progress: bool = False
+    samples: Sequence[GraspSample],
+    config: TrainingConfig,
+    *,
+    progress: bool = False,
+    on_stage: Callable[[str], None] | None = None,
 ) -> tuple[GraspModel, LabelledFeatures]:
     """The whole recipe on labelled samples: mined examples → model, then ``search_rounds`` times: the model's
     own first-step candidates on every training image (labelled by the metric) join the examples and the model
     is refitted — so the forest learns to rank the population the search hands it. Everything happens on the
-    samples at the canonical scale (:func:`training_frames`)."""
+    samples at the canonical scale (:func:`training_frames`). ``on_stage`` hears each of :func:`training_stages`
+    as it starts."""
+    report = on_stage or (lambda _stage: None)
+    report("features")
     samples, rescaled = training_frames(samples, config)
     rows = training_rows(
         samples,
@@ -224,6 +283,7 @@ def train_model(
     )
     model = fit_model(rows, config)
     for round_index in range(config.search_rounds):
+        report(f"search round {round_index + 1}")
         detector = GraspDetector(model)
 
         def search_candidates(sample: GraspSample, detector: GraspDetector = detector) -> NDArray[np.float64]:
@@ -251,6 +311,8 @@ def train_model(
             int((rows.kinds == "search").sum()),
         )
     originals = [sample for sample, copy in zip(samples, rescaled, strict=True) if not copy]
+    if config.ranking_folds >= 2:
+        report("ranking study")
     return choose_and_calibrate(model, rows, originals, config), rows
 
 

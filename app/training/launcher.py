@@ -1,0 +1,61 @@
+"""Start a training job: claim the model name's lock, write the job's record and config, and start the worker
+(:mod:`app.training.worker`) as a child process in a session of its own, holding the lock. Nothing here runs the
+training; the caller (the ``/train`` route) returns at once."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+
+from app.training.jobs import CONFIG, LOG, JobRecord, JobStore
+from app.training.train import TrainingConfig
+from app.training.worker import CANCEL
+
+
+def submit(
+    store_root: Path,
+    name: str,
+    dataset_paths: Sequence[Path],
+    config: TrainingConfig,
+    *,
+    activate: bool = True,
+) -> JobRecord:
+    """Queue a job and start its worker; raises :class:`TrainingJobRunning` while one runs for ``name``."""
+    jobs = JobStore(store_root)
+    job_id = jobs.new_id()
+    lock_fd = jobs.claim(name, job_id)
+    try:
+        record = jobs.write(
+            JobRecord(job_id=job_id, name=name, dataset_paths=[str(p) for p in dataset_paths], activate=activate)
+        )
+        folder = jobs.folder(job_id)
+        (folder / CONFIG).write_text(json.dumps(config.as_dict(), indent=2) + "\n")
+        with (folder / LOG).open("ab") as log:
+            process = subprocess.Popen(
+                [sys.executable, "-m", "app.training.worker", str(folder)],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                pass_fds=(lock_fd,),  # held, unused, until the worker ends: that is the lock's lifetime
+                start_new_session=True,  # a signal to the API's process group does not reach the job
+                cwd=Path.cwd(),
+            )
+    finally:
+        os.close(lock_fd)  # the worker's inherited copy keeps the lock
+    # Reap the child when it ends, so it does not linger as a zombie of the API's process.
+    threading.Thread(target=process.wait, name=f"reap-{job_id[:8]}", daemon=True).start()
+    return record
+
+
+def request_cancel(store_root: Path, job_id: str) -> JobRecord:
+    """Ask a job to stop (its worker sees the request within a heartbeat); returns its record as it stands."""
+    jobs = JobStore(store_root)
+    record = jobs.get(job_id)
+    if not record.state.finished:
+        (jobs.folder(job_id) / CANCEL).touch()
+    return record

@@ -1,0 +1,119 @@
+"""The training job's work from dataset folders to a published version, in named stages, for the command line
+(``python -m app.training``) and the ``/train`` worker (:mod:`app.training.worker`) alike."""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.datasets.opening import open_dataset
+from app.errors import DatasetError
+from app.store import ModelStore, StoredModel
+from app.training.cross_validation import cross_validate
+from app.training.samples import load_samples
+from app.training.train import TrainingConfig, selected_per_group, train_model, training_stages
+
+logger = logging.getLogger("app.training")
+
+StageCallback = Callable[[str], None]
+
+
+def dataset_digest(root: Path) -> str:
+    """sha256 over the relative path and bytes of every file under ``root`` (sorted), to tie a model to its data."""
+    digest = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        digest.update(str(path.relative_to(root)).encode() + b"\0")
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _dataset_entry(path: Path, samples: list) -> dict:
+    return {
+        "path": str(path.resolve()),
+        "kind": samples[0].dataset if samples else "",
+        "digest_sha256": dataset_digest(path),
+        "images": len(samples),
+        "positives": sum(len(s.positives) for s in samples),
+        "negatives": sum(len(s.negatives) for s in samples),
+        "objects": len({s.object_id for s in samples if s.object_id}),
+    }
+
+
+def job_stages(config: TrainingConfig, *, cv: bool) -> list[str]:
+    """Every stage :func:`train_and_publish` reports, in order."""
+    return ["reading", *training_stages(config), *(["cross-validation"] if cv else []), "publishing"]
+
+
+@dataclass(frozen=True)
+class TrainingResult:
+    """What a run published, its per-rectangle CV (``None`` when skipped) and how long it took (seconds)."""
+
+    published: StoredModel
+    cross_validation: dict[str, Any] | None
+    train_s: float
+    publish_s: float
+    total_s: float
+
+
+def train_and_publish(
+    dataset_paths: Sequence[Path],
+    config: TrainingConfig,
+    *,
+    store: Path,
+    name: str,
+    activate: bool = True,
+    development: bool = False,
+    cv: bool = True,
+    cv_split: str = "image",
+    progress: bool = False,
+    on_stage: StageCallback | None = None,
+    extra_metadata: dict[str, Any] | None = None,
+) -> TrainingResult:
+    """Read, train, cross-validate and publish (see ``python -m app.training --help``); ``on_stage`` hears each
+    of :func:`job_stages` as it starts. Raises :class:`DatasetError` (and other :class:`GraspError`) on bad data."""
+    report = on_stage or (lambda _stage: None)
+    start = time.perf_counter()
+    report("reading")
+    samples = load_samples(dataset_paths, locked="exclude" if development else "include")
+    if not samples:
+        raise DatasetError(f"{', '.join(map(str, dataset_paths))}: no labelled positive rectangle")
+    logger.info("read %d images from %s", len(samples), ", ".join(map(str, dataset_paths)))
+    by_path = [(path, set(open_dataset(path).sample_ids)) for path in dataset_paths]
+    model, rows = train_model(samples, config, progress=progress, on_stage=report)
+    kinds = {k: int(v) for k, v in Counter(rows.kinds.tolist()).items()}
+    logger.info("%d rows (%d graspable): %s", len(rows.labels), int(rows.labels.sum()), kinds)
+    train_s = time.perf_counter() - start
+    logger.info("fitted in %.1f s from reading the files", train_s)
+    scores = None
+    if cv:
+        report("cross-validation")
+        cv_start = time.perf_counter()
+        scores = cross_validate(rows, config, cv_split)
+        scores["seconds"] = round(time.perf_counter() - cv_start, 1)
+        logger.info("%s-wise %d-fold CV: %s (%.0f s)", cv_split, config.cv_folds, scores["mean"], scores["seconds"])
+    metadata = {
+        "datasets": [_dataset_entry(path, [s for s in samples if s.sample_id in ids]) for path, ids in by_path],
+        "locked_objects": "excluded" if development else "included",
+        "training_rows": {"total": len(rows.labels), "graspable": int(rows.labels.sum()), "by_kind": kinds},
+        "config": config.as_dict(),
+        "selected_features": model.selected_names,
+        "selected_per_group": selected_per_group(model),
+        "tree_weights": np.round(model.forest.tree_weights_, 6).tolist(),
+        "cross_validation": scores,
+        "ranking_study": model.ranking_study,
+        "train_seconds": round(train_s, 1),
+        **(extra_metadata or {}),
+    }
+    report("publishing")
+    publish_start = time.perf_counter()
+    published = ModelStore(store).publish(name, model, metadata, activate=activate)
+    publish_s = time.perf_counter() - publish_start
+    return TrainingResult(published, scores, train_s, publish_s, time.perf_counter() - start)
