@@ -33,6 +33,11 @@ class Settings(BaseSettings):
             "training through the API."
         ),
     )
+    reload_interval_s: float = Field(
+        default=2.0,
+        ge=0.0,
+        description="How often to check the store's latest pointer and switch to a new version (0: never).",
+    )
     api_key: SecretStr | None = Field(
         default=None,
         description="When set, /train and model activation need it in the X-API-Key header.",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import gc
 import logging
 from collections.abc import AsyncIterator
@@ -13,35 +15,14 @@ from starlette.formparsers import MultiPartParser
 from app import __version__
 from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
+from app.api.reload import ModelWatcher, load_service_state
 from app.api.routes import grasp, health, models, train
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
 from app.core import parallel
-from app.core.detector import GraspDetector
-from app.errors import ModelStoreError, NoObjectFound
-from app.store import ModelStore
 from app.training.jobs import JobStore
 
 logger = logging.getLogger(__name__)
-
-
-def _load_model(settings: Settings) -> ServiceState:
-    """The model named by the settings, or a state that says why there is none (the service still starts, and
-    ``/ready`` reports the reason, e.g. a tampered or incompatible artefact)."""
-    model_dir = settings.model_store_dir / settings.model_name
-    if not model_dir.is_dir():
-        return ServiceState(model=None, not_ready_reason=f"no model in {model_dir}")
-    try:
-        stored = ModelStore(settings.model_store_dir).load(settings.model_name, settings.model_version)
-    except ModelStoreError as error:
-        return ServiceState(model=None, not_ready_reason=f"{error.code}: {error}")
-    logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
-    detector = GraspDetector(stored.model)
-    try:
-        logger.info("detector warmed up in %.1f s", detector.warm_up())
-    except NoObjectFound as error:  # e.g. a model whose rectangles do not fit the small warm-up frame
-        logger.warning("detector warm-up found no grasp (%s); the first request may compile some kernels", error)
-    return ServiceState(model=stored, not_ready_reason="", detector=detector)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -55,14 +36,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         failed = JobStore(settings.model_store_dir).reconcile()
         if failed:
             logger.warning("training jobs whose worker stopped without a result, now failed: %s", ", ".join(failed))
-        app.state.service = _load_model(settings)
+        app.state.service = load_service_state(settings)
         if not app.state.service.ready:
             logger.warning("service not ready: %s", app.state.service.not_ready_reason)
+        watching = None
+        if settings.model_version == "latest" and settings.reload_interval_s > 0:
+            watching = asyncio.create_task(ModelWatcher(app, settings).run(), name="model-watcher")
         # What start-up built (the model, FastAPI, pydantic: ~270k objects) lives as long as the process: keep it
         # out of the cyclic collector's full passes, which otherwise walk it during a request (measured: a full
         # pass 364 ms with it, 0.2 ms frozen).
         gc.freeze()
         yield
+        if watching is not None:
+            watching.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await watching
 
     app = FastAPI(
         title="Grasp-rectangle service",

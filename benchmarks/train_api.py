@@ -9,7 +9,8 @@ Start the service on a copy of the store first, so the demo's version does not l
     python -m benchmarks.train_api --url http://127.0.0.1:8012 --key change-me
 
 It trains ``grasp-forest`` on ``../shared/data/cornell`` (the default config), sends pcd0100 to ``/grasp`` ten at a
-time while the job runs, then activates the version that was active before (the rollback).
+time while the job runs, waits for ``/ready`` to name the job's version (no restart), then activates the version
+that was active before (the rollback) and waits for ``/ready`` to name that one again.
 """
 
 from __future__ import annotations
@@ -34,6 +35,16 @@ def _grasp_ms(client: httpx.Client, files: dict, requests: int) -> dict:
         response.raise_for_status()
         versions.add(response.json()["model_version"])
     return {"p50_ms": round(statistics.median(times), 1), "requests": requests, "versions": sorted(versions)}
+
+
+def _ready_on(client: httpx.Client, version: str | None, timeout_s: float = 30.0) -> dict:
+    """``/ready`` once it names ``version`` (the replica follows the pointer by itself), with how long that took."""
+    start = time.monotonic()
+    while True:
+        ready = client.get("/ready").json()
+        if ready.get("model_version") == version or time.monotonic() - start > timeout_s:
+            return {**ready, "seconds_until_serving": round(time.monotonic() - start, 2)}
+        time.sleep(0.1)
 
 
 def run(url: str, key: str, out: Path) -> dict:
@@ -68,9 +79,10 @@ def run(url: str, key: str, out: Path) -> dict:
         "p50_ms_median_over_windows": round(statistics.median(during), 1) if during else None,
         "windows_of_10": len(during),
     }
-    report["ready_after_job"] = client.get("/ready").json()
+    report["ready_after_job"] = _ready_on(client, job["version"])
     response = client.post(f"/models/grasp-forest/{before}/activate", headers=headers)
     report["rollback"] = {"status": response.status_code, "body": response.json()}
+    report["ready_after_rollback"] = _ready_on(client, before)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2) + "\n")
     return report
@@ -83,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("reports/train_api/demo.json"))
     args = parser.parse_args(argv)
     report = run(args.url, args.key, args.out)
-    print(json.dumps({k: report[k] for k in ("grasp_idle", "grasp_during_job", "job", "rollback")}, indent=1))
+    keys = ("grasp_idle", "grasp_during_job", "job", "ready_after_job", "rollback", "ready_after_rollback")
+    print(json.dumps({k: report[k] for k in keys}, indent=1))
     return 0
 
 

@@ -93,8 +93,8 @@ async def model_metadata(name: ModelName, version: ModelVersion, settings: Setti
     dependencies=[ApiKeyRequired],
 )
 async def activate(name: ModelName, version: ModelVersion, settings: SettingsDep) -> ActivationResponse:
-    """Verify the version as a load would, then point ``latest`` at it. A running replica keeps serving the model
-    it loaded (``GET /models`` says which) until it restarts: replicas do not watch the pointer yet."""
+    """Verify the version as a load would, then point ``latest`` at it; every replica following the pointer
+    (:mod:`app.api.reload`) switches to it within its reload interval."""
     store = ModelStore(settings.model_store_dir)
     if version not in store.versions(name):
         raise ModelNotFoundError(f"no version {version!r} of model {name!r}")
