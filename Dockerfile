@@ -9,7 +9,8 @@ WORKDIR /srv
 COPY pyproject.toml README.md ./
 COPY app ./app
 COPY clients ./clients
-RUN pip install --no-cache-dir .
+# The dask extra: the same image serves, and runs the optional Dask scheduler and workers (docker-compose.yml).
+RUN pip install --no-cache-dir ".[dask]"
 COPY model_store ./model_store
 
 ENV GRASP_MODEL_STORE_DIR=/srv/model_store

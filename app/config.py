@@ -38,6 +38,10 @@ class Settings(BaseSettings):
         ge=0.0,
         description="How often to check the store's latest pointer and switch to a new version (0: never).",
     )
+    dask_scheduler: str | None = Field(
+        default=None,
+        description="Dask scheduler address (tcp://host:8786) for jobs started by /train; unset: the worker's cores.",
+    )
     api_key: SecretStr | None = Field(
         default=None,
         description="When set, /train and model activation need it in the X-API-Key header.",

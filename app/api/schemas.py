@@ -206,6 +206,7 @@ class TrainJobOut(BaseModel):
     name: str
     dataset_paths: list[str]
     activate: bool
+    scheduler: str | None = Field(description="The Dask scheduler its parallel work ran on (null: the worker's cores).")
     state: Literal["queued", "running", "succeeded", "failed", "cancelled"]
     stages: list[str] = Field(description="The job's stages in order (known once the worker starts).")
     stage: str | None = Field(description="The stage running now.")

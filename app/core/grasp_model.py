@@ -3,6 +3,7 @@ grasp sizes seen in training."""
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,6 +88,39 @@ class GraspModel:
         """Names of the selected features."""
         names = feature_set(self.feature_set_name).names
         return [names[i] for i in self.selected_columns]
+
+    def fingerprint(self) -> str:
+        """sha256 over everything the model learnt and every setting that shapes its answers: the selected columns,
+        each tree's nodes, the tree weights, the scorer, the sizes, the ranking weight, the calibration and the
+        configs. Two trainings that made the same model give the same fingerprint; the artefact's own bytes
+        differ between any two saves (the zip's timestamps and skops's object ids), so they cannot say that."""
+        digest = hashlib.sha256()
+
+        def add(value: object) -> None:
+            if isinstance(value, np.ndarray):
+                digest.update(f"{value.dtype}{value.shape}".encode())
+                digest.update(np.ascontiguousarray(value).tobytes())
+            else:
+                digest.update(repr(value).encode())
+
+        add(self.feature_set_name)
+        add(np.asarray(self.selected_columns))
+        for tree in self.forest.estimators_:
+            nodes = tree.tree_
+            for array in (nodes.children_left, nodes.children_right, nodes.feature, nodes.threshold, nodes.value):
+                add(np.asarray(array))
+        add(np.asarray(self.forest.tree_weights_))
+        add(np.asarray(self.forest.classes_))
+        add(np.asarray(self.scorer.weights))
+        add(float(self.scorer.bias))
+        add(np.asarray(self.positive_sizes_px))
+        add(None if self.positive_weights is None else np.asarray(self.positive_weights))
+        add(float(self.first_step_weight))
+        if self.calibration is not None:
+            add(np.asarray(self.calibration.scores))
+            add(np.asarray(self.calibration.probabilities))
+        add((self.scale_config, self.foreground_config, self.size_percentiles))
+        return digest.hexdigest()
 
     def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:
         """P(graspable) (n,) for full feature vectors (n, D) of the model's feature set."""

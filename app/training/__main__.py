@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from app.errors import GraspError
+from app.training.backend import parallel_backend
 from app.training.pipeline import train_and_publish
 from app.training.train import TrainingConfig
 
@@ -37,6 +38,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--cv-split", choices=["image", "object"], default="image")
     parser.add_argument("--no-activate", action="store_true", help="publish without making it the latest")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--scheduler", help="run the parallel work on this Dask scheduler (tcp://host:8786); default: this machine"
+    )
     return parser
 
 
@@ -49,17 +53,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: bad config {args.config}: {error}", file=sys.stderr)
         return 2
     try:
-        result = train_and_publish(
-            args.dataset,
-            config,
-            store=args.store,
-            name=args.name,
-            activate=not args.no_activate,
-            development=args.development,
-            cv=not args.no_cv,
-            cv_split=args.cv_split,
-            progress=not args.quiet,
-        )
+        with parallel_backend(args.scheduler):
+            result = train_and_publish(
+                args.dataset,
+                config,
+                store=args.store,
+                name=args.name,
+                activate=not args.no_activate,
+                development=args.development,
+                cv=not args.no_cv,
+                cv_split=args.cv_split,
+                progress=not args.quiet,
+                extra_metadata={"parallel_backend": f"dask {args.scheduler}" if args.scheduler else "local"},
+            )
     except GraspError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -67,6 +67,7 @@ class JobRecord:
     name: str
     dataset_paths: list[str]
     activate: bool
+    scheduler: str | None = None
     state: JobState = JobState.QUEUED
     stages: list[str] = field(default_factory=list)
     stage: str | None = None

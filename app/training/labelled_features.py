@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from joblib import Parallel, delayed
 from numpy.typing import NDArray
 from tqdm import tqdm
 
@@ -107,8 +106,9 @@ def training_rows(
     the samples that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask.
 
     Deterministic for a ``seed``: each image's draws come from its own generator seeded by (seed, image index),
-    so the images are worked on ``workers`` at a time (default: one per core; the maps, the search and OpenCV
-    release the GIL for much of their work) and the rows, stacked in image order, are the same as one at a time.
+    so the images are worked on ``workers`` at a time (default: one per core, or the Dask cluster's; the maps,
+    the search and OpenCV release the GIL for much of their work) and the rows, stacked in image order, are the
+    same as one at a time.
     """
     jobs = [
         (index, copy_index, mirrored)
@@ -128,6 +128,7 @@ def training_rows(
             copy, examples.params, examples.labels, examples.kinds, mirrored, feature_set_name, is_copy, foreground
         )
 
-    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        parts = list(tqdm(pool.map(rows_of, jobs), total=len(jobs), desc="features", unit="copy", disable=not progress))
+    # joblib, so that a Dask backend (app.training.backend) spreads the images over a cluster; here, threads.
+    run = Parallel(n_jobs=workers or -1, prefer="threads", return_as="generator")(delayed(rows_of)(j) for j in jobs)
+    parts = list(tqdm(run, total=len(jobs), desc="features", unit="copy", disable=not progress))
     return _stack(parts)

@@ -24,14 +24,22 @@ def submit(
     config: TrainingConfig,
     *,
     activate: bool = True,
+    scheduler: str | None = None,
 ) -> JobRecord:
-    """Queue a job and start its worker; raises :class:`TrainingJobRunning` while one runs for ``name``."""
+    """Queue a job and start its worker (its parallel work on the Dask cluster at ``scheduler``, when given);
+    raises :class:`TrainingJobRunning` while one runs for ``name``."""
     jobs = JobStore(store_root)
     job_id = jobs.new_id()
     lock_fd = jobs.claim(name, job_id)
     try:
         record = jobs.write(
-            JobRecord(job_id=job_id, name=name, dataset_paths=[str(p) for p in dataset_paths], activate=activate)
+            JobRecord(
+                job_id=job_id,
+                name=name,
+                dataset_paths=[str(p) for p in dataset_paths],
+                activate=activate,
+                scheduler=scheduler,
+            )
         )
         folder = jobs.folder(job_id)
         (folder / CONFIG).write_text(json.dumps(config.as_dict(), indent=2) + "\n")

@@ -110,6 +110,7 @@ def train_and_publish(
         "cross_validation": scores,
         "ranking_study": model.ranking_study,
         "train_seconds": round(train_s, 1),
+        "model_fingerprint": model.fingerprint(),  # equal for equal models, unlike the artefact's bytes
         **(extra_metadata or {}),
     }
     report("publishing")

@@ -18,6 +18,7 @@ import threading
 import traceback
 from pathlib import Path
 
+from app.training.backend import parallel_backend
 from app.training.jobs import CONFIG, HEARTBEAT_S, JobState, JobStore, now
 from app.training.pipeline import job_stages, train_and_publish
 from app.training.train import TrainingConfig
@@ -67,15 +68,17 @@ class _Worker:
             self.stages = job_stages(config, cv=True)
             self.jobs.update(self.job_id, stages=self.stages)
             threading.Thread(target=self._heartbeat, name="heartbeat", daemon=True).start()
-            result = train_and_publish(
-                [Path(p) for p in record.dataset_paths],
-                config,
-                store=self.jobs.root.parent,
-                name=record.name,
-                activate=record.activate,
-                on_stage=self._on_stage,
-                extra_metadata={"training_job": self.job_id},
-            )
+            backend = f"dask {record.scheduler}" if record.scheduler else "local"
+            with parallel_backend(record.scheduler):
+                result = train_and_publish(
+                    [Path(p) for p in record.dataset_paths],
+                    config,
+                    store=self.jobs.root.parent,
+                    name=record.name,
+                    activate=record.activate,
+                    on_stage=self._on_stage,
+                    extra_metadata={"training_job": self.job_id, "parallel_backend": backend},
+                )
         except Exception as error:  # the record must say why, whatever went wrong
             traceback.print_exc()
             with self.guard:

@@ -65,7 +65,14 @@ def start(body: TrainRequest, settings: SettingsDep, request: Request) -> JSONRe
         config = TrainingConfig.from_dict(body.config)
     except (TypeError, ValueError) as error:
         raise RequestFieldError(f"config: {error}") from None
-    record = submit(settings.model_store_dir, body.name, [c.path for c in checked], config, activate=body.activate)
+    record = submit(
+        settings.model_store_dir,
+        body.name,
+        [c.path for c in checked],
+        config,
+        activate=body.activate,
+        scheduler=settings.dask_scheduler,
+    )
     url = str(request.url_for("train_job", job_id=record.job_id))
     return JSONResponse(
         status_code=202, content={"job_id": record.job_id, "status_url": url}, headers={"Location": url}
