@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from app.errors import TrainingJobRunning
+from app.store import ModelStore
 
 JOBS_DIR = ".jobs"
 RECORD = "job.json"
@@ -150,13 +151,27 @@ class JobStore:
         return sorted(records, key=lambda r: r.created_at, reverse=True)[:limit]
 
     def reconcile(self) -> list[str]:
-        """Write ``failed`` into every record whose worker is gone; returns their ids (run at service start)."""
+        """Write ``failed`` into every record whose worker is gone, and clear what a publish it was killed in left
+        behind (a half-written version folder; the pointer never moved); returns their ids (run at service start)."""
         failed = []
         for record in self.list(limit=10_000):
             if record.state is JobState.FAILED and record.ended_at is None:  # read as failed, not yet written
                 self.write(replace(record, ended_at=now()))
                 failed.append(record.job_id)
+                self._remove_stale(record.name)
         return failed
+
+    def _remove_stale(self, name: str) -> None:
+        """The store's half-written folders of ``name``, removed only while no job holds the name's lock (a
+        running job's publish writes such a folder on purpose)."""
+        try:
+            fd = self.claim(name, "reconcile")
+        except TrainingJobRunning:
+            return
+        try:
+            ModelStore(self.root.parent).remove_stale(name)
+        finally:
+            os.close(fd)
 
     def log_tail(self, job_id: str, lines: int = LOG_TAIL_LINES) -> list[str]:
         try:

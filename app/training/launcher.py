@@ -16,6 +16,9 @@ from app.training.jobs import CONFIG, LOG, JobRecord, JobStore
 from app.training.train import TrainingConfig
 from app.training.worker import CANCEL
 
+#: The module ``python -m`` runs as the worker (tests put one in its place that stops mid-publish).
+WORKER_MODULE = "app.training.worker"
+
 
 def submit(
     store_root: Path,
@@ -45,7 +48,7 @@ def submit(
         (folder / CONFIG).write_text(json.dumps(config.as_dict(), indent=2) + "\n")
         with (folder / LOG).open("ab") as log:
             process = subprocess.Popen(
-                [sys.executable, "-m", "app.training.worker", str(folder)],
+                [sys.executable, "-m", WORKER_MODULE, str(folder)],
                 stdin=subprocess.DEVNULL,
                 stdout=log,
                 stderr=subprocess.STDOUT,

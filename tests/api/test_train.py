@@ -17,6 +17,7 @@ from app.datasets.synthetic import write_cornell_folder
 from app.main import create_app
 from app.store import ModelStore
 from app.training import jobs as jobs_module
+from app.training import launcher
 from tests.factories import make_grasp_model, make_scene
 
 #: Small and quick: a job takes a few seconds, most of it the worker's imports.
@@ -164,3 +165,32 @@ def test_a_worker_killed_mid_way_is_failed_after_the_next_start(
         assert body["state"] == "failed" and "without a result" in body["error"] and body["ended_at"] is not None
         assert client.get("/ready").json()["model_version"] == "v0001"
     assert ModelStore(store).versions("grasp-forest") == ["v0001"]
+
+
+def test_a_worker_killed_mid_publish_leaves_the_previous_model(
+    store: Path, data: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(launcher, "WORKER_MODULE", "tests.training.pausing_worker")
+    settings = Settings(model_store_dir=store, data_roots=(data,))
+    with TestClient(create_app(settings)) as client:
+        job_id = client.post("/train", json={"dataset_path": str(data / "cornell"), "config": QUICK}).json()["job_id"]
+        _until(lambda: any((store / "grasp-forest").glob(".tmp-*/metadata.json")), timeout_s=120)
+        body = client.get(f"/train/{job_id}").json()
+        assert body["stage"] == "publishing"
+        os.kill(body["pid"], signal.SIGKILL)
+    monkeypatch.setattr(jobs_module, "STALE_S", 0.5)
+    time.sleep(0.6)
+    with TestClient(create_app(settings)) as client:
+        body = client.get(f"/train/{job_id}").json()
+        assert body["state"] == "failed" and "without a result" in body["error"]
+        assert client.get("/ready").json()["model_version"] == "v0001"
+    models = ModelStore(store)
+    assert models.versions("grasp-forest") == ["v0001"] and models.active_version("grasp-forest") == "v0001"
+    assert not list((store / "grasp-forest").glob(".tmp-*")), "the half-written version was cleared"
+
+
+def _until(condition, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "condition not met in time"
+        time.sleep(0.1)
