@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from functools import lru_cache
 from pathlib import Path
@@ -49,6 +50,17 @@ class Settings(BaseSettings):
     api_key_all: bool = Field(
         default=False, description="With api_key set: every endpoint needs the key, /grasp and /health included."
     )
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _level_in_any_case(cls, value: Any) -> Any:
+        """``warning`` (uvicorn's spelling) as well as ``WARNING``; an unknown name is refused here, not at start."""
+        if isinstance(value, str):
+            name = value.strip().upper()
+            if name not in logging.getLevelNamesMapping():
+                raise ValueError(f"unknown log level {value!r}; one of DEBUG, INFO, WARNING, ERROR, CRITICAL")
+            return name
+        return value
 
     @field_validator("data_roots", mode="before")
     @classmethod

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import logging
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.errors import (
     ActivationRefused,
@@ -25,6 +28,8 @@ from app.errors import (
     TrainingJobRunning,
     UploadTooLargeError,
 )
+
+logger = logging.getLogger(__name__)
 
 #: Status per error family, most specific first (the first ``isinstance`` match wins).
 STATUS_BY_FAMILY: tuple[tuple[type[GraspError], int], ...] = (
@@ -67,7 +72,7 @@ async def _validation_error_handler(_request: Request, exc: Exception) -> JSONRe
 
 
 #: Codes for the errors the framework raises itself (no route, wrong method), so every error body has a ``code``.
-HTTP_CODES = {404: "not_found", 405: "method_not_allowed"}
+HTTP_CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allowed", 413: "upload_too_large"}
 
 
 async def _http_error_handler(_request: Request, exc: Exception) -> JSONResponse:
@@ -78,9 +83,40 @@ async def _http_error_handler(_request: Request, exc: Exception) -> JSONResponse
     )
 
 
+class UnexpectedErrorMiddleware:
+    """The last line: an exception nothing else handled becomes a JSON 500 ``{"detail", "code": "internal_error"}``
+    with its traceback logged, and the connection stays usable (Starlette's own handler re-raises, and the server
+    then drops a keep-alive connection, failing the client's next request). Pure ASGI, so it adds nothing per
+    request beyond a ``try``."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def tracking_send(message: Message) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracking_send)
+        except Exception:
+            logger.exception("unexpected error in %s %s", scope.get("method"), scope.get("path"))
+            if started:  # the answer is half sent: nothing better than ending it
+                return
+            response = JSONResponse(status_code=500, content={"detail": "internal error", "code": "internal_error"})
+            await response(scope, receive, send)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     """Register the domain-error handler, and one that gives request-validation errors the same
     ``{"detail", "code"}`` shape as every other error."""
     app.add_exception_handler(GraspError, _grasp_error_handler)
     app.add_exception_handler(RequestValidationError, _validation_error_handler)
     app.add_exception_handler(StarletteHTTPException, _http_error_handler)
+    app.add_middleware(UnexpectedErrorMiddleware)

@@ -19,18 +19,65 @@ MAX_GRIPPER_TEXT = 400
 GRIPPER_KEYS = ("max_opening_m", "plate_width_m", "finger_depth_m", "min_opening_m")
 
 
-def _numbers(text: str, what: str) -> list[float]:
+#: The longest number field read, characters (16 numbers of a 4x4 transform need ~400).
+MAX_NUMBER_TEXT = 2000
+#: The longest single number, characters: enough for any float64 written out, not for a 400-digit integer.
+MAX_NUMBER_TOKEN = 32
+#: A number as these fields accept it: ASCII digits, an optional sign, point and exponent. Python's own float()
+#: would also take "525_0" (as 5250), non-ASCII digits, "nan" and "inf".
+_NUMBER_RE = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+
+
+def _token(token: str, what: str) -> float:
+    if len(token) > MAX_NUMBER_TOKEN or not _NUMBER_RE.fullmatch(token):
+        raise RequestFieldError(f"{what}: {token[:40]!r} is not a number")
+    value = float(token)
+    if not np.isfinite(value):
+        raise RequestFieldError(f"{what}: numbers must be finite, got {token[:40]!r}")
+    return value
+
+
+def _flat_numbers(value: object, what: str) -> list[float]:
+    if not isinstance(value, list) or not value or not all(isinstance(v, float) for v in value):
+        # (the parse hooks below make every JSON number a float, so a bool, string or object fails here)
+        raise RequestFieldError(f"{what}: expected a list of numbers")
+    return value
+
+
+def _flatten(value: object, what: str, square: int | None) -> list[float]:
+    """A JSON list of numbers, or a ``square`` × ``square`` matrix of them flattened row by row."""
+    if isinstance(value, list) and value and all(isinstance(row, list) for row in value):
+        if square is None or len(value) != square or any(len(row) != square for row in value):
+            raise RequestFieldError(f"{what}: a matrix here must be {square} x {square}")
+        return [number for row in value for number in _flat_numbers(row, what)]
+    return _flat_numbers(value, what)
+
+
+def _numbers(text: str, what: str, square: int | None = None) -> list[float] | dict[str, float]:
+    """Numbers from ``a,b,c`` (commas or spaces), a JSON list or matrix, or a JSON object of numbers; each finite,
+    ASCII, at most ``MAX_NUMBER_TOKEN`` characters; the text at most ``MAX_NUMBER_TEXT``; a matrix only
+    ``square`` × ``square``."""
     text = text.strip()
+    if len(text) > MAX_NUMBER_TEXT:
+        raise RequestFieldError(f"{what}: {len(text)} characters; at most {MAX_NUMBER_TEXT}")
+    if not text.startswith(("[", "{")):
+        return [_token(t, what) for t in re.split(r"[,\s]+", text) if t]
     try:
-        value = json.loads(text) if text.startswith(("[", "{")) else [float(t) for t in re.split(r"[,\s]+", text) if t]
-    except (ValueError, json.JSONDecodeError) as error:
-        raise RequestFieldError(f"{what}: cannot read {text!r} as numbers ({error})") from None
+        value = json.loads(
+            text,
+            parse_float=lambda t: _token(t, what),
+            parse_int=lambda t: _token(t, what),
+            parse_constant=lambda t: _token(t, what),  # NaN, Infinity: refused
+        )
+    except (ValueError, RecursionError) as error:
+        if isinstance(error, RequestFieldError):
+            raise
+        raise RequestFieldError(f"{what}: cannot read {text[:80]!r} as JSON numbers") from None
     if isinstance(value, dict):
-        return value  # type: ignore[return-value]
-    flat = np.asarray(value, dtype=np.float64).ravel().tolist()
-    if not all(np.isfinite(flat)):
-        raise RequestFieldError(f"{what}: numbers must be finite, got {text!r}")
-    return flat
+        if not all(isinstance(v, float) for v in value.values()):
+            raise RequestFieldError(f"{what}: every value of the object must be a number")
+        return value
+    return _flatten(value, what, square)
 
 
 def parse_intrinsics(text: str | None) -> CameraIntrinsics | None:
@@ -39,10 +86,10 @@ def parse_intrinsics(text: str | None) -> CameraIntrinsics | None:
         return None
     if re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", text.strip()):
         return CameraIntrinsics.preset(text.strip())
-    values = _numbers(text, "intrinsics")
+    values = _numbers(text, "intrinsics", square=3)
     if isinstance(values, dict):
         try:
-            return CameraIntrinsics(**{k: float(values[k]) for k in ("fx", "fy", "cx", "cy")})
+            return CameraIntrinsics(**{k: values[k] for k in ("fx", "fy", "cx", "cy")})
         except (KeyError, TypeError, ValueError) as error:
             raise IntrinsicsError(f"intrinsics object needs fx, fy, cx, cy: {error}") from None
     if len(values) == 4:
@@ -70,7 +117,7 @@ def parse_transform(text: str | None) -> NDArray[np.float64] | None:
     """A 4×4 camera-to-base transform: 16 numbers (row-major) or nested JSON."""
     if text is None or not text.strip():
         return None
-    values = _numbers(text, "camera_to_base")
+    values = _numbers(text, "camera_to_base", square=4)
     if isinstance(values, dict) or len(values) != 16:
         raise RequestFieldError(f"camera_to_base needs 16 numbers (a 4x4 matrix, row-major), got {text!r}")
     try:

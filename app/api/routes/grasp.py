@@ -24,6 +24,8 @@ from app.core.search import SearchConfig
 from app.datasets.render import draw_rectangles
 from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, UploadTooLargeError
 
+MIN_ANGLE_STEP_DEG = 1.0
+
 router = APIRouter(tags=["grasp"])
 #: Decodes a request's depth while its colour image decodes: a Cornell RGB PNG takes ~3.5 ms, its range TIFF ~1.2 ms.
 _DECODE_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="decode-depth")
@@ -165,7 +167,11 @@ def grasp(
     ] = None,
     max_objects: Annotated[int, Form(ge=1, le=10, description="Objects to search at most, largest first.")] = 3,
     top_k: Annotated[int, Form(ge=1, le=50)] = 5,
-    angle_step_deg: Annotated[float, Form(gt=0, le=90)] = SearchConfig().angle_step_deg,
+    angle_step_deg: Annotated[
+        float,
+        # At least 1°: the search's work grows as 180 / step (0.001° once asked for 30 GiB).
+        Form(ge=MIN_ANGLE_STEP_DEG, le=90, description="Angle between searched orientations, degrees (1–90)."),
+    ] = SearchConfig().angle_step_deg,
     approach: Annotated[Literal["optical_axis", "normal"], Form()] = "optical_axis",
     overlay: Annotated[bool, Form(description="Include the frame with the grasps drawn (PNG).")] = False,
 ) -> GraspResponse | Response:
