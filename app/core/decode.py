@@ -18,10 +18,11 @@ from typing import Literal
 import cv2
 import numpy as np
 import tifffile
+from numpy.lib import format as npy_format
 from numpy.typing import NDArray
 
 from app.core.png import PNG_MAGIC, decode_png
-from app.core.rgbd import CameraIntrinsics, range_to_depth
+from app.core.rgbd import MAX_SIDE_PX, CameraIntrinsics, range_to_depth
 from app.errors import FrameDtypeError, FrameShapeError, ImageDecodeError, IntrinsicsError
 
 JPEG_MAGIC = b"\xff\xd8\xff"
@@ -99,10 +100,32 @@ def _read_tiff(data: bytes) -> NDArray:
 
 
 def _read_npy(data: bytes) -> NDArray:
+    """A ``.npy`` array read strictly: its header parsed by numpy's own safe header reader, then checked before
+    any memory is set aside — a plain numeric dtype, two dimensions (or three with one channel) of at most
+    ``MAX_SIDE_PX`` each, and exactly the bytes the header promises (``np.load`` would try to allocate what a
+    header claims, and a malformed header raised errors other than ``ValueError``)."""
+    stream = io.BytesIO(data)
     try:
-        return np.load(io.BytesIO(data), allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise ImageDecodeError(f"depth .npy could not be decoded: {exc}") from exc
+        version = npy_format.read_magic(stream)
+        if version == (1, 0):
+            shape, fortran, dtype = npy_format.read_array_header_1_0(stream, max_header_size=4096)
+        elif version in ((2, 0), (3, 0)):
+            shape, fortran, dtype = npy_format.read_array_header_2_0(stream, max_header_size=4096)
+        else:
+            raise ValueError(f"unsupported .npy version {version}")
+    except Exception as exc:  # the header is client data: whatever it makes numpy raise, it is a bad upload
+        raise ImageDecodeError(f"depth .npy header could not be read: {type(exc).__name__}") from None
+    if dtype.hasobject or dtype.kind not in "biuf" or dtype.itemsize > 8:
+        raise FrameDtypeError(f"depth .npy must hold integer units or floating metres, got dtype {dtype}")
+    if not (len(shape) == 2 or (len(shape) == 3 and shape[2] == 1)) or not all(0 < n <= MAX_SIDE_PX for n in shape[:2]):
+        raise FrameShapeError(
+            f"depth .npy must be a single-channel H x W image, sides up to {MAX_SIDE_PX}, got shape {shape}"
+        )
+    expected = int(np.prod(shape)) * dtype.itemsize
+    body = data[stream.tell() :]
+    if len(body) != expected:
+        raise ImageDecodeError(f"depth .npy holds {len(body)} bytes of data where its header promises {expected}")
+    return np.frombuffer(body, dtype=dtype).reshape(shape, order="F" if fortran else "C")
 
 
 def _to_metres(raw: NDArray, depth_scale: float) -> NDArray[np.float32]:

@@ -10,7 +10,8 @@ Frames and units:
 
 from __future__ import annotations
 
-import functools
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -97,14 +98,31 @@ class CameraIntrinsics:
         return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
 
 
-@functools.lru_cache(maxsize=8)
+#: Bytes the ray-length cache may hold: a few cameras' worth at 640 × 480 (2.5 MB each); the key is chosen by
+#: clients (intrinsics and size), so the bound is on bytes, not entries, and larger frames are not cached at all.
+RAY_CACHE_BYTES = 32 * 1024 * 1024
+_ray_cache: OrderedDict[tuple[CameraIntrinsics, int, int], NDArray[np.float64]] = OrderedDict()
+_ray_cache_lock = threading.Lock()
+
+
 def _ray_lengths(intrinsics: CameraIntrinsics, height: int, width: int) -> NDArray[np.float64]:
-    """(H, W) length of each pixel's ray scaled to z = 1, ‖(u, v, 1)‖, read-only; cached, since a service sees
-    the same camera on every request (building the (H, W, 3) rays and their norm took ~16 ms per 640×480 frame)."""
+    """(H, W) length of each pixel's ray scaled to z = 1, ‖(u, v, 1)‖, read-only; cached (least recently used
+    out first, within ``RAY_CACHE_BYTES``), since a service sees the same camera on every request (building the
+    (H, W, 3) rays and their norm took ~16 ms per 640×480 frame)."""
+    key = (intrinsics, height, width)
+    with _ray_cache_lock:
+        if (cached := _ray_cache.get(key)) is not None:
+            _ray_cache.move_to_end(key)
+            return cached
     u = (np.arange(width, dtype=np.float64) - intrinsics.cx) / intrinsics.fx
     v = (np.arange(height, dtype=np.float64) - intrinsics.cy) / intrinsics.fy
     lengths = np.sqrt(u[None, :] ** 2 + v[:, None] ** 2 + 1.0)  # the sum in np.linalg.norm's order: same bits
     lengths.setflags(write=False)
+    if lengths.nbytes <= RAY_CACHE_BYTES // 4:
+        with _ray_cache_lock:
+            _ray_cache[key] = lengths
+            while sum(a.nbytes for a in _ray_cache.values()) > RAY_CACHE_BYTES:
+                _ray_cache.popitem(last=False)
     return lengths
 
 

@@ -3,9 +3,12 @@ bound, log level names in any case, and one JSON error shape for the framework's
 
 from __future__ import annotations
 
+import io
+from collections import OrderedDict
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
@@ -13,7 +16,10 @@ from pydantic import ValidationError
 
 from app.api.fields import MAX_NUMBER_TEXT, parse_intrinsics, parse_roi, parse_transform
 from app.config import Settings
-from app.errors import RequestFieldError
+from app.core import rgbd
+from app.core.decode import decode_depth
+from app.core.rgbd import CameraIntrinsics
+from app.errors import FrameDtypeError, FrameShapeError, ImageDecodeError, RequestFieldError
 from app.main import create_app
 
 IDENTITY = "1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1"
@@ -119,3 +125,49 @@ def test_the_angle_step_has_a_lower_bound(client: TestClient, step: str, status:
     """Refused before anything runs (this store has no model: a valid request gets 503, not the search)."""
     response = client.post("/grasp", data={"angle_step_deg": step}, files={"rgb": ("r.png", b"x", "image/png")})
     assert response.status_code == status, response.text
+
+
+def _npy_header(header: str) -> bytes:
+    text = header + " " * (118 - len(header)) + "\n"
+    return b"\x93NUMPY\x01\x00" + len(text).to_bytes(2, "little") + text.encode()
+
+
+@pytest.mark.parametrize(
+    ("data", "error"),
+    [
+        pytest.param(
+            _npy_header("{'descr': '<f4', 'fortran_order': False, 'shape': (100000000000,), }"),
+            FrameShapeError,
+            id="a-header-claiming-100-billion-values",
+        ),
+        pytest.param(
+            _npy_header("{'descr': '<f4', 'fortran_order': False, 'shape': (4, 4), "), ImageDecodeError, id="unclosed"
+        ),
+        pytest.param(_npy_header("{'descr': '|O', 'fortran_order': False, 'shape': (4, 4), }"), FrameDtypeError,
+                     id="object-dtype"),
+        pytest.param(_npy_header("{'descr': '<f4', 'fortran_order': False, 'shape': (40, 40), }") + b"\0" * 100,
+                     ImageDecodeError, id="fewer-bytes-than-promised"),
+    ],
+)  # fmt: skip
+def test_crafted_npy_depth_is_refused_before_any_allocation(data: bytes, error: type[Exception]) -> None:
+    with pytest.raises(error):
+        decode_depth(data)
+
+
+def test_a_valid_npy_depth_reads(tmp_path: Path) -> None:
+    buffer = io.BytesIO()
+    np.save(buffer, np.full((48, 64), 1500, np.uint16))
+    assert decode_depth(buffer.getvalue()).shape == (48, 64)
+
+
+def test_the_ray_length_cache_is_bounded_in_bytes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Client-chosen intrinsics and sizes cannot grow the cache past its byte budget."""
+    monkeypatch.setattr(rgbd, "RAY_CACHE_BYTES", 4 * 640 * 480 * 8)
+    monkeypatch.setattr(rgbd, "_ray_cache", OrderedDict())
+    for k in range(12):
+        camera = CameraIntrinsics(fx=500.0 + k, fy=500.0, cx=320.0, cy=240.0)
+        rgbd.range_to_depth(np.ones((480, 640), np.float32), camera)
+    assert sum(a.nbytes for a in rgbd._ray_cache.values()) <= rgbd.RAY_CACHE_BYTES
+    assert len(rgbd._ray_cache) == 4
+    rgbd.range_to_depth(np.ones((8192, 1024), np.float32), CameraIntrinsics(fx=500.0, fy=500.0, cx=1, cy=1))
+    assert len(rgbd._ray_cache) == 4, "an array over a quarter of the budget is not kept"
