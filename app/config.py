@@ -21,6 +21,12 @@ class Settings(BaseSettings):
     model_name: str = Field(default="grasp-forest", min_length=1, description="Model to load at start-up.")
     model_version: str = Field(default="latest", min_length=1, description="Version to load, or 'latest'.")
     max_upload_bytes: int = Field(default=32 * 1024 * 1024, gt=0, description="Largest accepted upload.")
+    max_pixels: int = Field(
+        default=4096 * 4096,
+        gt=0,
+        le=8192 * 8192,
+        description="Most pixels an uploaded image may announce in its header (checked before decoding).",
+    )
     detection_threads: int | None = Field(
         default=None,
         ge=1,

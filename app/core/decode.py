@@ -12,6 +12,7 @@ Supported encodings (sniffed from the leading bytes, never from a file name):
 from __future__ import annotations
 
 import io
+import struct
 from enum import StrEnum
 from typing import Literal
 
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 
 from app.core.png import PNG_MAGIC, decode_png
 from app.core.rgbd import MAX_SIDE_PX, CameraIntrinsics, range_to_depth
-from app.errors import FrameDtypeError, FrameShapeError, ImageDecodeError, IntrinsicsError
+from app.errors import FrameDtypeError, FrameShapeError, FrameSizeError, ImageDecodeError, IntrinsicsError
 
 JPEG_MAGIC = b"\xff\xd8\xff"
 TIFF_MAGICS = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
@@ -50,6 +51,62 @@ def sniff_format(data: bytes) -> Literal["png", "jpeg", "tiff", "npy"]:
     raise ImageDecodeError(f"unrecognised image encoding (first bytes {data[:8]!r}); expected PNG, JPEG, TIFF or .npy")
 
 
+#: The most pixels an uploaded image may have (4096²); checked from the file's header, before it is decoded.
+MAX_PIXELS = 4096 * 4096
+_JPEG_SOF = frozenset({0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF})
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int]:
+    """(width, height) from a JPEG's first start-of-frame segment, walking the segments' lengths."""
+    i = 2
+    while i + 9 <= len(data):
+        if data[i] != 0xFF:
+            raise ImageDecodeError("JPEG: a segment does not start with a marker")
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in _JPEG_SOF:
+            height, width = struct.unpack(">HH", data[i + 5 : i + 9])
+            return width, height
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # segments without a length
+            i += 2
+            continue
+        (length,) = struct.unpack(">H", data[i + 2 : i + 4])
+        i += 2 + length
+    raise ImageDecodeError("JPEG: no frame header found")
+
+
+def image_size(data: bytes) -> tuple[int, int]:
+    """(width, height) of a PNG, JPEG, TIFF or .npy upload from its header alone, without decoding it."""
+    fmt = sniff_format(data)
+    if fmt == "png":
+        if len(data) < 24 or data[12:16] != b"IHDR":
+            raise ImageDecodeError("PNG: no IHDR header")
+        width, height = struct.unpack(">II", data[16:24])
+        return width, height
+    if fmt == "jpeg":
+        return _jpeg_size(data)
+    if fmt == "tiff":
+        try:
+            with tifffile.TiffFile(io.BytesIO(data)) as tiff:
+                shape = tiff.pages[0].shape  # from the first page's tags; no pixel is read
+        except Exception as exc:  # tifffile raises many types for a damaged header
+            raise ImageDecodeError(f"TIFF header could not be read: {type(exc).__name__}") from None
+        return (shape[1], shape[0]) if len(shape) >= 2 else (shape[0], 1)
+    return 0, 0  # .npy: its header is checked where it is read (_read_npy)
+
+
+def check_pixels(data: bytes, what: str, max_pixels: int = MAX_PIXELS) -> None:
+    """Refuse an upload whose header announces more than ``max_pixels`` pixels, or a side over ``MAX_SIDE_PX``,
+    before any of it is decoded (a 875 KB PNG can announce 30000 × 30000 and take gigabytes to decode)."""
+    width, height = image_size(data)
+    if width > MAX_SIDE_PX or height > MAX_SIDE_PX or width * height > max_pixels:
+        raise FrameSizeError(
+            f"{what} is {width}x{height} px by its header: at most {max_pixels} pixels, sides up to {MAX_SIDE_PX}"
+        )
+
+
 def _imdecode(data: bytes, flags: int, what: str) -> NDArray:
     image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
     if image is None:
@@ -73,11 +130,12 @@ def _as_rgb(image: NDArray) -> NDArray:
     return np.ascontiguousarray(image[:, :, :3])
 
 
-def decode_rgb(data: bytes) -> NDArray[np.uint8]:
-    """PNG/JPEG bytes → uint8 (H, W, 3) in RGB order."""
+def decode_rgb(data: bytes, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.uint8]:
+    """PNG/JPEG bytes → uint8 (H, W, 3) in RGB order; at most ``max_pixels`` (:func:`check_pixels`)."""
     fmt = sniff_format(data)
     if fmt not in ("png", "jpeg"):
         raise ImageDecodeError(f"rgb must be PNG or JPEG, got {fmt}")
+    check_pixels(data, "rgb", max_pixels)
     stored = decode_png(data) if fmt == "png" else None  # the fast path (app/core/png.py), or None
     if stored is not None:
         image = _as_rgb(stored)
@@ -148,16 +206,19 @@ def decode_depth(
     depth_scale: float = 0.001,
     kind: DepthKind | str = DepthKind.Z,
     intrinsics: CameraIntrinsics | None = None,
+    max_pixels: int = MAX_PIXELS,
 ) -> NDArray[np.float32]:
     """Depth bytes (PNG / TIFF / .npy) → camera-z depth (H, W) float32 metres; NaN = missing.
 
     ``depth_scale`` (metres per unit) applies to integer encodings only. ``kind="range"`` converts a range image
-    to camera z and needs ``intrinsics``.
+    to camera z and needs ``intrinsics``. At most ``max_pixels`` (:func:`check_pixels`).
     """
     if not (np.isfinite(depth_scale) and depth_scale > 0):
         raise FrameDtypeError(f"depth_scale must be a positive number of metres per unit, got {depth_scale}")
     kind = DepthKind(kind)
     fmt = sniff_format(data)
+    if fmt in ("png", "tiff"):  # (a .npy's header is checked where it is read; other formats are refused below)
+        check_pixels(data, "depth", max_pixels)
     if fmt == "png":
         raw = _png_as_stored(data, "depth PNG")
     elif fmt == "tiff":
@@ -175,9 +236,10 @@ def decode_depth(
     return depth
 
 
-def decode_mask(data: bytes) -> NDArray[np.bool_]:
+def decode_mask(data: bytes, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.bool_]:
     """PNG bytes → bool (H, W), True where the pixel is non-zero in any channel."""
     if sniff_format(data) != "png":
         raise ImageDecodeError("mask must be a PNG")
+    check_pixels(data, "mask", max_pixels)
     image = _png_as_stored(data, "mask")
     return image.any(axis=2) if image.ndim == 3 else image != 0

@@ -4,12 +4,16 @@ bound, log level names in any case, and one JSON error shape for the framework's
 from __future__ import annotations
 
 import io
+import struct
+import zlib
 from collections import OrderedDict
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
+import tifffile
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from pydantic import ValidationError
@@ -17,10 +21,13 @@ from pydantic import ValidationError
 from app.api.fields import MAX_NUMBER_TEXT, parse_intrinsics, parse_roi, parse_transform
 from app.config import Settings
 from app.core import rgbd
-from app.core.decode import decode_depth
+from app.core.decode import decode_depth, decode_rgb, image_size
+from app.core.png import PNG_MAGIC
 from app.core.rgbd import CameraIntrinsics
-from app.errors import FrameDtypeError, FrameShapeError, ImageDecodeError, RequestFieldError
+from app.errors import FrameDtypeError, FrameShapeError, FrameSizeError, ImageDecodeError, RequestFieldError
 from app.main import create_app
+from app.store import ModelStore
+from tests.factories import make_grasp_model
 
 IDENTITY = "1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1"
 
@@ -171,3 +178,51 @@ def test_the_ray_length_cache_is_bounded_in_bytes(monkeypatch: pytest.MonkeyPatc
     assert len(rgbd._ray_cache) == 4
     rgbd.range_to_depth(np.ones((8192, 1024), np.float32), CameraIntrinsics(fx=500.0, fy=500.0, cx=1, cy=1))
     assert len(rgbd._ray_cache) == 4, "an array over a quarter of the budget is not kept"
+
+
+def _png_claiming(width: int, height: int) -> bytes:
+    """A small PNG whose header announces ``width`` × ``height`` (its pixel data is a few bytes)."""
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return PNG_MAGIC + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 64)) + chunk(b"IEND", b"")
+
+
+def _tiff(shape: tuple[int, int]) -> bytes:
+    buffer = io.BytesIO()
+    tifffile.imwrite(buffer, np.zeros(shape, np.uint8), compression="zlib")
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("data", "decode"),
+    [
+        pytest.param(_png_claiming(30000, 30000), decode_rgb, id="png-rgb-30000-square"),
+        pytest.param(_png_claiming(30000, 30000), decode_depth, id="png-depth-30000-square"),
+        pytest.param(_png_claiming(8193, 10), decode_rgb, id="png-side-over-8192"),
+        pytest.param(_tiff((5000, 5000)), decode_depth, id="tiff-25-megapixels"),
+    ],
+)
+def test_oversized_images_are_refused_from_their_header(data: bytes, decode) -> None:
+    with pytest.raises(FrameSizeError, match="by its header"):
+        decode(data)
+
+
+def test_image_size_reads_headers_only() -> None:
+    rgb = np.zeros((48, 64, 3), np.uint8)
+    jpeg = cv2.imencode(".jpg", rgb)[1].tobytes()
+    assert image_size(cv2.imencode(".png", rgb)[1].tobytes()) == (64, 48)
+    assert image_size(jpeg) == (64, 48)
+    assert image_size(_tiff((48, 64))) == (64, 48)
+    assert decode_rgb(jpeg, max_pixels=64 * 48).shape == (48, 64, 3)
+    with pytest.raises(FrameSizeError):
+        decode_rgb(jpeg, max_pixels=64 * 48 - 1)
+
+
+def test_the_service_refuses_a_huge_png_with_a_422(tmp_path: Path) -> None:
+    ModelStore(tmp_path).publish("grasp-forest", make_grasp_model(1), {})
+    with TestClient(create_app(Settings(model_store_dir=tmp_path))) as client:
+        response = client.post("/grasp", files={"rgb": ("r.png", _png_claiming(30000, 30000), "image/png")})
+    assert response.status_code == 422 and response.json()["code"] == "frame_size"

@@ -190,10 +190,15 @@ def grasp(
     pending = None
     if depth_bytes is not None:
         pending = _DECODE_POOL.submit(
-            decode_depth, depth_bytes, depth_scale=depth_scale, kind=depth_kind, intrinsics=camera
+            decode_depth,
+            depth_bytes,
+            depth_scale=depth_scale,
+            kind=depth_kind,
+            intrinsics=camera,
+            max_pixels=settings.max_pixels,
         )
     try:
-        rgb_image = decode_rgb(rgb_bytes)  # type: ignore[arg-type]
+        rgb_image = decode_rgb(rgb_bytes, max_pixels=settings.max_pixels)  # type: ignore[arg-type]
     except Exception:
         if pending is not None:
             wait([pending])  # the colour image's error is the one reported, as when they decoded in turn
@@ -205,9 +210,11 @@ def grasp(
         rgb=rgb_image,
         depth_m=depth_m,
         intrinsics=camera,
-        background_rgb=None if background_bytes is None else decode_rgb(background_bytes),
+        background_rgb=None
+        if background_bytes is None
+        else decode_rgb(background_bytes, max_pixels=settings.max_pixels),
     )
-    object_mask = None if mask_bytes is None else decode_mask(mask_bytes)
+    object_mask = None if mask_bytes is None else decode_mask(mask_bytes, max_pixels=settings.max_pixels)
     if object_mask is not None and object_mask.shape != frame.shape:
         raise RequestFieldError(f"mask shape {object_mask.shape} != rgb shape {frame.shape}")
     region = parse_roi(roi, frame.shape)
