@@ -32,6 +32,8 @@ JOBS_DIR = ".jobs"
 RECORD = "job.json"
 LOG = "job.log"
 CONFIG = "config.json"
+#: A cancellation request: a file in the job's folder, so the API never races the worker for the record.
+CANCEL = "cancel"
 HEARTBEAT_S = 2.0
 STALE_S = 30.0
 LOG_TAIL_LINES = 40
@@ -130,6 +132,8 @@ class JobStore:
         except FileNotFoundError:
             raise KeyError(job_id) from None
         record = JobRecord.from_dict(json.loads(text))
+        if not record.cancel_requested and (self.folder(job_id) / CANCEL).exists():
+            record = replace(record, cancel_requested=True)
         return self._as_failed(record) if record.stale else record
 
     def update(self, job_id: str, **changes: Any) -> JobRecord:

@@ -12,9 +12,8 @@ import threading
 from collections.abc import Sequence
 from pathlib import Path
 
-from app.training.jobs import CONFIG, LOG, JobRecord, JobStore
+from app.training.jobs import CANCEL, CONFIG, LOG, JobRecord, JobStore
 from app.training.train import TrainingConfig
-from app.training.worker import CANCEL
 
 #: The module ``python -m`` runs as the worker (tests put one in its place that stops mid-publish).
 WORKER_MODULE = "app.training.worker"
@@ -67,6 +66,7 @@ def request_cancel(store_root: Path, job_id: str) -> JobRecord:
     """Ask a job to stop (its worker sees the request within a heartbeat); returns its record as it stands."""
     jobs = JobStore(store_root)
     record = jobs.get(job_id)
-    if not record.state.finished:
-        (jobs.folder(job_id) / CANCEL).touch()
-    return record
+    if record.state.finished:
+        return record
+    (jobs.folder(job_id) / CANCEL).touch()
+    return jobs.get(job_id)

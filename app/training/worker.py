@@ -19,11 +19,10 @@ import traceback
 from pathlib import Path
 
 from app.training.backend import parallel_backend
-from app.training.jobs import CONFIG, HEARTBEAT_S, JobState, JobStore, now
+from app.training.jobs import CANCEL, CONFIG, HEARTBEAT_S, JobState, JobStore, now
 from app.training.pipeline import job_stages, train_and_publish
 from app.training.train import TrainingConfig
 
-CANCEL = "cancel"
 #: Exit status of a cancelled worker (0 succeeded, 1 failed).
 CANCELLED_EXIT = 3
 

@@ -138,7 +138,8 @@ def test_a_job_runs_to_a_new_active_version_and_a_second_one_waits(client: TestC
 def test_a_cancelled_job_publishes_nothing(client: TestClient, store: Path, data: Path) -> None:
     job_id = client.post("/train", json={"dataset_path": str(data / "cornell"), "config": SLOW}).json()["job_id"]
     _wait(client, job_id, ("running",))
-    assert client.delete(f"/train/{job_id}").status_code == 202
+    cancelling = client.delete(f"/train/{job_id}")
+    assert cancelling.status_code == 202 and cancelling.json()["cancel_requested"] is True
     body = _wait(client, job_id, ("cancelled", "succeeded", "failed"), timeout_s=30)
     assert body["state"] == "cancelled" and body["ended_at"] is not None
     assert ModelStore(store).versions("grasp-forest") == ["v0001"]
