@@ -11,7 +11,6 @@ points give all zeros.
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 from numpy.typing import NDArray
 
 FPFH_COMPONENTS: tuple[str, ...] = ("theta", "alpha", "phi")
@@ -33,6 +32,10 @@ def fpfh(
     finite = np.isfinite(p).all(axis=-1) & np.isfinite(nrm).all(axis=-1)
     use = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
     out = np.zeros((p.shape[0], FPFH_LENGTH))
+    # Imported here, not at the top: only the thesis-fpfh-v1 feature set calls this, and open3d (with the dash and
+    # Flask it pulls in) is the largest import of the service (issue #13: idle memory).
+    import open3d as o3d
+
     search = o3d.geometry.KDTreeSearchParamHybrid(radius=FPFH_RADIUS_M, max_nn=FPFH_MAX_NN)
     for i in range(p.shape[0]):
         if use[i].sum() < MIN_POINTS:
