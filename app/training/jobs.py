@@ -37,6 +37,8 @@ CANCEL = "cancel"
 HEARTBEAT_S = 2.0
 STALE_S = 30.0
 LOG_TAIL_LINES = 40
+#: What the lock file names while a service start clears a dead job's leftovers (held for milliseconds).
+RECONCILE_HOLDER = "reconcile"
 
 
 class JobState(StrEnum):
@@ -169,7 +171,7 @@ class JobStore:
         """The store's half-written folders of ``name``, removed only while no job holds the name's lock (a
         running job's publish writes such a folder on purpose)."""
         try:
-            fd = self.claim(name, "reconcile")
+            fd = self.claim(name, RECONCILE_HOLDER)
         except TrainingJobRunning:
             return
         try:

@@ -9,14 +9,38 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from app.training.jobs import CANCEL, CONFIG, LOG, JobRecord, JobStore
+from app.errors import TrainingJobRunning
+from app.training.jobs import CANCEL, CONFIG, LOG, RECONCILE_HOLDER, JobRecord, JobStore
 from app.training.train import TrainingConfig
 
 #: The module ``python -m`` runs as the worker (tests put one in its place that stops mid-publish).
 WORKER_MODULE = "app.training.worker"
+
+
+#: How long a submission waits for a finished job's worker to exit and let go of the name's lock.
+EXIT_WAIT_S = 10.0
+
+
+def _claim(jobs: JobStore, name: str, job_id: str) -> int:
+    """The name's lock. A worker writes its final state and then exits, and the lock goes with the process: in
+    between, the holder's record already says it finished, so wait for the exit rather than answer 409."""
+    deadline = time.monotonic() + EXIT_WAIT_S
+    while True:
+        try:
+            return jobs.claim(name, job_id)
+        except TrainingJobRunning as running:
+            holder = running.fields.get("job_id")
+            try:
+                finished = holder == RECONCILE_HOLDER or (holder is not None and jobs.get(holder).state.finished)
+            except KeyError:
+                finished = False
+            if not finished or time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
 
 
 def submit(
@@ -32,7 +56,7 @@ def submit(
     raises :class:`TrainingJobRunning` while one runs for ``name``."""
     jobs = JobStore(store_root)
     job_id = jobs.new_id()
-    lock_fd = jobs.claim(name, job_id)
+    lock_fd = _claim(jobs, name, job_id)
     try:
         record = jobs.write(
             JobRecord(
