@@ -115,6 +115,10 @@ def _write_synced(path: Path, data: bytes) -> None:
         os.fsync(handle.fileno())
 
 
+#: What a model name may be: it names a folder of the store, so nothing in it can reach outside.
+MODEL_NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
+
+
 @dataclass(frozen=True)
 class StoredModel:
     """A loaded version: the model and its metadata."""
@@ -197,7 +201,7 @@ class ModelStore:
     # -- writing ------------------------------------------------------------------------------------------
     def publish(self, name: str, model: GraspModel, metadata: dict[str, Any], *, activate: bool = True) -> StoredModel:
         """Write a new version atomically and (by default) make it the active one."""
-        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        if not re.fullmatch(MODEL_NAME_PATTERN, name):
             raise ModelStoreError(f"model name {name!r} must be letters, digits, '.', '_' or '-'")
         folder = self.root / name
         folder.mkdir(parents=True, exist_ok=True)

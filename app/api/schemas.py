@@ -6,6 +6,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.store import MODEL_NAME_PATTERN
+
 
 class HealthResponse(BaseModel):
     """Liveness answer."""
@@ -177,7 +179,7 @@ class TrainRequest(BaseModel):
 
     dataset_paths: list[str] | None = Field(default=None, max_length=16, examples=[["cornell", "jacquard-more"]])
     dataset_path: str | None = Field(default=None, description="One folder; instead of `dataset_paths`.")
-    name: str = Field(default="grasp-forest", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=100)
+    name: str = Field(default="grasp-forest", pattern=f"^{MODEL_NAME_PATTERN}$", max_length=100)
     config: dict[str, Any] = Field(default_factory=dict, description="TrainingConfig fields; missing ones default.")
     activate: bool = True
 

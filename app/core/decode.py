@@ -99,7 +99,7 @@ def image_size(data: bytes) -> tuple[int, int]:
 
 def check_pixels(data: bytes, what: str, max_pixels: int = MAX_PIXELS) -> None:
     """Refuse an upload whose header announces more than ``max_pixels`` pixels, or a side over ``MAX_SIDE_PX``,
-    before any of it is decoded (a 875 KB PNG can announce 30000 × 30000 and take gigabytes to decode)."""
+    before any of it is decoded (a small compressed file can announce a huge image and take gigabytes to decode)."""
     width, height = image_size(data)
     if width > MAX_SIDE_PX or height > MAX_SIDE_PX or width * height > max_pixels:
         raise FrameSizeError(

@@ -156,7 +156,7 @@ def _clean(
     others = np.flatnonzero(candidate & ~keep & (areas >= MIN_OBJECT_SHARE * areas[keep].sum()))
     others = others[np.argsort(-areas[others], kind="stable")]
     # One label look-up (row 0 = background): 1 the primary, 2 … the others, -1 a candidate that is neither; the
-    # three results follow from it by comparisons (one gather instead of three, a quarter of this function's time).
+    # three results follow from it by comparisons (one gather over the image instead of three).
     table = np.zeros(n, np.int32)
     table[1:][candidate] = -1
     table[1:][keep] = 1
@@ -188,7 +188,7 @@ def local_mean(
     h, w = weight.shape
     small = (max(1, w // COARSE), max(1, h // COARSE))
     size = (max(1, window_px // COARSE) | 1,) * 2
-    # cv2.multiply: the same float32 products as numpy's broadcast, in a third of the time.
+    # cv2.multiply: the same float32 products as numpy's broadcast, without its slow strided inner loop.
     weighted = cv2.multiply(values, cv2.merge([weight] * values.shape[2]) if values.ndim == 3 else weight)
     total = cv2.blur(cv2.resize(weight, small, interpolation=cv2.INTER_AREA), size)
     sums = cv2.blur(cv2.resize(weighted, small, interpolation=cv2.INTER_AREA), size)

@@ -46,8 +46,8 @@ def test_shipped_model_answers_cornell_frames(cornell_dir: Path) -> None:
 @pytest.mark.real_data
 @pytest.mark.parametrize("gripper", ["rethink_electric", "robotiq_2f85"])
 def test_a_grippers_grasps_never_open_wider_than_it(cornell_dir: Path, gripper: str) -> None:
-    """On pcd0100 Baxter's gripper once got a 0.083 m opening (its widest: 0.079 m): the sizes were converted at
-    the object's median depth, the pose measured them at the grasp's own, 4 cm farther."""
+    """On pcd0100 Baxter's gripper was once told to open wider than it can: the sizes were converted at the
+    object's median depth, the pose measured them at the grasp's own, farther away."""
     files = {
         "rgb": ("r.png", (cornell_dir / "pcd0100r.png").read_bytes(), "image/png"),
         "depth": ("d.tiff", (cornell_dir / "pcd0100d.tiff").read_bytes(), "image/tiff"),

@@ -161,7 +161,7 @@ def test_crafted_npy_depth_is_refused_before_any_allocation(data: bytes, error: 
         decode_depth(data)
 
 
-def test_a_valid_npy_depth_reads(tmp_path: Path) -> None:
+def test_a_valid_npy_depth_reads() -> None:
     buffer = io.BytesIO()
     np.save(buffer, np.full((48, 64), 1500, np.uint16))
     assert decode_depth(buffer.getvalue()).shape == (48, 64)

@@ -23,6 +23,7 @@ from app.main import create_app
 from app.store import ARTEFACT, ModelStore
 from app.training.train import ForestConfig, TrainingConfig, train_model
 from tests.factories import make_scene
+from tests.waiting import wait_until
 
 
 @pytest.fixture(scope="module")
@@ -47,19 +48,11 @@ def _publish_again(store: Path, *, activate: bool = True) -> str:
     return models.publish("grasp-forest", stored.model, {"note": "again"}, activate=activate).version
 
 
-def _until(condition, timeout_s: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        time.sleep(0.05)
-
-
 def test_a_replica_follows_the_pointer_and_skips_a_broken_version(store: Path) -> None:
     with TestClient(create_app(Settings(model_store_dir=store, reload_interval_s=0.1))) as client:
         assert client.get("/ready").json()["model_version"] == "v0001"
         _publish_again(store)  # v0002, activated
-        _until(lambda: client.get("/ready").json()["model_version"] == "v0002")
+        wait_until(lambda: client.get("/ready").json()["model_version"] == "v0002")
         assert client.get("/models").json()["serving"] == "grasp-forest/v0002"
         # A version altered after publishing, activated behind the API's back: not loaded, v0002 keeps serving.
         broken = _publish_again(store, activate=False)
@@ -70,7 +63,7 @@ def test_a_replica_follows_the_pointer_and_skips_a_broken_version(store: Path) -
         assert client.get("/ready").json()["model_version"] == "v0002"
         # Rolled back to v0001 through the API: followed.
         assert client.post("/models/grasp-forest/v0001/activate").status_code == 200
-        _until(lambda: client.get("/ready").json()["model_version"] == "v0001")
+        wait_until(lambda: client.get("/ready").json()["model_version"] == "v0001")
 
 
 def test_a_pinned_version_is_not_followed(store: Path) -> None:
@@ -85,7 +78,7 @@ def test_a_replica_started_without_a_model_serves_the_first_one(tmp_path: Path, 
     with TestClient(create_app(Settings(model_store_dir=tmp_path, reload_interval_s=0.1))) as client:
         assert client.get("/ready").status_code == 503
         ModelStore(tmp_path).publish("grasp-forest", ModelStore(trained).load("grasp-forest").model, {})
-        _until(lambda: client.get("/ready").status_code == 200)
+        wait_until(lambda: client.get("/ready").status_code == 200)
 
 
 def _free_port() -> int:
@@ -107,7 +100,7 @@ def replicas(store: Path) -> Iterator[list[str]]:
         urls.append(f"http://127.0.0.1:{port}")
     try:
         for url in urls:
-            _until(lambda url=url: _ready(url), timeout_s=120)
+            wait_until(lambda url=url: _ready(url), timeout_s=120)
         yield urls
     finally:
         for server in servers:
@@ -147,4 +140,4 @@ def test_two_replicas_swap_under_load_without_a_failed_request(replicas: list[st
     assert all(status == 200 for status, _ in answers), answers
     assert {version for _, version in answers} <= {"v0001", new_version}
     for url in replicas:
-        _until(lambda url=url: httpx.get(f"{url}/ready", timeout=5).json()["model_version"] == new_version)
+        wait_until(lambda url=url: httpx.get(f"{url}/ready", timeout=5).json()["model_version"] == new_version)

@@ -19,6 +19,7 @@ from app.store import ModelStore
 from app.training import jobs as jobs_module
 from app.training import launcher
 from tests.factories import make_grasp_model, make_scene
+from tests.waiting import wait_until
 
 #: Small and quick: a job takes a few seconds, most of it the worker's imports.
 QUICK = {"forest": {"n_estimators": 8}, "search_rounds": 1, "ranking_folds": 0, "cv_folds": 2, "n_jobs": 1}
@@ -175,7 +176,7 @@ def test_a_worker_killed_mid_publish_leaves_the_previous_model(
     settings = Settings(model_store_dir=store, data_roots=(data,))
     with TestClient(create_app(settings)) as client:
         job_id = client.post("/train", json={"dataset_path": str(data / "cornell"), "config": QUICK}).json()["job_id"]
-        _until(lambda: any((store / "grasp-forest").glob(".tmp-*/metadata.json")), timeout_s=120)
+        wait_until(lambda: any((store / "grasp-forest").glob(".tmp-*/metadata.json")), timeout_s=120)
         body = client.get(f"/train/{job_id}").json()
         assert body["stage"] == "publishing"
         os.kill(body["pid"], signal.SIGKILL)
@@ -188,10 +189,3 @@ def test_a_worker_killed_mid_publish_leaves_the_previous_model(
     models = ModelStore(store)
     assert models.versions("grasp-forest") == ["v0001"] and models.active_version("grasp-forest") == "v0001"
     assert not list((store / "grasp-forest").glob(".tmp-*")), "the half-written version was cleared"
-
-
-def _until(condition, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, "condition not met in time"
-        time.sleep(0.1)

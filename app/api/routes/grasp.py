@@ -169,7 +169,7 @@ def grasp(
     top_k: Annotated[int, Form(ge=1, le=50)] = 5,
     angle_step_deg: Annotated[
         float,
-        # At least 1°: the search's work grows as 180 / step (0.001° once asked for 30 GiB).
+        # At least 1°: the search's work and memory grow as 180 / step, so a tiny step is a denial of service.
         Form(ge=MIN_ANGLE_STEP_DEG, le=90, description="Angle between searched orientations, degrees (1–90)."),
     ] = SearchConfig().angle_step_deg,
     approach: Annotated[Literal["optical_axis", "normal"], Form()] = "optical_axis",

@@ -17,13 +17,13 @@ from app.api.auth import ApiKeyIfAll, ApiKeyRequired
 from app.api.deps import ServiceStateDep, SettingsDep
 from app.api.schemas import ActivationResponse, ErrorResponse, ModelOut, ModelsResponse, ModelVersionOut
 from app.errors import ActivationRefused, ModelIncompatibleError, ModelIntegrityError, ModelNotFoundError
-from app.store import ModelStore
+from app.store import MODEL_NAME_PATTERN, ModelStore
 
 router = APIRouter(prefix="/models", tags=["models"])
 
 # Path parameters name folders of the store: the same characters a published name may have, so nothing in a URL
 # can reach outside it.
-NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+NAME_PATTERN = f"^{MODEL_NAME_PATTERN}$"
 VERSION_PATTERN = r"^v[0-9]{4,}$"
 ModelName = Annotated[str, Path(pattern=NAME_PATTERN, max_length=100, examples=["grasp-forest"])]
 ModelVersion = Annotated[str, Path(pattern=VERSION_PATTERN, max_length=20, examples=["v0003"])]
