@@ -6,7 +6,7 @@ import logging
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -32,7 +32,31 @@ class Settings(BaseSettings):
         ge=1,
         description="Threads one detection may use (the request's own included); unset = one per available core.",
     )
-    log_level: str = Field(default="INFO", description="Python logging level name.")
+    max_concurrency: int = Field(
+        default_factory=lambda: len(os.sched_getaffinity(0)),
+        ge=1,
+        le=256,
+        description="Detections (POST /grasp) run at once; default one per available core.",
+    )
+    max_queue: int | None = Field(
+        default=None,
+        ge=0,
+        le=10_000,
+        description="Requests that may wait for a detection slot; unset = 4 × max_concurrency. Past it: 503.",
+    )
+    queue_timeout_s: float = Field(
+        default=10.0, gt=0, le=600, description="Longest wait for a detection slot before a 503 with Retry-After."
+    )
+    request_timeout_s: float | None = Field(
+        default=10.0,
+        gt=0,
+        le=600,
+        description="A detection's time budget in seconds, checked between its stages (unset: no budget).",
+    )
+    log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
+    log_format: Literal["json", "text"] = Field(
+        default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."
+    )
     data_roots: Annotated[tuple[Path, ...], NoDecode] = Field(
         default=(),
         description=(
@@ -56,6 +80,11 @@ class Settings(BaseSettings):
     api_key_all: bool = Field(
         default=False, description="With api_key set: every endpoint needs the key, /grasp and /health included."
     )
+
+    @property
+    def queue_limit(self) -> int:
+        """Requests that may wait for a detection slot (``max_queue``, or 4 per slot)."""
+        return 4 * self.max_concurrency if self.max_queue is None else self.max_queue
 
     @field_validator("log_level", mode="before")
     @classmethod

@@ -22,6 +22,8 @@ HTTP status in one place, and each class carries the machine-readable ``code`` s
     │   └── DatasetPathRefused          dataset_path_refused (outside the data roots training may read)
     ├── NoObjectFound                   no_object_found      (nothing to grasp in the frame)
     ├── ModelNotLoaded                  model_not_loaded     (the service has no model yet)
+    ├── ServiceBusy                     busy                 (every detection slot and queue place is taken)
+    ├── TimeBudgetExceeded              time_budget_exceeded (the request's detection ran past its budget)
     └── ModelStoreError                 model_store_error    (the model store is missing, corrupt or incompatible)
         ├── ModelNotFoundError          model_not_found      (no such model name or version)
         ├── ModelIntegrityError         model_integrity      (artefact altered, truncated or of untrusted types)
@@ -130,6 +132,23 @@ class ModelNotLoaded(GraspError):  # noqa: N818
     """The service has no model loaded."""
 
     code = "model_not_loaded"
+
+
+class ServiceBusy(GraspError):  # noqa: N818 - the condition's name
+    """Every detection slot is in use and the queue is full (or the wait for a slot ran out): try again later.
+    ``retry_after_s`` is the wait the answer's ``Retry-After`` header suggests."""
+
+    code = "busy"
+
+    def __init__(self, message: str, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+class TimeBudgetExceeded(GraspError):  # noqa: N818
+    """The detection ran past the request's time budget (``GRASP_REQUEST_TIMEOUT_S``) and was stopped."""
+
+    code = "time_budget_exceeded"
 
 
 class ModelStoreError(GraspError):

@@ -13,11 +13,15 @@ from fastapi import FastAPI
 from starlette.formparsers import MultiPartParser
 
 from app import __version__
+from app.api.admission import AdmissionMiddleware, DetectionGate
 from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
+from app.api.logs import configure_logging
+from app.api.metrics import ServiceMetrics
 from app.api.reload import ModelWatcher, load_service_state
-from app.api.routes import grasp, health, models, train
+from app.api.routes import grasp, health, metrics, models, train
 from app.api.state import ServiceState
+from app.api.telemetry import TelemetryMiddleware
 from app.config import Settings, get_settings
 from app.core import parallel
 from app.training.jobs import JobStore
@@ -31,7 +35,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        logging.basicConfig(level=settings.log_level)
+        configure_logging(settings.log_level, settings.log_format)
         parallel.set_threads(settings.detection_threads)
         failed = JobStore(settings.model_store_dir).reconcile()
         if failed:
@@ -63,8 +67,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     MultiPartParser.spool_max_size = max(MultiPartParser.spool_max_size, settings.max_upload_bytes)
     app.state.service = ServiceState(not_ready_reason="starting")
     app.state.settings = settings
+    app.state.gate = gate = DetectionGate(settings.max_concurrency, settings.queue_limit, settings.queue_timeout_s)
+    app.state.metrics = service_metrics = ServiceMetrics()
+    service_metrics.watch(lambda: app.state.service, settings.model_store_dir, lambda: (gate.active, gate.waiting))
+    # Middleware added later wraps what was added before: telemetry (request id, access log, metrics) outermost,
+    # then the JSON 500 for unexpected errors, then the detection gate.
+    app.add_middleware(AdmissionMiddleware)
     install_error_handlers(app)
+    app.add_middleware(TelemetryMiddleware, metrics=service_metrics)
     app.include_router(health.router, dependencies=[ApiKeyIfAll])
+    app.include_router(metrics.router, dependencies=[ApiKeyIfAll])
     app.include_router(grasp.router, dependencies=[ApiKeyIfAll])
     app.include_router(models.router)  # these two routers' routes say which need the key
     app.include_router(train.router)

@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
+from app.api.metrics import ServiceMetrics
 from app.api.state import ServiceState
 from app.config import Settings, get_settings
 
@@ -23,5 +24,11 @@ async def get_app_settings(request: Request) -> Settings:
     return getattr(request.app.state, "settings", None) or get_settings()
 
 
+async def get_metrics(request: Request) -> ServiceMetrics:
+    """The application's metrics (:mod:`app.api.metrics`)."""
+    return request.app.state.metrics
+
+
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 ServiceStateDep = Annotated[ServiceState, Depends(get_service_state)]
+MetricsDep = Annotated[ServiceMetrics, Depends(get_metrics)]

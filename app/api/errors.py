@@ -23,6 +23,8 @@ from app.errors import (
     ModelNotLoaded,
     ModelStoreError,
     NoObjectFound,
+    ServiceBusy,
+    TimeBudgetExceeded,
     TrainingJobFinished,
     TrainingJobNotFound,
     TrainingJobRunning,
@@ -45,6 +47,8 @@ STATUS_BY_FAMILY: tuple[tuple[type[GraspError], int], ...] = (
     (ApiKeyMissing, 401),
     (ApiKeyInvalid, 403),
     (ModelNotLoaded, 503),
+    (ServiceBusy, 503),  # with Retry-After
+    (TimeBudgetExceeded, 503),  # the budget depends on the load as much as on the request
     (ModelNotFoundError, 404),  # a name or version in the request's path; the service's own model is checked at start
     (ActivationRefused, 409),
     (ModelStoreError, 503),
@@ -59,7 +63,10 @@ def status_for(error: GraspError) -> int:
 async def _grasp_error_handler(_request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, GraspError)  # registered for GraspError only
     fields = getattr(exc, "fields", {})  # e.g. the running job's id beside a 409
-    return JSONResponse(status_code=status_for(exc), content={"detail": str(exc), "code": exc.code, **fields})
+    headers = {"Retry-After": str(exc.retry_after_s)} if isinstance(exc, ServiceBusy) else None
+    return JSONResponse(
+        status_code=status_for(exc), content={"detail": str(exc), "code": exc.code, **fields}, headers=headers
+    )
 
 
 async def _validation_error_handler(_request: Request, exc: Exception) -> JSONResponse:
@@ -106,7 +113,7 @@ class UnexpectedErrorMiddleware:
         try:
             await self.app(scope, receive, tracking_send)
         except Exception:
-            logger.exception("unexpected error in %s %s", scope.get("method"), scope.get("path"))
+            logger.exception("unexpected error in %s %s", scope.get("method"), scope.get("path"))  # with the request id
             if started:  # the answer is half sent: nothing better than ending it
                 return
             response = JSONResponse(status_code=500, content={"detail": "internal error", "code": "internal_error"})

@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
 from app.core.detection import DetectedObject, Detection, Grasp, ranking_probability, thin
 from app.core.features.extract import extract
@@ -189,13 +190,23 @@ class GraspDetector:
         search: SearchConfig | None = None,
         gripper: Gripper | None = None,
         max_objects: int | None = None,
+        deadline: Deadline = NO_DEADLINE,
     ) -> Detection:
         """The ranked grasps of ``frame``; ``mask`` / ``roi`` restrict the search to where the object is known to
         be; ``gripper`` sets the searched sizes (:mod:`app.core.sizes`); at most ``max_objects`` objects are searched
         (default: the config's). Raises :class:`app.errors.NoObjectFound` when there is no foreground or no
-        candidate fits the primary object."""
+        candidate fits the primary object, and :class:`app.errors.TimeBudgetExceeded` when ``deadline`` passes
+        before the primary object's grasps are ranked; once they are, a spent budget only leaves the secondary
+        objects out."""
         return self.detect_with_candidates(
-            frame, mask=mask, roi=roi, top_k=top_k, search=search, gripper=gripper, max_objects=max_objects
+            frame,
+            mask=mask,
+            roi=roi,
+            top_k=top_k,
+            search=search,
+            gripper=gripper,
+            max_objects=max_objects,
+            deadline=deadline,
         )[0]
 
     def detect_with_candidates(
@@ -208,6 +219,7 @@ class GraspDetector:
         search: SearchConfig | None = None,
         gripper: Gripper | None = None,
         max_objects: int | None = None,
+        deadline: Deadline = NO_DEADLINE,
     ) -> tuple[Detection, Candidates]:
         """:meth:`detect`, and the first step's candidates it ranked for the chosen object (frame pixels; for
         recall@K, without a second search)."""
@@ -221,8 +233,10 @@ class GraspDetector:
         timings = {"foreground": time.perf_counter() - start}
         results: list[tuple[DetectedObject, Candidates]] = []
         for label in range(1, min(foreground.n_objects, limit) + 1):
+            if label > 1 and deadline.expired:
+                break  # the primary object is answered; the budget does not stretch to the others
             try:
-                results.append(self._detect_object(frame, foreground, label, top_k, search, gripper, timings))
+                results.append(self._detect_object(frame, foreground, label, top_k, search, gripper, timings, deadline))
             except NoObjectFound:
                 if label == 1:
                     raise  # the primary object must have a grasp; a secondary one without any is left out
@@ -252,8 +266,10 @@ class GraspDetector:
         search: SearchConfig | None,
         gripper: Gripper | None,
         timings: dict[str, float],
+        deadline: Deadline,
     ) -> tuple[DetectedObject, Candidates]:
         """Search object ``label`` of ``foreground`` in its own canonical view; stage times add to ``timings``."""
+        deadline.check("the first step")
         mark = time.perf_counter()
         target = foreground.for_object(label)
         estimate, view, viewed, plan = self._view(frame, target, gripper)
@@ -261,6 +277,7 @@ class GraspDetector:
         maps, candidates, step_timings = self._first_step(view, viewed, plan, search or self.config.search)
         for stage, seconds in step_timings.items():
             timings[stage] = timings.get(stage, 0.0) + seconds
+        deadline.check("the second step")
         mark = time.perf_counter()
         features = extract(view.frame, candidates.params, feature_set_name=self.model.feature_set_name, maps=maps)
         forest = self.model.probability(features)

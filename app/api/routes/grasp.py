@@ -13,16 +13,17 @@ import numpy as np
 from fastapi import APIRouter, File, Form, Request, UploadFile
 from fastapi.responses import Response
 
-from app.api.deps import ServiceStateDep, SettingsDep
+from app.api.deps import MetricsDep, ServiceStateDep, SettingsDep
 from app.api.fields import parse_gripper, parse_intrinsics, parse_roi, parse_transform
 from app.api.schemas import ErrorResponse, GraspOut, GraspResponse, InputsUsed, ObjectOut, PoseOut, ScaleOut, SizesOut
+from app.core.budget import Deadline
 from app.core.decode import DepthKind, decode_depth, decode_mask, decode_rgb
 from app.core.detection import DetectedObject, Detection, Grasp
 from app.core.pose import GraspPose, grasp_pose
 from app.core.rgbd import RGBDFrame
 from app.core.search import SearchConfig
 from app.datasets.render import draw_rectangles
-from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, UploadTooLargeError
+from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, TimeBudgetExceeded, UploadTooLargeError
 
 MIN_ANGLE_STEP_DEG = 1.0
 
@@ -33,7 +34,11 @@ _DECODE_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="decode-dept
 _ERRORS = {
     413: {"model": ErrorResponse, "description": "An uploaded part is larger than GRASP_MAX_UPLOAD_BYTES."},
     422: {"model": ErrorResponse, "description": "Unusable input (bad image, shapes, fields) or no object found."},
-    503: {"model": ErrorResponse, "description": "No model loaded."},
+    503: {
+        "model": ErrorResponse,
+        "description": "No model loaded; every detection slot busy and the queue full (with Retry-After); or the "
+        "detection ran past its time budget (GRASP_REQUEST_TIMEOUT_S).",
+    },
 }
 
 
@@ -144,6 +149,7 @@ def grasp(
     request: Request,
     state: ServiceStateDep,
     settings: SettingsDep,
+    metrics: MetricsDep,
     rgb: Annotated[UploadFile, File(description="Colour image, PNG or JPEG.")],
     depth: Annotated[
         UploadFile | None, File(description="Depth: 16-bit PNG (× depth_scale), float32 TIFF in metres, or .npy.")
@@ -180,6 +186,7 @@ def grasp(
     Send ``Accept: image/png`` to get the overlay image itself instead of JSON.
     """
     start = time.perf_counter()
+    deadline = Deadline(settings.request_timeout_s)
     if state.model is None or state.detector is None:
         raise ModelNotLoaded(state.not_ready_reason or "no model loaded")
     limit = settings.max_upload_bytes
@@ -223,15 +230,20 @@ def grasp(
     decode_ms = (time.perf_counter() - start) * 1e3
 
     search = SearchConfig(angle_step_deg=angle_step_deg)
-    detection = state.detector.detect(
-        frame,
-        mask=object_mask,
-        roi=region,
-        top_k=top_k,
-        search=search,
-        gripper=chosen_gripper,
-        max_objects=max_objects,
-    )
+    try:
+        detection = state.detector.detect(
+            frame,
+            mask=object_mask,
+            roi=region,
+            top_k=top_k,
+            search=search,
+            gripper=chosen_gripper,
+            max_objects=max_objects,
+            deadline=deadline,
+        )
+    except TimeBudgetExceeded:
+        metrics.rejected.labels(reason="time_budget").inc()
+        raise
     mark = time.perf_counter()
     pose = pose_base = reason = None
     try:
@@ -244,6 +256,7 @@ def grasp(
     timings = {"decode": round(decode_ms, 3), **detection.timings_ms}
     timings["pose"] = round((time.perf_counter() - mark) * 1e3, 3)
     timings["total"] = round((time.perf_counter() - start) * 1e3, 3)
+    metrics.observe_stages(timings)
 
     wants_png = "image/png" in request.headers.get("accept", "")
     drawing = None

@@ -13,8 +13,8 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/health", response_model=HealthResponse, summary="Liveness: the process answers")
-def health() -> HealthResponse:
-    """Answers at once, whatever the model's state."""
+async def health() -> HealthResponse:
+    """Answers at once, whatever the model's state; async, so it never waits for a thread a detection holds."""
     return HealthResponse(status="ok", version=__version__)
 
 
@@ -24,8 +24,8 @@ def health() -> HealthResponse:
     summary="Readiness: a model is loaded",
     responses={503: {"model": ReadyResponse, "description": "No model loaded (the reason says why)"}},
 )
-def ready(state: ServiceStateDep) -> ReadyResponse | JSONResponse:
-    """200 once a model is loaded; 503 with the reason until then."""
+async def ready(state: ServiceStateDep) -> ReadyResponse | JSONResponse:
+    """200 once a model is loaded; 503 with the reason until then (async, like ``/health``)."""
     if state.model is not None:
         stored = state.model
         return ReadyResponse(
