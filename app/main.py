@@ -18,6 +18,7 @@ from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
 from app.api.logs import configure_logging
 from app.api.metrics import ServiceMetrics
+from app.api.openapi import install_openapi
 from app.api.reload import ModelWatcher, load_service_state
 from app.api.routes import grasp, health, metrics, models, train
 from app.api.state import ServiceState
@@ -80,4 +81,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(grasp.router, dependencies=[ApiKeyIfAll])
     app.include_router(models.router)  # these two routers' routes say which need the key
     app.include_router(train.router)
+    install_openapi(app)
     return app

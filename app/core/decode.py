@@ -151,8 +151,10 @@ def decode_rgb(data: bytes, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.uint8
 
 
 def _read_tiff(data: bytes) -> NDArray:
+    """The first page only: the pixel limit was checked on its tags, and a file of many pages could otherwise
+    hold a stack of images, each within the limit, that together take gigabytes."""
     try:
-        return tifffile.imread(io.BytesIO(data))
+        return tifffile.imread(io.BytesIO(data), key=0)
     except Exception as exc:  # tifffile raises many types (ValueError, TiffFileError, codec errors)
         raise ImageDecodeError(f"depth TIFF could not be decoded: {exc}") from exc
 
@@ -186,13 +188,20 @@ def _read_npy(data: bytes) -> NDArray:
     return np.frombuffer(body, dtype=dtype).reshape(shape, order="F" if fortran else "C")
 
 
+#: The largest ``depth_scale`` accepted, metres per unit (sensors write millimetres, 0.001, or finer).
+MAX_DEPTH_SCALE_M = 1.0
+
+
 def _to_metres(raw: NDArray, depth_scale: float) -> NDArray[np.float32]:
+    """Values past float32's range become inf here, and are then marked missing like every non-positive or
+    non-finite value (:func:`decode_depth`): no depth sensor measures 10³⁸ m."""
     if raw.ndim == 3 and raw.shape[2] == 1:
         raw = raw[:, :, 0]
     if raw.ndim != 2:
         raise FrameShapeError(f"depth must be a single-channel H x W image, got shape {raw.shape}")
     if np.issubdtype(raw.dtype, np.floating):
-        return raw.astype(np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return raw.astype(np.float32)
     if np.issubdtype(raw.dtype, np.integer) or raw.dtype == np.bool_:
         metres = raw.astype(np.float32) * np.float32(depth_scale)
         metres[raw == 0] = np.nan  # drivers write 0 for "no measurement"
@@ -213,8 +222,10 @@ def decode_depth(
     ``depth_scale`` (metres per unit) applies to integer encodings only. ``kind="range"`` converts a range image
     to camera z and needs ``intrinsics``. At most ``max_pixels`` (:func:`check_pixels`).
     """
-    if not (np.isfinite(depth_scale) and depth_scale > 0):
-        raise FrameDtypeError(f"depth_scale must be a positive number of metres per unit, got {depth_scale}")
+    if not (np.isfinite(depth_scale) and 0 < depth_scale <= MAX_DEPTH_SCALE_M):
+        raise FrameDtypeError(
+            f"depth_scale must be metres per unit, over 0 and at most {MAX_DEPTH_SCALE_M:g}, got {depth_scale}"
+        )
     kind = DepthKind(kind)
     fmt = sniff_format(data)
     if fmt in ("png", "tiff"):  # (a .npy's header is checked where it is read; other formats are refused below)

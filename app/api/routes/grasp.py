@@ -17,7 +17,7 @@ from app.api.deps import MetricsDep, ServiceStateDep, SettingsDep
 from app.api.fields import parse_gripper, parse_intrinsics, parse_roi, parse_transform
 from app.api.schemas import ErrorResponse, GraspOut, GraspResponse, InputsUsed, ObjectOut, PoseOut, ScaleOut, SizesOut
 from app.core.budget import Deadline
-from app.core.decode import DepthKind, decode_depth, decode_mask, decode_rgb
+from app.core.decode import MAX_DEPTH_SCALE_M, DepthKind, decode_depth, decode_mask, decode_rgb
 from app.core.detection import DetectedObject, Detection, Grasp
 from app.core.pose import GraspPose, grasp_pose
 from app.core.rgbd import RGBDFrame
@@ -156,7 +156,9 @@ def grasp(
     ] = None,
     background: Annotated[UploadFile | None, File(description="The empty scene (RGB), for MOG2 foreground.")] = None,
     mask: Annotated[UploadFile | None, File(description="Object mask PNG, non-zero = object.")] = None,
-    depth_scale: Annotated[float, Form(gt=0, description="Metres per unit of an integer depth image.")] = 0.001,
+    depth_scale: Annotated[
+        float, Form(gt=0, le=MAX_DEPTH_SCALE_M, description="Metres per unit of an integer depth image (0–1].")
+    ] = 0.001,
     depth_kind: Annotated[DepthKind, Form(description="'z' (camera z) or 'range' (along each ray).")] = DepthKind.Z,
     intrinsics: Annotated[
         str | None, Form(description="fx,fy,cx,cy; 9 numbers of K; JSON; or a preset such as kinect_v1.")

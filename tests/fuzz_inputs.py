@@ -1,0 +1,64 @@
+"""Hypothesis strategies for hostile uploads, shared by the fuzz tests and ``make fuzz`` (benchmarks/fuzz.py).
+
+An upload is random bytes, a valid file of one small synthetic scene (the colour PNG, a 16-bit depth PNG, a
+float32 TIFF, a ``.npy``, a mask PNG), or such a file truncated or with bytes overwritten. The valid files come
+from one scene at one size, so a draw that picks valid parts for every field reaches the detector.
+"""
+
+from __future__ import annotations
+
+import io
+from functools import cache
+
+import cv2
+import numpy as np
+import tifffile
+from hypothesis import strategies as st
+
+from tests.factories import make_scene
+
+
+@cache
+def valid_files() -> dict[str, bytes]:
+    """The scene's files by kind (160 × 120 pixels, one object)."""
+    frame = make_scene(seed=31, small=True, n_objects=1).sample.frame
+    assert frame.depth_m is not None
+    depth_mm = np.nan_to_num(frame.depth_m * 1000).astype(np.uint16)
+    tiff, npy = io.BytesIO(), io.BytesIO()
+    tifffile.imwrite(tiff, frame.depth_m.astype(np.float32))
+    np.save(npy, frame.depth_m.astype(np.float32), allow_pickle=False)
+    mask = (frame.depth_m < np.nanmedian(frame.depth_m)).astype(np.uint8) * 255
+    return {
+        "rgb_png": cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes(),
+        "rgb_jpeg": cv2.imencode(".jpg", frame.rgb)[1].tobytes(),
+        "depth_png": cv2.imencode(".png", depth_mm)[1].tobytes(),
+        "depth_tiff": tiff.getvalue(),
+        "depth_npy": npy.getvalue(),
+        "mask_png": cv2.imencode(".png", mask)[1].tobytes(),
+    }
+
+
+def _overwritten(data: bytes, at: int, patch: bytes) -> bytes:
+    at %= len(data)
+    return data[:at] + patch + data[at + len(patch) :]
+
+
+def valid_file() -> st.SearchStrategy[bytes]:
+    return st.sampled_from(sorted(valid_files())).map(lambda kind: valid_files()[kind])
+
+
+def truncated_file() -> st.SearchStrategy[bytes]:
+    return st.tuples(valid_file(), st.floats(0.0, 1.0, exclude_max=True)).map(
+        lambda pair: pair[0][: int(len(pair[0]) * pair[1])]
+    )
+
+
+def overwritten_file() -> st.SearchStrategy[bytes]:
+    """A valid file with a few bytes replaced, most often in its header (the first 64 bytes)."""
+    offset = st.one_of(st.integers(0, 63), st.integers(0, 10**6))
+    return st.builds(_overwritten, valid_file(), offset, st.binary(min_size=1, max_size=8))
+
+
+def uploads() -> st.SearchStrategy[bytes]:
+    """Any of the above."""
+    return st.one_of(st.binary(max_size=512), valid_file(), truncated_file(), overwritten_file())
