@@ -7,7 +7,7 @@ PORT   ?= 8000
 # Debian libraries open3d needs to import headless (measured: libusb-1.0-0; libgl1/libegl1/libgomp1 for its GL/OMP).
 APT_PACKAGES := libusb-1.0-0 libgl1 libegl1 libgomp1
 
-.PHONY: serve test lint format bench system-deps clean
+.PHONY: serve test lint format bench system-deps clean container-engine container-flags image compose-up compose-down
 
 system-deps:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -49,5 +49,75 @@ bench: $(BIN)/.installed-dev
 	$(BIN)/python -m benchmarks.detect
 	$(BIN)/python -m benchmarks.train
 
+# Issue #13's long checks (minutes each), as benchmarks: none is part of `make test`.
+.PHONY: fuzz memory loadtest
+fuzz: $(BIN)/.installed-dev
+	$(BIN)/python -m benchmarks.fuzz
+memory: $(BIN)/.installed-dev
+	$(BIN)/python -m benchmarks.memory
+# LOAD_URL=http://127.0.0.1:8000 loads a running stack (e.g. `make compose-up`) instead of two uvicorn workers.
+loadtest: $(BIN)/.installed-dev
+	$(BIN)/python -m benchmarks.load $(if $(LOAD_URL),--url $(LOAD_URL))
+
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
+
+# --- The container image and the compose stack (README, "Container and compose") ---
+# The engine: docker when its daemon answers (a docker CLI without a daemon does not count), else podman.
+ENGINE ?= $(shell if docker info >/dev/null 2>&1; then echo docker; elif command -v podman >/dev/null 2>&1; then echo podman; fi)
+IMAGE ?= grasp-rectangle-service:latest
+LB_IMAGE ?= grasp-rectangle-lb:latest
+# The official base, unless deploy/podman-base.sh made the local one (for machines that reach no image registry).
+BASE_IMAGE ?= $(shell $(ENGINE) image inspect localhost/python-bookworm >/dev/null 2>&1 && echo localhost/python-bookworm || echo python:3.11-slim-bookworm)
+# The datasets the stack's /train may read, mounted read-only at /data (an empty folder when there are none).
+DATA_DIR ?= $(if $(wildcard ../shared/data),../shared/data,deploy/no-data)
+LB_PORT ?= 8000
+TOOLS := .venv-tools
+ifeq ($(ENGINE),podman)
+# runc: crun fails on these machines' cgroups (v1). --format docker: an OCI image would drop the HEALTHCHECK.
+# The host's CA bundle, when there is one, for pip behind a TLS-inspecting proxy.
+HOST_CA ?= /etc/ssl/certs/ca-certificates.crt
+ENGINE_FLAGS ?= --runtime runc
+BUILD_FLAGS ?= --format docker --network host \
+  $(if $(wildcard $(HOST_CA)),-v $(abspath $(HOST_CA)):/run/host-ca.crt:ro --build-arg PIP_CERT=/run/host-ca.crt)
+# podman 4.3 as root asks for RLIMIT_NOFILE 1048576 (and, with nofile given, NPROC 1048576); where the engine may not
+# raise a hard limit that fails with "error setting rlimit type 7: operation not permitted". Both within bounds:
+# the host's hard nofile limit, and the 32768 processes podman allows itself.
+NOFILE := $(shell n=$$(ulimit -Hn); if [ "$$n" = unlimited ] || [ "$$n" -gt 1048576 ]; then n=1048576; fi; echo $$n)
+RUN_FLAGS ?= --ulimit nofile=$(NOFILE):$(NOFILE) --ulimit nproc=32768:32768
+COMPOSE = $(TOOLS)/bin/podman-compose --podman-args '$(ENGINE_FLAGS)' --podman-run-args '$(RUN_FLAGS)'
+COMPOSE_TOOL := $(TOOLS)/bin/podman-compose
+else
+COMPOSE = $(ENGINE) compose
+COMPOSE_TOOL :=
+endif
+COMPOSE_ENV = GRASP_IMAGE=$(IMAGE) GRASP_LB_IMAGE=$(LB_IMAGE) BASE_IMAGE=$(BASE_IMAGE) GRASP_DATA_DIR=$(DATA_DIR) \
+  LB_PORT=$(LB_PORT)
+
+container-engine:
+	@test -n "$(ENGINE)" || { echo "no container engine: a docker daemon, or podman (apt-get install podman runc)"; exit 1; }
+
+image: container-engine
+	$(ENGINE) $(ENGINE_FLAGS) build $(BUILD_FLAGS) --build-arg BASE_IMAGE=$(BASE_IMAGE) -t $(IMAGE) .
+	$(ENGINE) $(ENGINE_FLAGS) build $(BUILD_FLAGS) --build-arg BASE_IMAGE=$(BASE_IMAGE) -t $(LB_IMAGE) \
+	  -f deploy/lb.Dockerfile deploy
+
+$(TOOLS)/bin/podman-compose:
+	$(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/python -m pip install -q 'podman-compose>=1.1'
+
+compose-up: image $(COMPOSE_TOOL)
+	$(COMPOSE_ENV) $(COMPOSE) up -d
+	@echo "the stack answers on http://127.0.0.1:$(LB_PORT) once /ready is 200 (make compose-down stops it)"
+
+# The model_store volume is kept (its models and jobs); `$(ENGINE) volume rm grasp_model_store` drops it.
+compose-down: container-engine $(COMPOSE_TOOL)
+	$(COMPOSE_ENV) $(COMPOSE) down
+
+# The settings above as NAME=value lines, for tests/test_container.py and deploy/measure.py.
+container-flags: container-engine
+	@echo 'ENGINE=$(ENGINE)'
+	@echo 'ENGINE_FLAGS=$(ENGINE_FLAGS)'
+	@echo 'BUILD_FLAGS=$(strip $(BUILD_FLAGS))'
+	@echo 'RUN_FLAGS=$(RUN_FLAGS)'
+	@echo 'BASE_IMAGE=$(BASE_IMAGE)'

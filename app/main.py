@@ -17,6 +17,7 @@ from app.api.admission import AdmissionMiddleware, DetectionGate
 from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
 from app.api.logs import configure_logging
+from app.api.memory import release_unused_heap, trim_when_idle
 from app.api.metrics import ServiceMetrics
 from app.api.openapi import install_openapi
 from app.api.reload import ModelWatcher, load_service_state
@@ -47,15 +48,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         watching = None
         if settings.model_version == "latest" and settings.reload_interval_s > 0:
             watching = asyncio.create_task(ModelWatcher(app, settings).run(), name="model-watcher")
+        release_unused_heap()  # what loading the model freed (app/api/memory.py)
         # What start-up built (the model, FastAPI, pydantic: ~270k objects) lives as long as the process: keep it
         # out of the cyclic collector's full passes, which otherwise walk it during a request (measured: a full
         # pass 364 ms with it, 0.2 ms frozen).
         gc.freeze()
+        gate: DetectionGate = app.state.gate
+        tasks = [asyncio.create_task(trim_when_idle(lambda: (gate.finished, gate.active + gate.waiting), 5.0))]
+        tasks += [] if watching is None else [watching]
         yield
-        if watching is not None:
-            watching.cancel()
+        for task in tasks:
+            task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
-                await watching
+                await task
 
     app = FastAPI(
         title="Grasp-rectangle service",

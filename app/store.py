@@ -41,6 +41,7 @@ import sklearn
 import skops
 import skops.io as sio
 
+from app.core.features.fpfh import fpfh_available
 from app.core.features.registry import FEATURE_SETS
 from app.core.grasp_model import GraspModel
 from app.errors import ModelIncompatibleError, ModelIntegrityError, ModelNotFoundError, ModelStoreError
@@ -94,6 +95,10 @@ def check_compatible(recorded: dict[str, str], feature_set_name: str) -> None:
         problems.append(f"feature set {feature_set_name!r} (known here: {', '.join(FEATURE_SETS)})")
     if problems:
         raise ModelIncompatibleError("model was made with " + "; ".join(problems) + " — retrain it with this build")
+    if FEATURE_SETS[feature_set_name].cloud_descriptor == "fpfh" and not fpfh_available():
+        raise ModelIncompatibleError(
+            f"feature set {feature_set_name!r} needs open3d, which is not installed: pip install '.[fpfh]'"
+        )
 
 
 def _sha256(data: bytes) -> str:

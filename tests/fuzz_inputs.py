@@ -12,6 +12,7 @@ from functools import cache
 
 import cv2
 import numpy as np
+import schemathesis
 import tifffile
 from hypothesis import strategies as st
 
@@ -62,3 +63,27 @@ def overwritten_file() -> st.SearchStrategy[bytes]:
 def uploads() -> st.SearchStrategy[bytes]:
     """Any of the above."""
     return st.one_of(st.binary(max_size=512), valid_file(), truncated_file(), overwritten_file())
+
+
+#: Values a real client sends for the frame of :func:`valid_files` (160 × 120), by form field.
+PLAUSIBLE_FIELDS: dict[str, list[str | None]] = {
+    "intrinsics": [None, "131.25,131.25,79.5,59.5", "kinect_v1"],
+    "roi": [None, "10,10,150,110"],
+    "camera_to_base": [None, "1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1"],
+    "gripper": [None, "rethink_electric", '{"max_opening_m": 0.08, "plate_width_m": 0.02}'],
+    "depth_kind": ["z"],
+}
+
+
+@schemathesis.hook("flatmap_body")
+def plausible_fields(_context: schemathesis.HookContext, body: object) -> st.SearchStrategy[object]:
+    """A multipart body's text fields, each kept as drawn or replaced by a plausible value: a schema-valid string
+    is almost never parseable intrinsics, and without this no fuzzed request would get past the field parsers."""
+    if not isinstance(body, dict) or not PLAUSIBLE_FIELDS.keys() & body.keys():
+        return st.just(body)
+    choices = {
+        key: st.one_of(st.just(value), st.sampled_from(PLAUSIBLE_FIELDS[key])) if key in PLAUSIBLE_FIELDS
+        else st.just(value)
+        for key, value in body.items()
+    }  # fmt: skip
+    return st.fixed_dictionaries(choices).map(lambda drawn: {k: v for k, v in drawn.items() if v is not None})

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import skops.io as sio
 
+from app import store as store_module
 from app.core.forest_walk import PackedForest
 from app.errors import ModelIncompatibleError, ModelIntegrityError, ModelNotFoundError, ModelStoreError
-from app.store import ARTEFACT, LATEST, METADATA, ModelStore, environment
+from app.store import ARTEFACT, LATEST, METADATA, ModelStore, check_compatible, environment
 from tests.factories import make_grasp_model
 
 FEATURES = np.random.default_rng(0).random((5, 2110)).astype(np.float32)
@@ -114,6 +115,18 @@ def test_incompatible_environments_are_refused(tmp_path: Path, changes: dict, me
     _rewrite_metadata(tmp_path, **changes)
     with pytest.raises(ModelIncompatibleError, match=message):
         store.load("grasp-forest")
+
+
+@pytest.mark.parametrize(("installed", "refused"), [(True, False), (False, True)])
+def test_an_fpfh_model_needs_open3d(monkeypatch: pytest.MonkeyPatch, installed: bool, refused: bool) -> None:
+    monkeypatch.setattr(store_module, "fpfh_available", lambda: installed)
+    check = lambda: check_compatible(environment(), "thesis-fpfh-v1")  # noqa: E731
+    if refused:
+        with pytest.raises(ModelIncompatibleError, match=r"pip install '\.\[fpfh\]'"):
+            check()
+    else:
+        check()
+    check_compatible(environment(), "thesis-v1")  # the default feature set never needs it
 
 
 class Payload:

@@ -37,6 +37,7 @@ class DetectionGate:
         self.slots, self.queue, self.wait_s = slots, queue, wait_s
         self.active = 0
         self.waiting = 0
+        self.finished = 0
         self.mean_hold_s = 0.05  # a first guess (a Cornell frame's detection), replaced as detections finish
         self._semaphore: asyncio.Semaphore | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -76,6 +77,7 @@ class DetectionGate:
             yield
         finally:
             self.active -= 1
+            self.finished += 1
             semaphore.release()
             self.mean_hold_s = 0.9 * self.mean_hold_s + 0.1 * (time.monotonic() - start)
 

@@ -16,6 +16,7 @@ import logging
 
 from fastapi import FastAPI
 
+from app.api.memory import release_unused_heap
 from app.api.state import ServiceState
 from app.config import Settings
 from app.core.detector import GraspDetector
@@ -73,6 +74,7 @@ class ModelWatcher:
             return False
         self.app.state.service = fresh  # one assignment: requests under way keep the state they took
         self.skipped = None
+        release_unused_heap()  # what loading the new version freed (the old one is freed with its last request)
         logger.info("now serving %s %s (was %s)", self.settings.model_name, wanted, serving or "none")
         return True
 

@@ -15,6 +15,7 @@ from starlette.concurrency import run_in_threadpool
 
 from app.api.auth import ApiKeyIfAll, ApiKeyRequired
 from app.api.deps import ServiceStateDep, SettingsDep
+from app.api.memory import release_unused_heap
 from app.api.schemas import ActivationResponse, ErrorResponse, ModelOut, ModelsResponse, ModelVersionOut
 from app.errors import ActivationRefused, ModelIncompatibleError, ModelIntegrityError, ModelNotFoundError
 from app.store import MODEL_NAME_PATTERN, ModelStore
@@ -102,6 +103,8 @@ async def activate(name: ModelName, version: ModelVersion, settings: SettingsDep
         await run_in_threadpool(store.load, name, version)  # reading and checking a few MB: off the event loop
     except (ModelIntegrityError, ModelIncompatibleError) as error:
         raise ActivationRefused(f"{name} {version} was not activated: {error}") from error
+    finally:
+        await run_in_threadpool(release_unused_heap)  # the checked copy is garbage now: return its pages
     previous = _active_or_none(store, name)
     store.activate(name, version)
     return ActivationResponse(name=name, version=version, previous_version=previous)

@@ -10,6 +10,8 @@ points give all zeros.
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -19,6 +21,11 @@ FPFH_LENGTH = len(FPFH_COMPONENTS) * FPFH_BINS
 FPFH_RADIUS_M = 0.02
 FPFH_MAX_NN = 50
 MIN_POINTS = 3
+
+
+def fpfh_available() -> bool:
+    """Whether open3d, the optional dependency this descriptor needs (``pip install '.[fpfh]'``), is installed."""
+    return importlib.util.find_spec("open3d") is not None
 
 
 def fpfh(
@@ -33,7 +40,7 @@ def fpfh(
     use = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
     out = np.zeros((p.shape[0], FPFH_LENGTH))
     # Imported here, not at the top: only the thesis-fpfh-v1 feature set calls this, and open3d (with the dash and
-    # Flask it pulls in) is the largest import of the service (issue #13: idle memory).
+    # Flask it pulls in) is the largest import of the service and an optional dependency (the fpfh extra).
     import open3d as o3d
 
     search = o3d.geometry.KDTreeSearchParamHybrid(radius=FPFH_RADIUS_M, max_nn=FPFH_MAX_NN)
