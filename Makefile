@@ -121,3 +121,40 @@ container-flags: container-engine
 	@echo 'BUILD_FLAGS=$(strip $(BUILD_FLAGS))'
 	@echo 'RUN_FLAGS=$(RUN_FLAGS)'
 	@echo 'BASE_IMAGE=$(BASE_IMAGE)'
+
+# --- The robot side (issue #14): a simulated Baxter in its own venv, talking to the service over HTTP ---
+# robosuite needs numpy < 2 and an exact MuJoCo while the service uses numpy 2, hence a second venv. `--no-deps`
+# first: a plain `pip install robosuite` pulls the GUI opencv-python over the headless one. MUJOCO_GL=egl renders
+# headless on Mesa (osmesa did not work). pyproject's `sim` extra lists the same pins; this recipe is what runs.
+SIM_VENV := .venv-sim
+SIM_BIN  := $(SIM_VENV)/bin
+SIM_PINS := mujoco==3.3.7 "numpy<2" numba scipy mink==0.0.5 "qpsolvers[quadprog]" Pillow termcolor tqdm h5py \
+  opencv-python-headless==4.11.0.86 httpx
+export MUJOCO_GL ?= egl
+SIM_EPISODES ?= 30
+SIM_SEED ?= 0
+
+.PHONY: sim-venv demo sim-report
+
+$(SIM_VENV)/.installed: | system-deps
+	test -x $(SIM_BIN)/python || $(PYTHON) -m venv $(SIM_VENV)
+	$(SIM_BIN)/python -m pip install -q --upgrade pip
+	$(SIM_BIN)/python -m pip install -q --no-deps robosuite==1.5.2
+	$(SIM_BIN)/python -m pip install -q $(SIM_PINS)
+	MUJOCO_GL=egl $(SIM_BIN)/python -c "import robosuite, mujoco, numpy; assert numpy.__version__ < '2'"
+	touch $@
+
+# `make test` tries this first; when it fails (no network, no EGL) the sim tests skip and say why.
+sim-venv:
+	-$(MAKE) $(SIM_VENV)/.installed
+
+# The whole loop on a fresh machine: the service on the default model, the simulated Baxter and the client.
+demo: $(BIN)/.installed $(SIM_VENV)/.installed
+	$(SIM_BIN)/python -m clients.robot_client --spawn-service --episodes 3 --seed $(SIM_SEED) --out reports/sim/demo
+
+# The report's figures: $(SIM_EPISODES) seeded episodes from seed $(SIM_SEED), written to reports/sim/.
+sim-report: $(BIN)/.installed $(SIM_VENV)/.installed
+	$(SIM_BIN)/python -m clients.robot_client --spawn-service --episodes $(SIM_EPISODES) --seed $(SIM_SEED) \
+	  --out reports/sim
+# An added prerequisite of the `test` rule above (make merges them): the sim venv, best effort.
+test: sim-venv
