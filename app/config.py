@@ -11,6 +11,12 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+#: Requests that may wait per detection slot by default. A waiting request holds a connection and nothing else (the
+#: gate sits before its body is read), and waits at most ``queue_timeout_s``: a deep queue is cheap, and with several
+#: uvicorn workers sharing a port the kernel spreads connections unevenly (at 4 per slot, 16 clients on 2 workers
+#: got 503s: reports/load_runs/load_2026-12-16_queue4.json).
+QUEUE_PER_SLOT = 16
+
 
 class Settings(BaseSettings):
     """Everything the service can be configured with; each field is ``GRASP_<NAME>`` in the environment."""
@@ -42,7 +48,7 @@ class Settings(BaseSettings):
         default=None,
         ge=0,
         le=10_000,
-        description="Requests that may wait for a detection slot; unset = 4 × max_concurrency. Past it: 503.",
+        description="Requests that may wait for a detection slot; unset = 16 × max_concurrency. Past it: 503.",
     )
     queue_timeout_s: float = Field(
         default=10.0, gt=0, le=600, description="Longest wait for a detection slot before a 503 with Retry-After."
@@ -83,8 +89,8 @@ class Settings(BaseSettings):
 
     @property
     def queue_limit(self) -> int:
-        """Requests that may wait for a detection slot (``max_queue``, or 4 per slot)."""
-        return 4 * self.max_concurrency if self.max_queue is None else self.max_queue
+        """Requests that may wait for a detection slot (``max_queue``, or :data:`QUEUE_PER_SLOT` per slot)."""
+        return QUEUE_PER_SLOT * self.max_concurrency if self.max_queue is None else self.max_queue
 
     @field_validator("log_level", mode="before")
     @classmethod

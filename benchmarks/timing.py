@@ -105,5 +105,7 @@ def machine() -> dict[str, Any]:
         "python": platform.python_version(),
         "machine": platform.machine(),
         "cpus": os.cpu_count() or 0,
+        # Other work on the machine while this ran (1, 5, 15 minutes): numbers taken beside it are slower.
+        "load_average": [round(x, 2) for x in os.getloadavg()],
         "speed_reference": speed_reference(),
     }
