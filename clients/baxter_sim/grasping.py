@@ -1,0 +1,161 @@
+"""Executing one grasp on the simulated Baxter, and judging it from the simulator's state.
+
+**The approach is top-down, along the table's normal**, whatever the service's pose says about its approach. The
+service's default approach is the camera's optical axis (~24° off vertical on this head camera) and its ``normal``
+option the surface normal of the grasped strip; both are directions seen by the camera, not the robot's best way
+in. Coming straight down keeps both fingers' tips at one height above the table (a tilted approach puts one
+fingertip into the table first on a low object), needs the smallest wrist motion from Baxter's parked pose, and is
+the approach the Cornell-style rectangle assumes (a parallel grasp seen from above). From the service's pose the
+robot takes the **position** (x, y of the grasp centre) and the **closing axis** projected onto the table plane.
+
+**The grasp height is chosen here, not taken from the pose**: the pose is a point on the visible top surface, so
+descending to it would close the fingertips on the top's edge. The fingertips go :data:`GRASP_DEPTH_M` below the
+top, but never lower than :data:`TIP_CLEARANCE_M` above the table (robosuite's pads sit at the fingers' ends, and
+the fingertips are :data:`TIP_BEYOND_SITE_M` beyond the grip site the controller tracks).
+
+The opening: the gripper opens fully (robosuite's Rethink gripper is driven open / closed, not to a width); the
+service's ``opening_m`` is recorded and refused only when it exceeds what the gripper spans.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from clients.baxter_sim.scene import TABLE_TOP_Z, nearest_symmetric
+
+CAUSES = ("success", "no_detection", "unreachable", "collision", "slip", "miss")
+GRASP_DEPTH_M = 0.035
+TIP_CLEARANCE_M = 0.012
+TIP_BEYOND_SITE_M = 0.01
+PRE_GRASP_M = 0.12
+LIFT_M = 0.15
+#: A success lifts the object at least this far (metres) and it is still between the pads after the hold.
+MIN_LIFT_M = 0.10
+#: The tracking error (metres) past which a waypoint counts as not reached.
+REACH_TOLERANCE_M = 0.02
+#: How far (metres) the object may be pushed before the fingers close without it counting as a collision.
+PUSH_TOLERANCE_M = 0.02
+MAX_OPENING_M = 0.079
+
+
+@dataclass
+class Outcome:
+    """What one executed grasp did. ``cause`` is one of :data:`CAUSES`; ``arm`` the arm that tried; ``lift_m``
+    the object's rise (metres) after the hold; ``target_world`` the grip site's grasp position; ``detail`` says
+    why, in words."""
+
+    cause: str
+    arm: str = ""
+    lift_m: float = 0.0
+    grasped_after_close: bool = False
+    detail: str = ""
+    target_world: list[float] = field(default_factory=list)
+    steps: int = 0
+
+    @property
+    def success(self) -> bool:
+        return self.cause == "success"
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "cause": self.cause,
+            "arm": self.arm,
+            "lift_m": round(self.lift_m, 4),
+            "grasped_after_close": self.grasped_after_close,
+            "detail": self.detail,
+            "target_world": [round(v, 4) for v in self.target_world],
+            "steps": self.steps,
+        }
+
+
+def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArray[np.float64]):
+    """The arm to use, and its grip site's world position and rotation, for a top-down grasp at the service's pose
+    (base frame). The arm on the object's side of the table's midline: Baxter's upper arm hits its torso reaching
+    across (measured: every reach of the right arm to y = +0.1 m stalled, ~5 cm short)."""
+    base_to_world = scene.base_to_world()
+    top = base_to_world[:3, :3] @ position_base + base_to_world[:3, 3]
+    closing = base_to_world[:3, :3] @ closing_base
+    tip_z = max(top[2] - GRASP_DEPTH_M, TABLE_TOP_Z + TIP_CLEARANCE_M)
+    position = np.array([top[0], top[1], tip_z + TIP_BEYOND_SITE_M])
+    arm = "right" if position[1] < 0 else "left"
+    _, current = scene.eef_pose(arm)
+    return arm, position, nearest_symmetric(closing[:2], current)
+
+
+def _move(scene, arm, position, rotation, steps: int, settle: int, watch=None) -> float:
+    """Interpolate the ``arm``'s target to ``position`` over ``steps`` control steps, then hold up to ``settle``
+    more until within tolerance; calls ``watch()`` after each step; returns the final position error (metres)."""
+    start, _ = scene.eef_pose(arm)
+    start_target = scene.targets[arm][0]
+    origin = start_target if np.linalg.norm(start_target - start) < REACH_TOLERANCE_M else start
+    for k in range(1, steps + 1):
+        scene.targets[arm] = (origin + (position - origin) * (k / steps), rotation)
+        scene.step()
+        if watch is not None:
+            watch()
+    for _ in range(settle):
+        if np.linalg.norm(scene.eef_pose(arm)[0] - position) < REACH_TOLERANCE_M / 4:
+            break
+        scene.step()
+        if watch is not None:
+            watch()
+    return float(np.linalg.norm(scene.eef_pose(arm)[0] - position))
+
+
+def execute(scene, pose_base, opening_m: float) -> Outcome:
+    """Open, pre-grasp :data:`PRE_GRASP_M` above, descend, close, lift :data:`LIFT_M`, hold; judge from the sim.
+
+    ``pose_base`` is the service's pose in the base frame (anything with ``position_m`` and ``closing_axis``).
+    """
+    env = scene.env
+    if not np.isfinite(opening_m) or opening_m > MAX_OPENING_M + 1e-3:
+        return Outcome("unreachable", detail=f"opening {opening_m:.3f} m is wider than the gripper's {MAX_OPENING_M}")
+    arm, position, rotation = grasp_target(scene, np.asarray(pose_base.position_m), np.asarray(pose_base.closing_axis))
+    gripper = scene.gripper_models[arm]
+    table_geoms = ["table_collision"]
+    outcome = Outcome("miss", arm=arm, target_world=[float(v) for v in position])
+    start_object = scene.object_position()
+    above = position + np.array([0.0, 0.0, PRE_GRASP_M])
+    scene.gripper_action[arm] = -1.0
+    error = _move(scene, arm, above, rotation, steps=30, settle=30)
+    if error > REACH_TOLERANCE_M:
+        outcome.cause, outcome.detail = "unreachable", f"pre-grasp missed by {error * 100:.1f} cm"
+        return outcome
+
+    touched_table = []
+
+    def watch() -> None:
+        if env.check_contact(gripper, table_geoms):
+            touched_table.append(True)
+
+    error = _move(scene, arm, position, rotation, steps=20, settle=20, watch=watch)
+    pushed = float(np.linalg.norm((scene.object_position() - start_object)[:2]))
+    if touched_table:
+        outcome.cause, outcome.detail = "collision", "the gripper touched the table on the way down"
+        return outcome
+    if pushed > PUSH_TOLERANCE_M:
+        outcome.cause, outcome.detail = "collision", f"the fingers pushed the object {pushed * 100:.1f} cm"
+        return outcome
+    if error > REACH_TOLERANCE_M:
+        outcome.cause, outcome.detail = "unreachable", f"grasp pose missed by {error * 100:.1f} cm"
+        return outcome
+
+    scene.gripper_action[arm] = 1.0
+    scene.hold(15)
+    outcome.grasped_after_close = bool(env._check_grasp(gripper=gripper, object_geoms=scene.object))
+    _move(scene, arm, position + np.array([0.0, 0.0, LIFT_M]), rotation, steps=30, settle=10)
+    scene.hold(20)
+    outcome.lift_m = float(scene.object_position()[2] - start_object[2])
+    held = bool(env._check_grasp(gripper=gripper, object_geoms=scene.object))
+    outcome.steps = int(env.timestep)
+    if held and outcome.lift_m >= MIN_LIFT_M:
+        outcome.cause, outcome.detail = "success", f"lifted {outcome.lift_m * 100:.1f} cm and held"
+    elif outcome.grasped_after_close or outcome.lift_m > 0.02:
+        outcome.cause = "slip"
+        outcome.detail = f"held after closing, lost by the end of the hold (rise {outcome.lift_m * 100:.1f} cm)"
+    else:
+        outcome.detail = "the fingers closed without the object between them"
+    return outcome

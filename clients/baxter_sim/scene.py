@@ -1,0 +1,293 @@
+"""A simulated Baxter at a table with one seeded object, seen by a head camera: ``BaxterScene(seed)``.
+
+Frames (all right-handed, metres):
+
+* **world** — robosuite's: origin on the floor under the table's centre, z up; the table top is at z = 0.8.
+* **base** — the robot's base body (``robot0_base``), at (−0.66, 0, 0.924) in world with no rotation; the service's
+  ``camera_to_base`` maps the camera into it, and ``pose_base`` comes back in it.
+* **camera optical** — REP-103 / OpenCV: x right, y down, z forward along the view, at the head camera.
+
+The head camera is added to the arena (Baxter's model has none): at :data:`CAMERA_POS`, looking at
+:data:`CAMERA_TARGET`, so its optical axis is ~24° off vertical. Before a capture both arms are parked out of its
+view, so the detector sees only the table and the object.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from clients.baxter_sim.objects import ObjectSpec, draw_object, make_object
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless (Mesa EGL, no GPU); osmesa did not work here
+
+CAMERA_NAME = "head_down"
+CAMERA_POS = np.array([0.35, 0.0, 1.60])
+CAMERA_TARGET = np.array([0.0, 0.0, 0.80])
+CAMERA_FOVY_DEG = 45.0
+IMAGE_WIDTH, IMAGE_HEIGHT = 640, 480
+TABLE_TOP_Z = 0.8
+#: The right arm's "ready" joint angles (s0, s1, e0, e1, w0, w1, w2; radians), hand near the table, pointing
+#: down, elbow raised: the OSC controller's null-space posture. From robosuite's own initial posture (elbow low) a
+#: reach towards the table's middle drives the upper arm into the torso (``right_e0`` against ``base_link``).
+READY_RIGHT = np.array([0.25, -0.68, 1.12, 1.6, -0.83, 1.21, 0.75])
+#: The left arm's joints mirror the right's (the signs of s0, e0, w0, w2 flip).
+MIRROR = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+#: Parked for a capture: the ready posture with each shoulder swung 0.8 rad outwards, every link out of view.
+PARK_SWING_RAD = 0.8
+#: The placement range of the object's centre on the table (world x, y metres; its yaw is uniform). Nearer the
+#: robot than x = −0.06 the top-down wrist runs into Baxter's body (measured: 3 of 12 reaches missed at x = −0.1).
+OBJECT_X_RANGE = (-0.06, 0.10)
+OBJECT_Y_RANGE = (-0.10, 0.10)
+
+
+def look_at_quat_wxyz(position: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MuJoCo camera orientation (w, x, y, z) looking from ``position`` at ``target``, image up towards world −x.
+
+    A MuJoCo camera looks along its −z with +y up in the image; world +z is used as the up hint.
+    """
+    forward = (target - position) / np.linalg.norm(target - position)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rotation = np.column_stack([right, up, -forward])
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(rotation).as_quat()
+    return np.array([w, x, y, z])
+
+
+def intrinsics(width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT, fovy_deg: float = CAMERA_FOVY_DEG):
+    """(fx, fy, cx, cy) pixels of MuJoCo's pinhole: square pixels, fy from the vertical field of view, and the
+    principal point at the image's centre ((W − 1)/2: robosuite's own matrix uses W/2, half a pixel off)."""
+    f = (height / 2.0) / np.tan(np.radians(fovy_deg) / 2.0)
+    return (float(f), float(f), (width - 1) / 2.0, (height - 1) / 2.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Capture:
+    """One head-camera frame: ``rgb`` uint8 (H, W, 3), ``depth_m`` float32 (H, W) camera z in metres,
+    ``intrinsics`` (fx, fy, cx, cy) pixels, ``camera_to_base`` 4 × 4 (optical → base)."""
+
+    rgb: NDArray[np.uint8]
+    depth_m: NDArray[np.float32]
+    intrinsics: tuple[float, float, float, float]
+    camera_to_base: NDArray[np.float64]
+
+    def __iter__(self):  # ``rgb, depth, k, t = scene.capture()``
+        return iter((self.rgb, self.depth_m, self.intrinsics, self.camera_to_base))
+
+
+def _lift_class():
+    """robosuite's ``Lift`` with its cube swapped for a seeded object and a head camera added (built lazily:
+    robosuite is importable only in the sim's venv)."""
+    logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
+    from robosuite.environments.manipulation.lift import Lift
+    from robosuite.models.arenas import TableArena
+    from robosuite.models.tasks import ManipulationTask
+    from robosuite.utils.placement_samplers import UniformRandomSampler
+
+    class BaxterLift(Lift):
+        """``Lift`` for Baxter whose object is drawn from ``self.rng`` at every model (re)load. Keeping Lift's
+        attribute name ``cube`` keeps its observables and references working."""
+
+        object_spec: ObjectSpec
+
+        def _load_model(self):
+            # Lift's own _load_model would build its cube; go to ManipulationEnv's (the robots) and do the rest here.
+            super(Lift, self)._load_model()
+            xpos = self.robots[0].robot_model.base_xpos_offset["table"](self.table_full_size[0])
+            self.robots[0].robot_model.set_base_xpos(xpos)
+            arena = TableArena(
+                table_full_size=self.table_full_size, table_friction=self.table_friction, table_offset=self.table_offset
+            )
+            arena.set_origin([0, 0, 0])
+            arena.set_camera(
+                CAMERA_NAME,
+                pos=CAMERA_POS,
+                quat=look_at_quat_wxyz(CAMERA_POS, CAMERA_TARGET),
+                camera_attribs={"fovy": str(CAMERA_FOVY_DEG)},
+            )
+            self.object_spec = draw_object(self.rng)
+            self.cube = make_object(self.object_spec)
+            self.placement_initializer = UniformRandomSampler(
+                name="ObjectSampler",
+                mujoco_objects=self.cube,
+                x_range=OBJECT_X_RANGE,
+                y_range=OBJECT_Y_RANGE,
+                rotation=None,
+                ensure_object_boundary_in_range=False,
+                ensure_valid_placement=True,
+                reference_pos=self.table_offset,
+                z_offset=0.01,
+                rng=self.rng,
+            )
+            self.model = ManipulationTask(
+                mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.cube
+            )
+
+    return BaxterLift
+
+
+def top_down_rotation(closing_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The end effector's world rotation (columns x, y, z) for a top-down grasp closing along ``closing_xy``:
+    Baxter's gripper frame has approach = +z and closing = −x (``rethink_gripper.xml``)."""
+    closing = np.array([closing_xy[0], closing_xy[1], 0.0])
+    closing /= np.linalg.norm(closing)
+    z = np.array([0.0, 0.0, -1.0])
+    x = -closing
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def nearest_symmetric(closing_xy: NDArray[np.float64], current: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Of the two top-down rotations closing along ±``closing_xy`` (a parallel gripper is symmetric under a half
+    turn about its approach), the one nearer ``current``: the other asks the wrist for up to 180° and stalls."""
+    options = [top_down_rotation(closing_xy), top_down_rotation(-np.asarray(closing_xy))]
+    angles = [np.arccos(np.clip((np.trace(r.T @ current) - 1.0) / 2.0, -1.0, 1.0)) for r in options]
+    return options[int(np.argmin(angles))]
+
+
+class BaxterScene:
+    """Baxter (both arms, Rethink electric grippers) at robosuite's table, with one object drawn from ``seed``.
+
+    ``reset(seed)`` draws the next episode's object and pose (the model is rebuilt: the kind may change);
+    ``capture()`` renders the head camera; ``execute(pose_base, opening_m)`` runs a grasp
+    (:mod:`clients.baxter_sim.grasping`). Actions are 14 numbers: the right arm's absolute world pose 0:6
+    (position, rotation vector), the left arm's 6:12, then the right and left grippers (−1 open, +1 closed).
+    """
+
+    def __init__(self, seed: int, *, width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT) -> None:
+        from robosuite.controllers import load_composite_controller_config
+
+        config = load_composite_controller_config(robot="Baxter")
+        for arm in ("right", "left"):
+            # Absolute world-frame targets: the grasp pose is a place, not a velocity. kp 300 tracks within ~7 mm.
+            config["body_parts"][arm].update(input_type="absolute", input_ref_frame="world", kp=300)
+        self.width, self.height = width, height
+        self.env = _lift_class()(
+            robots="Baxter",
+            controller_configs=config,
+            has_renderer=False,
+            has_offscreen_renderer=True,
+            use_camera_obs=False,
+            use_object_obs=False,
+            ignore_done=True,
+            hard_reset=True,
+            seed=seed,
+        )
+        self.seed = seed
+        self.reset(seed)
+
+    # --- the episode ---------------------------------------------------------------------------------------
+
+    def reset(self, seed: int) -> ObjectSpec:
+        """A new episode: the object drawn from ``seed``, both arms parked out of view, the object settled."""
+        self.seed = seed
+        self.env.rng = np.random.default_rng(seed)
+        self.env.reset()
+        robot = self.env.robots[0]
+        self.gripper_models = robot.gripper
+        self.object = self.env.cube
+        self.object_body_id = self.env.cube_body_id
+        park_right = READY_RIGHT + np.array([-PARK_SWING_RAD, 0, 0, 0, 0, 0, 0])
+        sim = self.env.sim
+        # The robot starts parked (robosuite itself starts each episode by setting the joints to a posture).
+        sim.data.qpos[robot._ref_joint_pos_indexes] = np.concatenate([park_right, park_right * MIRROR])
+        sim.data.qvel[robot._ref_joint_vel_indexes] = 0.0
+        sim.forward()
+        for arm, ready in (("right", READY_RIGHT), ("left", READY_RIGHT * MIRROR)):
+            robot.composite_controller.part_controllers[arm].update_initial_joints(ready)
+        self.targets = {arm: self.eef_pose(arm) for arm in ("right", "left")}
+        self.gripper_action = {"right": -1.0, "left": -1.0}
+        self.hold(10)  # the object settles on the table
+        return self.env.object_spec
+
+    @property
+    def object_spec(self) -> ObjectSpec:
+        return self.env.object_spec
+
+    def step(self) -> None:
+        """One control step (50 ms at 20 Hz) towards ``self.targets`` with ``self.gripper_action``."""
+        from scipy.spatial.transform import Rotation
+
+        parts = []
+        for arm in ("right", "left"):
+            position, rotation = self.targets[arm]
+            parts.append(np.concatenate([position, Rotation.from_matrix(rotation).as_rotvec()]))
+        parts.append([self.gripper_action["right"], self.gripper_action["left"]])
+        self.env.step(np.concatenate(parts))
+
+    def hold(self, steps: int) -> None:
+        for _ in range(steps):
+            self.step()
+
+    # --- state read from the simulator ------------------------------------------------------------------------
+
+    def eef_pose(self, arm: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The ``arm``'s grip site in world: position (3,) metres, rotation (3, 3)."""
+        site = self.env.robots[0].eef_site_id[arm]
+        data = self.env.sim.data
+        return np.array(data.site_xpos[site]), np.array(data.site_xmat[site]).reshape(3, 3)
+
+    def object_position(self) -> NDArray[np.float64]:
+        """The object's body origin in world, metres."""
+        return np.array(self.env.sim.data.body_xpos[self.object_body_id])
+
+    def base_to_world(self) -> NDArray[np.float64]:
+        """4 × 4 pose of the robot's base body in world (measured: translation (−0.66, 0, 0.924), no rotation)."""
+        data = self.env.sim.data
+        root = self.env.robots[0].robot_model.root_body
+        transform = np.eye(4)
+        transform[:3, :3] = np.array(data.get_body_xmat(root)).reshape(3, 3)
+        transform[:3, 3] = data.get_body_xpos(root)
+        return transform
+
+    # --- the camera -----------------------------------------------------------------------------------------
+
+    def capture(self) -> Capture:
+        """The head camera's frame (arms parked before it, by :meth:`reset`)."""
+        from robosuite.utils import camera_utils
+
+        sim = self.env.sim
+        rgb, depth = sim.render(width=self.width, height=self.height, camera_name=CAMERA_NAME, depth=True)
+        rgb = np.ascontiguousarray(rgb[::-1])  # MuJoCo's rows come bottom-up
+        depth = np.clip(np.asarray(depth[::-1], dtype=np.float64), 0.0, 1.0)  # float32 buffer: may round past 1
+        depth_m = camera_utils.get_real_depth_map(sim, depth).astype(np.float32)
+        camera_to_world = camera_utils.get_camera_extrinsic_matrix(sim, CAMERA_NAME)  # already optical (x r, y d)
+        camera_to_base = np.linalg.inv(self.base_to_world()) @ camera_to_world
+        return Capture(rgb, np.ascontiguousarray(depth_m), intrinsics(self.width, self.height), camera_to_base)
+
+    def render(self, camera: str = "frontview") -> NDArray[np.uint8]:
+        """An RGB view from one of robosuite's cameras (the report's frame after the lift)."""
+        rgb = self.env.sim.render(width=self.width, height=self.height, camera_name=camera)
+        return np.ascontiguousarray(rgb[::-1])
+
+    def segmentation(self) -> NDArray[np.int32]:
+        """Per pixel of the head camera, the MuJoCo body id its geom belongs to (−1 for background)."""
+        sim = self.env.sim
+        seg = sim.render(width=self.width, height=self.height, camera_name=CAMERA_NAME, segmentation=True)
+        geom_ids = seg[::-1, :, 1].astype(np.int64)
+        bodies = np.full(geom_ids.shape, -1, dtype=np.int32)
+        valid = geom_ids >= 0
+        bodies[valid] = np.asarray(sim.model.geom_bodyid)[geom_ids[valid]]
+        return bodies
+
+    def execute(self, pose_base, opening_m: float):
+        """Run the grasp at ``pose_base`` (the service's pose in the base frame) and judge it from the simulator;
+        see :func:`clients.baxter_sim.grasping.execute`."""
+        from clients.baxter_sim.grasping import execute
+
+        return execute(self, pose_base, opening_m)
+
+    def close(self) -> None:
+        self.env.close()
+
+    def __enter__(self) -> BaxterScene:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
