@@ -30,6 +30,8 @@ CAUSES = ("success", "no_detection", "unreachable", "collision", "slip", "miss")
 GRASP_DEPTH_M = 0.035
 TIP_CLEARANCE_M = 0.012
 TIP_BEYOND_SITE_M = 0.01
+#: The neighbourhood (metres around the grasp centre) whose highest point sets the grasp height.
+TOP_RADIUS_M = 0.02
 PRE_GRASP_M = 0.12
 LIFT_M = 0.15
 #: A success lifts the object at least this far (metres) and it is still between the pads after the hold.
@@ -78,7 +80,12 @@ def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArra
     base_to_world = scene.base_to_world()
     top = base_to_world[:3, :3] @ position_base + base_to_world[:3, 3]
     closing = base_to_world[:3, :3] @ closing_base
-    tip_z = max(top[2] - GRASP_DEPTH_M, TABLE_TOP_Z + TIP_CLEARANCE_M)
+    # The pose's z is the median depth of the rectangle's middle strip, which on an edge or a tapering top (a
+    # bottle's shoulder) lies below the highest point under the fingers' path: the robot's own frame says how high
+    # the object stands around the grasp centre, and the fingertips go GRASP_DEPTH_M below the higher of the two.
+    seen_top = scene.top_near(top[:2], radius_m=TOP_RADIUS_M)
+    top_z = top[2] if seen_top is None else max(top[2], seen_top)
+    tip_z = max(top_z - GRASP_DEPTH_M, TABLE_TOP_Z + TIP_CLEARANCE_M)
     position = np.array([top[0], top[1], tip_z + TIP_BEYOND_SITE_M])
     arm = "right" if position[1] < 0 else "left"
     _, current = scene.eef_pose(arm)

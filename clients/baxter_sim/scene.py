@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,18 +68,15 @@ def intrinsics(width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT, fovy_deg: f
     return (float(f), float(f), (width - 1) / 2.0, (height - 1) / 2.0)
 
 
-@dataclass(frozen=True, eq=False)
-class Capture:
+class Capture(NamedTuple):
     """One head-camera frame: ``rgb`` uint8 (H, W, 3), ``depth_m`` float32 (H, W) camera z in metres,
-    ``intrinsics`` (fx, fy, cx, cy) pixels, ``camera_to_base`` 4 × 4 (optical → base)."""
+    ``intrinsics`` (fx, fy, cx, cy) pixels, ``camera_to_base`` 4 × 4 (optical → base). A tuple, so that
+    ``rgb, depth_m, intrinsics, camera_to_base = scene.capture()``."""
 
     rgb: NDArray[np.uint8]
     depth_m: NDArray[np.float32]
     intrinsics: tuple[float, float, float, float]
     camera_to_base: NDArray[np.float64]
-
-    def __iter__(self):  # ``rgb, depth, k, t = scene.capture()``
-        return iter((self.rgb, self.depth_m, self.intrinsics, self.camera_to_base))
 
 
 def _lift_class():
@@ -188,6 +185,7 @@ class BaxterScene:
         """A new episode: the object drawn from ``seed``, both arms parked out of view, the object settled."""
         self.seed = seed
         self.env.rng = np.random.default_rng(seed)
+        self._free_render_context()
         self.env.reset()
         robot = self.env.robots[0]
         self.gripper_models = robot.gripper
@@ -204,6 +202,7 @@ class BaxterScene:
         self.targets = {arm: self.eef_pose(arm) for arm in ("right", "left")}
         self.gripper_action = {"right": -1.0, "left": -1.0}
         self.hold(10)  # the object settles on the table
+        self.last_capture: Capture | None = None
         return self.env.object_spec
 
     @property
@@ -253,23 +252,58 @@ class BaxterScene:
         from robosuite.utils import camera_utils
 
         sim = self.env.sim
-        rgb, depth = sim.render(width=self.width, height=self.height, camera_name=CAMERA_NAME, depth=True)
+        rgb, depth = self._render(CAMERA_NAME, depth=True)
+        if not np.isfinite(depth).all():
+            raise RuntimeError("the head camera's depth buffer holds NaN: the offscreen context is not usable")
         rgb = np.ascontiguousarray(rgb[::-1])  # MuJoCo's rows come bottom-up
         depth = np.clip(np.asarray(depth[::-1], dtype=np.float64), 0.0, 1.0)  # float32 buffer: may round past 1
-        depth_m = camera_utils.get_real_depth_map(sim, depth).astype(np.float32)
+        depth_m = np.ascontiguousarray(camera_utils.get_real_depth_map(sim, depth), dtype=np.float32)
         camera_to_world = camera_utils.get_camera_extrinsic_matrix(sim, CAMERA_NAME)  # already optical (x r, y d)
         camera_to_base = np.linalg.inv(self.base_to_world()) @ camera_to_world
-        return Capture(rgb, np.ascontiguousarray(depth_m), intrinsics(self.width, self.height), camera_to_base)
+        self.last_capture = Capture(rgb, depth_m, intrinsics(self.width, self.height), camera_to_base)
+        return self.last_capture
+
+    def _free_render_context(self) -> None:
+        """Free the sim's offscreen context before a hard reset replaces it, with it current. Left to robosuite,
+        the old context's ``__del__`` runs after the new one exists: its ``mjr_freeContext`` deletes GL objects of
+        whatever context is current (the new one's) and its EGL ``free`` calls ``eglReleaseThread``, so every
+        later frame is uninitialised memory (measured: noise in the colour, NaN in the depth). Freed here, the
+        later ``__del__`` finds nothing left to free."""
+        context = self.env.sim._render_context_offscreen
+        if context is not None:
+            context.gl_ctx.make_current()
+            context.con.free()
+            context.gl_ctx.free()
+
+    def _render(self, camera: str, *, depth: bool = False, segmentation: bool = False):
+        sim = self.env.sim
+        return sim.render(
+            width=self.width, height=self.height, camera_name=camera, depth=depth, segmentation=segmentation
+        )
+
+    def top_near(self, xy_world: NDArray[np.float64], radius_m: float) -> float | None:
+        """The highest surface (world z, metres; the 95th percentile, against stray pixels) the last capture saw
+        within ``radius_m`` of ``xy_world`` on the table; ``None`` without a capture or points there."""
+        if self.last_capture is None:
+            return None
+        _, depth_m, (fx, fy, cx, cy), camera_to_base = self.last_capture
+        rows, cols = np.nonzero(np.isfinite(depth_m) & (depth_m > 0))
+        z = depth_m[rows, cols].astype(np.float64)
+        points = np.stack([(cols - cx) / fx * z, (rows - cy) / fy * z, z])
+        transform = self.base_to_world() @ camera_to_base
+        world = transform[:3, :3] @ points + transform[:3, 3:4]
+        near = np.hypot(world[0] - xy_world[0], world[1] - xy_world[1]) < radius_m
+        return float(np.percentile(world[2, near], 95)) if near.any() else None
 
     def render(self, camera: str = "frontview") -> NDArray[np.uint8]:
         """An RGB view from one of robosuite's cameras (the report's frame after the lift)."""
-        rgb = self.env.sim.render(width=self.width, height=self.height, camera_name=camera)
+        rgb = self._render(camera)
         return np.ascontiguousarray(rgb[::-1])
 
     def segmentation(self) -> NDArray[np.int32]:
         """Per pixel of the head camera, the MuJoCo body id its geom belongs to (−1 for background)."""
         sim = self.env.sim
-        seg = sim.render(width=self.width, height=self.height, camera_name=CAMERA_NAME, segmentation=True)
+        seg = self._render(CAMERA_NAME, segmentation=True)
         geom_ids = seg[::-1, :, 1].astype(np.int64)
         bodies = np.full(geom_ids.shape, -1, dtype=np.int32)
         valid = geom_ids >= 0

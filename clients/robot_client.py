@@ -1,0 +1,325 @@
+"""The robot side's polling loop: capture a frame, ask the grasp service, execute the answer, record what happened.
+
+``python -m clients.robot_client --service http://127.0.0.1:8000 --episodes 30 --seed 0 --out reports/sim``
+runs episodes on the simulated Baxter (:mod:`clients.baxter_sim`, in the sim's venv), seeds ``seed … seed + n − 1``;
+``--spawn-service`` starts the service on its default model first (the repository's ``.venv``), for ``make demo``.
+
+Each episode: reset, capture, ``POST /grasp`` (intrinsics, ``camera_to_base``, ``gripper=rethink_electric``),
+execute the base-frame pose, record the outcome. While the service is down, finds no object, answers without a
+pose, or gives a probability below ``--min-probability``, the client waits and polls again with a bounded
+exponential backoff (:class:`PollPolicy`); after the last poll the episode is a ``no_detection``. No service error
+ends the run. Per episode: a log line, a PNG of the camera frame with the chosen rectangle and one after the lift;
+at the end ``summary.json`` (success rate with a 95 % Wilson interval, failures by cause and by object kind, p50
+grasp latency).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
+from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+GRIPPER = "rethink_electric"
+
+
+class Scene(Protocol):
+    """What the loop needs of a robot (the simulated Baxter, or a test's fake)."""
+
+    def reset(self, seed: int) -> Any: ...  # returns the episode's object spec (with ``.kind``)
+    def capture(self) -> Any: ...  # (rgb, depth_m, intrinsics, camera_to_base)
+    def execute(self, pose_base: Any, opening_m: float) -> Any: ...  # an outcome with ``.cause``, ``.to_json()``
+    def render(self) -> NDArray[np.uint8]: ...
+
+
+@dataclass(frozen=True)
+class PollPolicy:
+    """Up to ``polls`` asks per episode; before poll k + 1 a wait of min(``cap_s``, ``base_s`` · 2^k) seconds.
+    A grasp whose ``probability`` is under ``min_probability`` counts as no answer."""
+
+    polls: int = 4
+    base_s: float = 1.0
+    cap_s: float = 8.0
+    min_probability: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.polls < 1 or self.base_s < 0 or self.cap_s < 0 or not 0 <= self.min_probability <= 1:
+            raise ValueError(f"need polls ≥ 1, non-negative waits and a probability in [0, 1], got {self}")
+
+    def wait_s(self, poll: int) -> float:
+        return min(self.cap_s, self.base_s * 2.0**poll)
+
+
+@dataclass
+class Episode:
+    """One episode's record: ``cause`` one of the outcome causes; ``polls`` the asks it took; ``waits`` why each
+    unanswered poll waited; ``latency_ms`` the answered request's round trip."""
+
+    seed: int
+    kind: str
+    cause: str = "no_detection"
+    polls: int = 0
+    waits: list[str] = field(default_factory=list)
+    latency_ms: float | None = None
+    probability: float | None = None
+    opening_m: float | None = None
+    outcome: dict[str, Any] = field(default_factory=dict)
+    episode_s: float = 0.0
+
+    def line(self) -> str:
+        probability = "-" if self.probability is None else f"{self.probability:.2f}"
+        latency = "-" if self.latency_ms is None else f"{self.latency_ms:.0f} ms"
+        detail = self.outcome.get("detail") or "; ".join(self.waits[-1:])
+        return (
+            f"seed {self.seed:4d} {self.kind:8s} {self.cause:12s} p={probability} latency={latency} "
+            f"polls={self.polls} {self.episode_s:.1f} s  {detail}"
+        )
+
+
+def ask(client: GraspClient, capture: Any) -> GraspResult:
+    rgb, depth_m, intrinsics, camera_to_base = capture
+    return client.grasp(rgb, depth_m, intrinsics, camera_to_base=camera_to_base, gripper=GRIPPER)
+
+
+def run_episode(
+    scene: Scene,
+    client: GraspClient,
+    seed: int,
+    policy: PollPolicy,
+    *,
+    sleep: Callable[[float], None] = time.sleep,
+    out: Path | None = None,
+) -> Episode:
+    """Reset to ``seed``, poll the service until it gives a usable grasp (or the polls run out), execute it."""
+    start = time.perf_counter()
+    spec = scene.reset(seed)
+    episode = Episode(seed=seed, kind=str(getattr(spec, "kind", "unknown")))
+    capture = scene.capture()
+    result: GraspResult | None = None
+    for poll in range(policy.polls):
+        episode.polls = poll + 1
+        try:
+            answer = ask(client, capture)
+        except ServiceUnavailable as error:
+            episode.waits.append(f"service unavailable ({error})")
+        except NoGraspFound:
+            episode.waits.append("no object found")
+        except RequestRejected as error:
+            episode.waits.append(f"request rejected: {error}")  # the same frame would be rejected again
+            break
+        except GraspClientError as error:  # a 5xx or a malformed answer: the next poll may do better
+            episode.waits.append(f"service error: {error}")
+        else:
+            if answer.pose_base is None:
+                episode.waits.append(f"no pose ({answer.pose_unavailable_reason})")
+            elif answer.best.probability < policy.min_probability:
+                episode.waits.append(f"probability {answer.best.probability:.3f} < {policy.min_probability}")
+            else:
+                result = answer
+                break
+        if poll + 1 < policy.polls:
+            sleep(policy.wait_s(poll))
+            capture = scene.capture()
+    if result is not None:
+        episode.latency_ms = result.latency_ms
+        episode.probability = result.best.probability
+        episode.opening_m = float(result.pose_base.opening_m)
+        outcome = scene.execute(result.pose_base, episode.opening_m)
+        episode.cause = str(outcome.cause)
+        episode.outcome = outcome.to_json()
+    episode.episode_s = time.perf_counter() - start
+    if out is not None:
+        write_frames(out, episode, capture, result, scene.render() if result is not None else None)
+    return episode
+
+
+def draw_grasp(rgb: NDArray[np.uint8], corners: NDArray[np.float64]) -> NDArray[np.uint8]:
+    """``rgb`` with the rectangle drawn: the jaws (edges 0–1 and 2–3, Cornell order) red, the opening green."""
+    image = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    points = np.round(corners).astype(np.int32)
+    for k in range(4):
+        colour = (0, 0, 255) if k % 2 == 0 else (0, 200, 0)
+        cv2.line(image, tuple(map(int, points[k])), tuple(map(int, points[(k + 1) % 4])), colour, 2, cv2.LINE_AA)
+    return image
+
+
+def write_frames(out: Path, episode: Episode, capture: Any, result: GraspResult | None, after) -> None:
+    """``episode_<seed>_grasp.png`` (the frame and the chosen rectangle) and ``episode_<seed>_lift.png``."""
+    out.mkdir(parents=True, exist_ok=True)
+    rgb = capture[0]
+    frame = draw_grasp(rgb, result.best.corners) if result is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    cv2.putText(frame, f"{episode.kind}: {episode.cause}", (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
+    cv2.imwrite(str(out / f"episode_{episode.seed:04d}_grasp.png"), frame)
+    if after is not None:
+        cv2.imwrite(str(out / f"episode_{episode.seed:04d}_lift.png"), cv2.cvtColor(after, cv2.COLOR_RGB2BGR))
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The 95 % Wilson score interval of a binomial proportion (sound at 0 or n successes, unlike the normal one)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def summarise(episodes: list[Episode], **context: Any) -> dict[str, Any]:
+    n = len(episodes)
+    successes = sum(e.cause == "success" for e in episodes)
+    low, high = wilson_interval(successes, n)
+    latencies = [e.latency_ms for e in episodes if e.latency_ms is not None]
+    kinds: dict[str, dict[str, int]] = {}
+    for e in episodes:
+        entry = kinds.setdefault(e.kind, {"episodes": 0, "successes": 0})
+        entry["episodes"] += 1
+        entry["successes"] += e.cause == "success"
+    return {
+        **context,
+        "episodes": n,
+        "seeds": [e.seed for e in episodes],
+        "successes": successes,
+        "success_rate": successes / n if n else None,
+        "success_rate_95ci_wilson": [round(low, 4), round(high, 4)],
+        "failures_by_cause": dict(Counter(e.cause for e in episodes if e.cause != "success")),
+        "by_kind": dict(sorted(kinds.items())),
+        "grasp_latency_ms_p50": float(np.median(latencies)) if latencies else None,
+        "grasp_latency_ms_p90": float(np.percentile(latencies, 90)) if latencies else None,
+        "episode_s_p50": float(np.median([e.episode_s for e in episodes])) if episodes else None,
+        "per_episode": [e.__dict__ for e in episodes],
+    }
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@contextmanager
+def spawned_service(timeout_s: float = 180.0) -> Iterator[str]:
+    """The service on its default model (``.venv/bin/uvicorn --factory app.main:create_app``) at a free port, once
+    ``/ready`` answers 200; stopped (its own process only) on exit."""
+    port = free_port()
+    uvicorn = REPO_ROOT / ".venv" / "bin" / "uvicorn"
+    if not uvicorn.exists():
+        raise SystemExit(f"--spawn-service needs the service's venv: {uvicorn} is missing (run `make serve` once)")
+    command = [str(uvicorn), "--factory", "app.main:create_app", "--host", "127.0.0.1", "--port", str(port)]
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    process = subprocess.Popen(command, cwd=REPO_ROOT, env={**env, "GRASP_LOG_LEVEL": "warning"})
+    url = f"http://127.0.0.1:{port}"
+    try:
+        with GraspClient(url) as probe:
+            deadline = time.monotonic() + timeout_s
+            while not probe.ready():
+                if process.poll() is not None:
+                    raise SystemExit(f"the spawned service exited with status {process.returncode}")
+                if time.monotonic() > deadline:
+                    raise SystemExit(f"the spawned service was not ready within {timeout_s:.0f} s")
+                time.sleep(0.5)
+        yield url
+    finally:
+        process.terminate()
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+
+
+def run(scene: Scene, client: GraspClient, seeds: list[int], policy: PollPolicy, out: Path | None) -> list[Episode]:
+    episodes = []
+    with tqdm(seeds, unit="episode", file=sys.stderr) as bar:
+        for seed in bar:
+            episode = run_episode(scene, client, seed, policy, out=out)
+            episodes.append(episode)
+            tqdm.write(episode.line())
+            bar.set_postfix(success=f"{sum(e.cause == 'success' for e in episodes)}/{len(episodes)}")
+    return episodes
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m clients.robot_client", description=__doc__.split("\n")[0])
+    parser.add_argument("--service", default="http://127.0.0.1:8000", help="the grasp service's base URL")
+    parser.add_argument("--spawn-service", action="store_true", help="start the service on the default model")
+    parser.add_argument("--episodes", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=0, help="the first episode's seed (then seed + 1, …)")
+    parser.add_argument("--out", type=Path, default=None, help="folder for summary.json and the PNGs")
+    parser.add_argument("--min-probability", type=float, default=PollPolicy.min_probability)
+    parser.add_argument("--polls", type=int, default=PollPolicy.polls)
+    parser.add_argument("--api-key", default=None)
+    args = parser.parse_args(argv)
+    policy = PollPolicy(polls=args.polls, min_probability=args.min_probability)
+    seeds = list(range(args.seed, args.seed + args.episodes))
+
+    from clients.baxter_sim.scene import BaxterScene  # robosuite: only in the sim's venv
+
+    with spawned_service() if args.spawn_service else _given(args.service) as url:
+        client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
+        scene = BaxterScene(seeds[0])
+        try:
+            episodes = run(scene, client, seeds, policy, args.out)
+        finally:
+            scene.close()
+            client.close()
+        try:
+            model = client_model(url, args.api_key)
+        except GraspClientError:
+            model = None
+    summary = summarise(
+        episodes,
+        service=url if not args.spawn_service else "spawned",
+        model=model,
+        gripper=GRIPPER,
+        poll_policy=policy.__dict__,
+    )
+    line = (
+        f"{summary['successes']}/{summary['episodes']} lifted ({summary['success_rate']:.0%}, 95 % CI "
+        f"{summary['success_rate_95ci_wilson'][0]:.0%}–{summary['success_rate_95ci_wilson'][1]:.0%}); failures "
+        f"{summary['failures_by_cause']}; p50 grasp latency {summary['grasp_latency_ms_p50']} ms"
+    )
+    print(line)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    return 0
+
+
+def client_model(url: str, api_key: str | None) -> dict[str, Any]:
+    with GraspClient(url, api_key=api_key) as client:
+        return client.health()
+
+
+@contextmanager
+def _given(url: str) -> Iterator[str]:
+    yield url
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
