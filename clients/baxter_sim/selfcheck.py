@@ -1,0 +1,92 @@
+"""What the tests check in the sim's venv: ``python -m clients.baxter_sim.selfcheck --seed N`` prints one JSON
+object with the camera's facts (the object's world position projected into the frame against its segmentation
+mask, the table's depth, the base frame) and one grasp executed at the object's true pose (no service: it tests
+the execution, not the detector)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from types import SimpleNamespace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from clients.baxter_sim.scene import TABLE_TOP_Z, BaxterScene
+
+
+def project(scene: BaxterScene, capture, point_world) -> tuple[float, float]:
+    """``point_world`` in pixels (x right, y down) through the capture's intrinsics and ``camera_to_base``."""
+    world_to_camera = np.linalg.inv(scene.base_to_world() @ capture.camera_to_base)
+    p = world_to_camera[:3, :3] @ point_world + world_to_camera[:3, 3]
+    fx, fy, cx, cy = capture.intrinsics
+    return float(fx * p[0] / p[2] + cx), float(fy * p[1] / p[2] + cy)
+
+
+def true_pose(scene: BaxterScene) -> SimpleNamespace:
+    """The object's own pose as a base-frame grasp: its centre, its top as the robot's frame sees it, closing
+    along its body y axis (a box's shorter side)."""
+    centre = scene.object_position()
+    w, x, y, z = scene.env.sim.data.body_xquat[scene.object_body_id]
+    axes = Rotation.from_quat([x, y, z, w]).as_matrix()
+    spec = scene.object_spec
+    closing = axes[:, 0] if spec.kind == "box" and spec.size[0] < spec.size[1] else axes[:, 1]
+    top = scene.top_near(centre[:2], radius_m=0.01) or centre[2]
+    world_to_base = np.linalg.inv(scene.base_to_world())
+    position = world_to_base[:3, :3] @ np.array([centre[0], centre[1], top]) + world_to_base[:3, 3]
+    return SimpleNamespace(position_m=position, closing_axis=world_to_base[:3, :3] @ closing)
+
+
+def check(seed: int) -> dict[str, object]:
+    start = time.perf_counter()
+    with BaxterScene(seed) as scene:
+        built_s = time.perf_counter() - start
+        capture = scene.capture()
+        mask = scene.segmentation() == scene.object_body_id
+        rows, cols = np.nonzero(mask)
+        u, v = project(scene, capture, scene.object_position())
+        table = ~mask & (scene.segmentation() == scene.env.sim.model.body_name2id("table"))
+        fx, fy, cx, cy = capture.intrinsics
+        r, c = np.nonzero(table)
+        z = capture.depth_m[r, c]
+        cloud = np.stack([(c - cx) / fx * z, (r - cy) / fy * z, z, np.ones_like(z)])
+        table_z = (scene.base_to_world() @ capture.camera_to_base @ cloud)[2]
+        robot_pixels = int(
+            sum(
+                np.count_nonzero(scene.segmentation() == b)
+                for b in range(scene.env.sim.model.nbody)
+                if (scene.env.sim.model.body_id2name(b) or "").startswith(("robot0_", "gripper0_"))
+            )
+        )
+        grasp_start = time.perf_counter()
+        outcome = scene.execute(true_pose(scene), 0.05)
+        return {
+            "seed": seed,
+            "kind": scene.object_spec.kind,
+            "rgb_shape": list(capture.rgb.shape),
+            "rgb_dtype": str(capture.rgb.dtype),
+            "depth_dtype": str(capture.depth_m.dtype),
+            "intrinsics": list(capture.intrinsics),
+            "base_in_world": scene.base_to_world()[:3, 3].tolist(),
+            "mask_pixels": int(mask.sum()),
+            "projection_error_px": float(np.hypot(u - cols.mean(), v - rows.mean())),
+            "projected_inside_mask": bool(mask[round(v), round(u)]),
+            "table_z_median_error_m": float(abs(np.median(table_z) - TABLE_TOP_Z)),
+            "robot_pixels_in_view": robot_pixels,
+            "outcome": outcome.to_json(),
+            "build_s": built_s,
+            "grasp_s": time.perf_counter() - grasp_start,
+        }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m clients.baxter_sim.selfcheck")
+    parser.add_argument("--seed", type=int, default=1003)
+    args = parser.parse_args(argv)
+    print(json.dumps(check(args.seed)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

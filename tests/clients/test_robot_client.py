@@ -1,0 +1,181 @@
+"""The robot client's polling loop, without a simulator: a fake scene and the service behind ``httpx.MockTransport``
+(503 then an answer, no object, a low probability, a rejected request, a down service)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from clients.grasp_client import GraspClient, RetryPolicy
+from clients.robot_client import Episode, PollPolicy, run_episode, summarise, wilson_interval
+
+POSE = {
+    "frame_id": "base",
+    "position_m": [0.6, -0.05, -0.07],
+    "quaternion_xyzw": [1.0, 0.0, 0.0, 0.0],
+    "roll_pitch_yaw_rad": [3.14159, 0.0, 0.0],
+    "approach": [0.0, 0.0, -1.0],
+    "closing_axis": [0.0, 1.0, 0.0],
+    "opening_m": 0.05,
+    "jaw_m": 0.011,
+}
+
+
+def answer(probability: float = 0.6, pose: bool = True) -> dict:
+    grasp = {
+        "x": 320.0,
+        "y": 240.0,
+        "angle_rad": 0.0,
+        "opening_px": 40.0,
+        "jaw_px": 10.0,
+        "corners": [[300, 235], [340, 235], [340, 245], [300, 245]],
+        "probability": probability,
+    }
+    return {
+        "best": grasp,
+        "grasps": [grasp],
+        "pose": {**POSE, "frame_id": "camera_optical"} if pose else None,
+        "pose_base": POSE if pose else None,
+        "pose_unavailable_reason": None if pose else "no depth",
+        "model": "grasp-forest",
+        "model_version": "v0003",
+    }
+
+
+@dataclass
+class Outcome:
+    cause: str
+
+    def to_json(self) -> dict:
+        return {"cause": self.cause, "detail": "fake"}
+
+
+@dataclass
+class FakeScene:
+    """A scene whose frames are blank and whose every execution ends in ``cause``; it records what it was asked."""
+
+    cause: str = "success"
+    executed: list = field(default_factory=list)
+    captures: int = 0
+
+    def reset(self, seed: int):
+        return type("Spec", (), {"kind": "box"})()
+
+    def capture(self):
+        self.captures += 1
+        rgb = np.zeros((48, 64, 3), np.uint8)
+        return rgb, np.full((48, 64), 0.8, np.float32), (60.0, 60.0, 31.5, 23.5), np.eye(4)
+
+    def execute(self, pose_base, opening_m: float):
+        self.executed.append((pose_base.position_m.tolist(), opening_m))
+        return Outcome(self.cause)
+
+    def render(self):
+        return np.zeros((48, 64, 3), np.uint8)
+
+
+def service(responses: list) -> tuple[GraspClient, list[httpx.Request]]:
+    """A client whose service answers ``responses`` in turn (a status and a body, or an exception to raise)."""
+    seen: list[httpx.Request] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        seen.append(request)
+        item = responses[min(len(seen), len(responses)) - 1]
+        if isinstance(item, Exception):
+            raise item
+        status, body = item
+        return httpx.Response(status, json=body)
+
+    http = httpx.Client(transport=httpx.MockTransport(handler))
+    client = GraspClient("http://grasp.test", http=http, retry=RetryPolicy(attempts=1), sleep=lambda _: None)
+    return client, seen
+
+
+NO_OBJECT = (422, {"detail": "no object", "code": "no_object_found"})
+BUSY = (503, {"detail": "busy", "code": "overloaded"})
+DOWN = httpx.ConnectError("refused")
+
+
+@pytest.mark.parametrize(
+    ("responses", "cause", "polls", "waits"),
+    [
+        ([(200, answer())], "success", 1, []),
+        ([BUSY, (200, answer())], "success", 2, ["service unavailable"]),
+        ([DOWN, DOWN, (200, answer())], "success", 3, ["service unavailable", "service unavailable"]),
+        ([NO_OBJECT, (200, answer())], "success", 2, ["no object found"]),
+        ([(200, answer(0.01)), (200, answer(0.5))], "success", 2, ["probability 0.010 < 0.05"]),
+        ([(200, answer(pose=False)), (200, answer())], "success", 2, ["no pose (no depth)"]),
+        ([(500, {"detail": "boom", "code": "internal_error"}), (200, answer())], "success", 2, ["service error"]),
+        ([(200, {"not": "an answer"}), (200, answer())], "success", 2, ["service error"]),
+        ([NO_OBJECT] * 4, "no_detection", 4, ["no object found"] * 4),
+        ([DOWN] * 4, "no_detection", 4, ["service unavailable"] * 4),
+        ([(400, {"detail": "bad field", "code": "invalid_field"})], "no_detection", 1, ["request rejected"]),
+    ],
+)
+def test_polls_until_a_usable_grasp(responses, cause, polls, waits) -> None:
+    client, seen = service(responses)
+    slept: list[float] = []
+    scene = FakeScene()
+    episode = run_episode(scene, client, 7, PollPolicy(polls=4, base_s=1.0, cap_s=3.0), sleep=slept.append)
+    assert (episode.cause, episode.polls, len(seen)) == (cause, polls, polls)
+    assert len(episode.waits) == len(waits)
+    assert all(wait.startswith(prefix) for wait, prefix in zip(episode.waits, waits, strict=True)), episode.waits
+    # Bounded backoff: 1, 2, then capped at 3 s; no wait after the last poll, an answer or a rejection.
+    assert slept == [1.0, 2.0, 3.0][: polls - 1]
+    assert len(scene.executed) == (cause == "success")
+
+
+def test_the_request_carries_intrinsics_camera_to_base_and_the_baxter_gripper() -> None:
+    client, seen = service([(200, answer())])
+    run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None)
+    body = seen[0].content
+    assert b'name="gripper"\r\n\r\nrethink_electric' in body
+    assert b'name="intrinsics"\r\n\r\n60.0,60.0,31.5,23.5' in body
+    assert b'name="camera_to_base"\r\n\r\n1.0,0.0,0.0,0.0,0.0,1.0' in body
+    assert b'name="depth_kind"\r\n\r\nz' in body
+
+
+def test_writes_the_episode_frames(tmp_path: Path) -> None:
+    client, _ = service([(200, answer())])
+    episode = run_episode(FakeScene(), client, 3, PollPolicy(), sleep=lambda _: None, out=tmp_path)
+    assert episode.cause == "success"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["episode_0003_grasp.png", "episode_0003_lift.png"]
+
+
+@pytest.mark.parametrize(
+    ("successes", "n", "expected", "context"),
+    [
+        (27, 30, (0.744, 0.965), contextlib.nullcontext()),
+        (30, 30, (0.886, 1.0), contextlib.nullcontext()),
+        (0, 30, (0.0, 0.114), contextlib.nullcontext()),
+        (0, 0, (0.0, 1.0), contextlib.nullcontext()),
+    ],
+)
+def test_wilson_interval(successes, n, expected, context) -> None:
+    with context:
+        low, high = wilson_interval(successes, n)
+    assert (round(low, 3), round(high, 3)) == expected
+
+
+def test_summary_counts_failures_by_cause_and_kind() -> None:
+    episodes = [
+        Episode(seed=0, kind="can", cause="success", latency_ms=40.0),
+        Episode(seed=1, kind="can", cause="slip", latency_ms=60.0),
+        Episode(seed=2, kind="box", cause="no_detection"),
+    ]
+    summary = summarise(episodes)
+    assert summary["failures_by_cause"] == {"slip": 1, "no_detection": 1}
+    assert summary["by_kind"] == {"box": {"episodes": 1, "successes": 0}, "can": {"episodes": 2, "successes": 1}}
+    assert summary["grasp_latency_ms_p50"] == 50.0
+    assert json.loads(json.dumps(summary))["successes"] == 1
+
+
+def test_poll_policy_refuses_nonsense() -> None:
+    with pytest.raises(ValueError, match="polls"):
+        PollPolicy(polls=0)
