@@ -10,8 +10,6 @@ and ``depth_kind=range``, as a Cornell user would; for Jacquard camera z with ``
 
 from __future__ import annotations
 
-import argparse
-import json
 from pathlib import Path
 
 import httpx
@@ -21,7 +19,7 @@ from app.core.detector import GraspDetector
 from app.datasets.sample import GraspSample
 from app.store import ModelStore
 from benchmarks.serving import samples, serve, upload
-from benchmarks.timing import machine, time_ms, top_functions
+from benchmarks.timing import benchmark_parser, machine, time_ms, top_functions, write_report
 
 
 def _http(store: Path, frames: list[GraspSample], runs: int) -> dict:
@@ -72,16 +70,12 @@ def run(store: Path, runs: int, out: Path) -> dict:
     report["http_p50_ms_median_over_frames"] = round(
         float(np.median([t["median_ms"] for k, t in http.items() if "/" not in k])), 3
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2) + "\n")
-    return report
+    return write_report(report, out)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--store", type=Path, default=Path("model_store"))
+    parser = benchmark_parser(__doc__, "reports/bench_detect.json")
     parser.add_argument("--runs", type=int, default=30)
-    parser.add_argument("--out", type=Path, default=Path("reports/bench_detect.json"))
     args = parser.parse_args(argv)
     report = run(args.store, args.runs, args.out)
     for frame, t in report["in_process"].items():

@@ -10,8 +10,6 @@ drawn, with the check that failed.
 
 from __future__ import annotations
 
-import argparse
-import json
 import shutil
 import tempfile
 import time
@@ -23,7 +21,7 @@ from hypothesis import HealthCheck, Phase, given, seed, settings
 from schemathesis.core.failures import FailureGroup
 
 from benchmarks.serving import serve
-from benchmarks.timing import machine
+from benchmarks.timing import benchmark_parser, machine, write_report
 from tests.api.test_fuzz_schema import CHECKS
 from tests.fuzz_inputs import uploads
 
@@ -97,18 +95,14 @@ def run(store: Path, grasp_cases: int, cases: int, random_seed: int, out: Path) 
         },
         "machine": machine(),
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2) + "\n")
-    return report
+    return write_report(report, out)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--store", type=Path, default=Path("model_store"))
+    parser = benchmark_parser(__doc__, "reports/fuzz.json")
     parser.add_argument("--grasp-cases", type=int, default=6000)
     parser.add_argument("--cases", type=int, default=1000, help="cases for each other operation with inputs")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("reports/fuzz.json"))
     args = parser.parse_args(argv)
     report = run(args.store, args.grasp_cases, args.cases, args.seed, args.out)
     print(

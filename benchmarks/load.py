@@ -10,8 +10,6 @@ as the server, so they take some of its cores: ``machine`` in the report says ho
 
 from __future__ import annotations
 
-import argparse
-import json
 import threading
 import time
 from contextlib import nullcontext
@@ -21,7 +19,7 @@ import httpx
 import numpy as np
 
 from benchmarks.serving import Served, samples, serve, upload
-from benchmarks.timing import machine
+from benchmarks.timing import benchmark_parser, machine, write_report
 
 P99_TARGET_MS = 250.0
 
@@ -96,19 +94,15 @@ def run(store: Path, url: str | None, workers: int, steps: list[int], step_s: fl
         "server_rss_mb": {"before": rss_before, "after": rss_after},
         "machine": machine(),
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2) + "\n")
-    return report
+    return write_report(report, out)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--store", type=Path, default=Path("model_store"))
+    parser = benchmark_parser(__doc__, "reports/load.json")
     parser.add_argument("--url", help="a running service to load instead of starting uvicorn")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--steps", type=int, nargs="+", default=[1, 2, 4, 8, 16])
     parser.add_argument("--step-s", type=float, default=60.0)
-    parser.add_argument("--out", type=Path, default=Path("reports/load.json"))
     args = parser.parse_args(argv)
     report = run(args.store, args.url, args.workers, args.steps, args.step_s, args.out)
     for r in report["steps"]:

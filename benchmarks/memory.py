@@ -13,8 +13,6 @@ sampled too (``busy_rss_mb``), at 1,000 requests and every 2,000.
 
 from __future__ import annotations
 
-import argparse
-import json
 import struct
 import threading
 import time
@@ -25,7 +23,7 @@ import httpx
 import numpy as np
 
 from benchmarks.serving import Served, samples, serve, upload
-from benchmarks.timing import machine
+from benchmarks.timing import benchmark_parser, machine, write_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: Seconds the clients pause before an idle reading: past the service's idle-trim interval (5 s).
@@ -124,18 +122,14 @@ def run(store: Path, total: int, clients: int, random_seed: int, out: Path) -> d
         "statuses": dict(sorted(statuses.items())),
         "machine": machine(),
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2) + "\n")
-    return report
+    return write_report(report, out)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--store", type=Path, default=Path("model_store"))
+    parser = benchmark_parser(__doc__, "reports/memory.json")
     parser.add_argument("--requests", type=int, default=10_000)
     parser.add_argument("--clients", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("reports/memory.json"))
     args = parser.parse_args(argv)
     report = run(args.store, args.requests, args.clients, args.seed, args.out)
     print(

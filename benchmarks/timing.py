@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import cProfile
+import json
 import platform
 import pstats
 import time
@@ -109,3 +111,19 @@ def machine() -> dict[str, Any]:
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "speed_reference": speed_reference(),
     }
+
+
+def write_report(report: dict[str, Any], out: Path) -> dict[str, Any]:
+    """Write ``report`` as indented JSON to ``out`` (its folder made as needed); return it."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def benchmark_parser(doc: str, out: str) -> argparse.ArgumentParser:
+    """A benchmark's command line: described by its docstring's first line, with ``--store`` (the model store it
+    serves) and ``--out`` (its report, default ``out``)."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--store", type=Path, default=Path("model_store"))
+    parser.add_argument("--out", type=Path, default=Path(out))
+    return parser

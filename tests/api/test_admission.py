@@ -7,6 +7,7 @@ import asyncio
 import threading
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,9 +93,10 @@ class Blocked:
     release: threading.Event
 
 
-@pytest.fixture
-def blocked(served_store: Path) -> Iterator[Blocked]:
-    app = create_app(Settings(model_store_dir=served_store, max_concurrency=1, max_queue=0))
+@contextmanager
+def _blocked(store: Path, queue: int) -> Iterator[Blocked]:
+    """One detection slot and ``queue`` places; the detector waits for ``release`` once it has set ``entered``."""
+    app = create_app(Settings(model_store_dir=store, max_concurrency=1, max_queue=queue))
     with TestClient(app) as client:
         detector = app.state.service.detector
         entered, release = threading.Event(), threading.Event()
@@ -111,6 +113,12 @@ def blocked(served_store: Path) -> Iterator[Blocked]:
         finally:
             release.set()
             detector.detect = detect
+
+
+@pytest.fixture
+def blocked(served_store: Path) -> Iterator[Blocked]:
+    with _blocked(served_store, queue=0) as held:
+        yield held
 
 
 def test_past_the_queue_a_grasp_is_a_503_and_health_still_answers(blocked: Blocked, served_scene) -> None:
@@ -132,25 +140,13 @@ def test_past_the_queue_a_grasp_is_a_503_and_health_still_answers(blocked: Block
 
 
 def test_a_queued_request_runs_when_the_slot_frees(served_store: Path, served_scene) -> None:
-    app = create_app(Settings(model_store_dir=served_store, max_concurrency=1, max_queue=1))
-    with TestClient(app) as client:
-        detector = app.state.service.detector
-        entered, release = threading.Event(), threading.Event()
-        detect = detector.detect
-
-        def waiting_detect(*args, **kwargs):
-            entered.set()
-            assert release.wait(30)
-            return detect(*args, **kwargs)
-
-        detector.detect = waiting_detect
-        with ThreadPoolExecutor(2) as pool:
-            first = pool.submit(client.post, "/grasp", files=_files(served_scene))
-            assert entered.wait(30)
-            second = pool.submit(client.post, "/grasp", files=_files(served_scene))
-            wait_until(lambda: app.state.gate.waiting == 1, timeout_s=10)
-            release.set()
-            assert [first.result(60).status_code, second.result(60).status_code] == [200, 200]
+    with _blocked(served_store, queue=1) as held, ThreadPoolExecutor(2) as pool:
+        first = pool.submit(held.client.post, "/grasp", files=_files(served_scene))
+        assert held.entered.wait(30)
+        second = pool.submit(held.client.post, "/grasp", files=_files(served_scene))
+        wait_until(lambda: held.client.app.state.gate.waiting == 1, timeout_s=10)
+        held.release.set()
+        assert [first.result(60).status_code, second.result(60).status_code] == [200, 200]
 
 
 def test_a_detection_past_its_time_budget_is_a_503(served_store: Path, served_scene) -> None:
