@@ -18,7 +18,7 @@ import json
 import random
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from email.utils import parsedate_to_datetime
 from typing import Any
 
@@ -28,6 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from clients.errors import MalformedResponse, NoGraspFound, RequestRejected, ServiceError, ServiceUnavailable
+from clients.grasp_results import Grasp, GraspResult, Job, Pose
+
+__all__ = ["Grasp", "GraspClient", "GraspResult", "Job", "Pose", "RetryPolicy"]
 
 #: Statuses that mean "not now": retried.
 RETRY_STATUSES = frozenset({429, 502, 503, 504})
@@ -53,126 +56,6 @@ class RetryPolicy:
         if retry_after_s is None:
             return backoff
         return max(backoff, min(retry_after_s, self.max_retry_after_s))
-
-
-@dataclass(frozen=True, eq=False)  # numpy fields: == would be ambiguous
-class Pose:
-    """A 7-D gripper pose: position (metres) and orientation in ``frame_id``; z = approach, y = closing axis."""
-
-    frame_id: str
-    position_m: NDArray[np.float64]
-    quaternion_xyzw: NDArray[np.float64]
-    roll_pitch_yaw_rad: NDArray[np.float64]
-    approach: NDArray[np.float64]
-    closing_axis: NDArray[np.float64]
-    opening_m: float
-    jaw_m: float
-
-    @classmethod
-    def from_json(cls, body: Mapping[str, Any]) -> Pose:
-        def vector(key: str, size: int) -> NDArray[np.float64]:
-            value = np.asarray(body[key], dtype=np.float64)
-            if value.shape != (size,):
-                raise ValueError(f"{key} has shape {value.shape}, not ({size},)")
-            return value
-
-        return cls(
-            frame_id=str(body["frame_id"]),
-            position_m=vector("position_m", 3),
-            quaternion_xyzw=vector("quaternion_xyzw", 4),
-            roll_pitch_yaw_rad=vector("roll_pitch_yaw_rad", 3),
-            approach=vector("approach", 3),
-            closing_axis=vector("closing_axis", 3),
-            opening_m=float(body["opening_m"]),
-            jaw_m=float(body["jaw_m"]),
-        )
-
-
-@dataclass(frozen=True, eq=False)
-class Grasp:
-    """An oriented grasp rectangle in image pixels (x right, y down); ``corners`` (4, 2), Cornell order."""
-
-    x: float
-    y: float
-    angle_rad: float
-    opening_px: float
-    jaw_px: float
-    corners: NDArray[np.float64]
-    probability: float
-
-    @classmethod
-    def from_json(cls, body: Mapping[str, Any]) -> Grasp:
-        corners = np.asarray(body["corners"], dtype=np.float64)
-        if corners.shape != (4, 2):
-            raise ValueError(f"corners have shape {corners.shape}, not (4, 2)")
-        return cls(
-            x=float(body["x"]),
-            y=float(body["y"]),
-            angle_rad=float(body["angle_rad"]),
-            opening_px=float(body["opening_px"]),
-            jaw_px=float(body["jaw_px"]),
-            corners=corners,
-            probability=float(body["probability"]),
-        )
-
-
-@dataclass(frozen=True)
-class GraspResult:
-    """The service's answer to one frame. ``latency_ms`` is the round trip as this client saw it (the last try)."""
-
-    best: Grasp
-    grasps: tuple[Grasp, ...]
-    pose: Pose | None
-    pose_base: Pose | None
-    pose_unavailable_reason: str | None
-    model: str
-    model_version: str
-    timings_ms: dict[str, float]
-    latency_ms: float
-    request_id: str | None
-    raw: dict[str, Any] = field(repr=False)
-
-    @classmethod
-    def from_json(cls, body: Mapping[str, Any], latency_ms: float, request_id: str | None) -> GraspResult:
-        return cls(
-            best=Grasp.from_json(body["best"]),
-            grasps=tuple(Grasp.from_json(g) for g in body["grasps"]),
-            pose=None if body.get("pose") is None else Pose.from_json(body["pose"]),
-            pose_base=None if body.get("pose_base") is None else Pose.from_json(body["pose_base"]),
-            pose_unavailable_reason=body.get("pose_unavailable_reason"),
-            model=str(body["model"]),
-            model_version=str(body["model_version"]),
-            timings_ms={str(k): float(v) for k, v in body.get("timings_ms", {}).items()},
-            latency_ms=latency_ms,
-            request_id=request_id,
-            raw=dict(body),
-        )
-
-
-@dataclass(frozen=True)
-class Job:
-    """A training job's record as ``/train/{id}`` gives it; ``state`` is queued, running, succeeded, failed or
-    cancelled."""
-
-    job_id: str
-    state: str
-    version: str | None
-    error: str | None
-    raw: dict[str, Any] = field(repr=False)
-
-    @property
-    def finished(self) -> bool:
-        return self.state in ("succeeded", "failed", "cancelled")
-
-    @classmethod
-    def from_json(cls, body: Mapping[str, Any]) -> Job:
-        return cls(
-            job_id=str(body["job_id"]),
-            state=str(body.get("state", "queued")),
-            version=body.get("version"),
-            error=body.get("error"),
-            raw=dict(body),
-        )
 
 
 def _retry_after_s(response: httpx.Response) -> float | None:
