@@ -133,6 +133,8 @@ SIM_PINS := mujoco==3.3.7 "numpy<2" numba scipy mink==0.0.5 "qpsolvers[quadprog]
 export MUJOCO_GL ?= egl
 SIM_EPISODES ?= 30
 SIM_SEED ?= 0
+# robot: the robot chooses among the service's top 20 from its own depth frame; service: the service's own best.
+SIM_SELECTION ?= robot
 
 .PHONY: sim-venv demo sim-report
 
@@ -150,11 +152,12 @@ sim-venv:
 
 # The whole loop on a fresh machine: the service on the default model, the simulated Baxter and the client.
 demo: $(BIN)/.installed $(SIM_VENV)/.installed
-	$(SIM_BIN)/python -m clients.robot_client --spawn-service --episodes 3 --seed $(SIM_SEED) --out reports/sim/demo
+	$(SIM_BIN)/python -m clients.robot_client --spawn-service --episodes 3 --seed $(SIM_SEED) \
+	  --selection $(SIM_SELECTION) --out build/sim-demo
 
 # The report's figures: $(SIM_EPISODES) seeded episodes from seed $(SIM_SEED), written to reports/sim/.
 sim-report: $(BIN)/.installed $(SIM_VENV)/.installed
 	$(SIM_BIN)/python -m clients.robot_client --spawn-service --episodes $(SIM_EPISODES) --seed $(SIM_SEED) \
-	  --out reports/sim
+	  --selection $(SIM_SELECTION) --out reports/sim
 # An added prerequisite of the `test` rule above (make merges them): the sim venv, best effort.
 test: sim-venv

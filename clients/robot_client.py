@@ -5,12 +5,19 @@ runs episodes on the simulated Baxter (:mod:`clients.baxter_sim`, in the sim's v
 ``--spawn-service`` starts the service on its default model first (the repository's ``.venv``), for ``make demo``.
 
 Each episode: reset, capture, ``POST /grasp`` (intrinsics, ``camera_to_base``, ``gripper=rethink_electric``),
-execute the base-frame pose, record the outcome. While the service is down, finds no object, answers without a
-pose, or gives a probability below ``--min-probability``, the client waits and polls again with a bounded
-exponential backoff (:class:`PollPolicy`); after the last poll the episode is a ``no_detection``. No service error
-ends the run. Per episode: a log line, a PNG of the camera frame with the chosen rectangle and one after the lift;
-at the end ``summary.json`` (success rate with a 95 % Wilson interval, failures by cause and by object kind, p50
-grasp latency).
+choose the grasp (``--selection``), execute it, record the outcome.
+
+``--selection robot`` (the default) asks for the top ``--top-k`` rectangles and lets the robot choose among them
+from its own depth frame (:mod:`clients.grasp_selection`: centred on the object, narrow enough for the open
+gripper with room for the fingers beside it) and builds the base-frame pose itself; ``--selection service``
+executes the service's own best pose (``pose_base``) as it comes.
+
+While the service is down, finds no object, answers without a pose, or gives a probability below
+``--min-probability``, the client waits and polls again with a bounded exponential backoff (:class:`PollPolicy`);
+after the last poll the episode is a ``no_detection``. No service error ends the run. Per episode: a log line, a
+PNG of the camera frame with the chosen rectangle and one after the lift; at the end ``summary.json`` (success
+rate with a 95 % Wilson interval, failures by cause and by object kind, p50 grasp latency, the selection used, the
+process's resident memory per episode).
 """
 
 from __future__ import annotations
@@ -37,9 +44,14 @@ from tqdm import tqdm
 
 from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
 from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
+from clients.grasp_selection import ChosenGrasp, choose
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 GRIPPER = "rethink_electric"
+SELECTIONS = ("robot", "service")
+#: Rectangles asked for when the robot chooses: the service's top probabilities on one object differ by a percent
+#: or two, so its top 20 hold several positions and angles to choose from.
+ROBOT_TOP_K = 20
 
 
 class Scene(Protocol):
@@ -84,6 +96,9 @@ class Episode:
     opening_m: float | None = None
     outcome: dict[str, Any] = field(default_factory=dict)
     episode_s: float = 0.0
+    selection: str = "service"
+    chosen: str | None = None
+    rss_mb: float | None = None
 
     def line(self) -> str:
         probability = "-" if self.probability is None else f"{self.probability:.2f}"
@@ -95,9 +110,36 @@ class Episode:
         )
 
 
-def ask(client: GraspClient, capture: Any) -> GraspResult:
+def ask(client: GraspClient, capture: Any, top_k: int = 1) -> GraspResult:
     rgb, depth_m, intrinsics, camera_to_base = capture
-    return client.grasp(rgb, depth_m, intrinsics, camera_to_base=camera_to_base, gripper=GRIPPER)
+    return client.grasp(rgb, depth_m, intrinsics, camera_to_base=camera_to_base, gripper=GRIPPER, top_k=top_k)
+
+
+def select(capture: Any, result: GraspResult, selection: str) -> ChosenGrasp:
+    """The grasp to execute: the service's own best pose, or the robot's choice among the top-k."""
+    if selection == "robot":
+        return choose(capture, result)
+    pose = result.pose_base
+    return ChosenGrasp(
+        position_m=np.asarray(pose.position_m),
+        closing_axis=np.asarray(pose.closing_axis),
+        opening_m=float(pose.opening_m),
+        index=None,
+        probability=result.best.probability,
+        reason="service: its best pose",
+    )
+
+
+def rss_mb() -> float | None:
+    """This process's resident set (MiB), from ``/proc/self/status``; ``None`` where there is none."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
 
 
 def run_episode(
@@ -108,17 +150,22 @@ def run_episode(
     *,
     sleep: Callable[[float], None] = time.sleep,
     out: Path | None = None,
+    selection: str = "service",
+    top_k: int = 1,
 ) -> Episode:
-    """Reset to ``seed``, poll the service until it gives a usable grasp (or the polls run out), execute it."""
+    """Reset to ``seed``, poll the service until it gives a usable grasp (or the polls run out), choose one by
+    ``selection`` (see :func:`select`), execute it."""
+    if selection not in SELECTIONS:
+        raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
     start = time.perf_counter()
     spec = scene.reset(seed)
-    episode = Episode(seed=seed, kind=str(getattr(spec, "kind", "unknown")))
+    episode = Episode(seed=seed, kind=str(getattr(spec, "kind", "unknown")), selection=selection)
     capture = scene.capture()
     result: GraspResult | None = None
     for poll in range(policy.polls):
         episode.polls = poll + 1
         try:
-            answer = ask(client, capture)
+            answer = ask(client, capture, top_k)
         except ServiceUnavailable as error:
             episode.waits.append(f"service unavailable ({error})")
         except NoGraspFound:
@@ -139,16 +186,21 @@ def run_episode(
         if poll + 1 < policy.polls:
             sleep(policy.wait_s(poll))
             capture = scene.capture()
+    corners = None
     if result is not None:
+        chosen = select(capture, result, selection)
+        corners = (result.grasps[chosen.index] if chosen.index is not None else result.best).corners
         episode.latency_ms = result.latency_ms
-        episode.probability = result.best.probability
-        episode.opening_m = float(result.pose_base.opening_m)
-        outcome = scene.execute(result.pose_base, episode.opening_m)
+        episode.probability = chosen.probability
+        episode.opening_m = chosen.opening_m
+        episode.chosen = chosen.reason
+        outcome = scene.execute(chosen, chosen.opening_m)
         episode.cause = str(outcome.cause)
         episode.outcome = outcome.to_json()
     episode.episode_s = time.perf_counter() - start
     if out is not None:
-        write_frames(out, episode, capture, result, scene.render() if result is not None else None)
+        write_frames(out, episode, capture, corners, scene.render() if result is not None else None)
+    episode.rss_mb = rss_mb()
     return episode
 
 
@@ -162,11 +214,11 @@ def draw_grasp(rgb: NDArray[np.uint8], corners: NDArray[np.float64]) -> NDArray[
     return image
 
 
-def write_frames(out: Path, episode: Episode, capture: Any, result: GraspResult | None, after) -> None:
+def write_frames(out: Path, episode: Episode, capture: Any, corners: NDArray[np.float64] | None, after) -> None:
     """``episode_<seed>_grasp.png`` (the frame and the chosen rectangle) and ``episode_<seed>_lift.png``."""
     out.mkdir(parents=True, exist_ok=True)
     rgb = capture[0]
-    frame = draw_grasp(rgb, result.best.corners) if result is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    frame = draw_grasp(rgb, corners) if corners is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
     cv2.putText(frame, f"{episode.kind}: {episode.cause}", (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
     cv2.imwrite(str(out / f"episode_{episode.seed:04d}_grasp.png"), frame)
     if after is not None:
@@ -205,7 +257,23 @@ def summarise(episodes: list[Episode], **context: Any) -> dict[str, Any]:
         "grasp_latency_ms_p50": float(np.median(latencies)) if latencies else None,
         "grasp_latency_ms_p90": float(np.percentile(latencies, 90)) if latencies else None,
         "episode_s_p50": float(np.median([e.episode_s for e in episodes])) if episodes else None,
+        "rss_mb": rss_summary([e.rss_mb for e in episodes]),
         "per_episode": [e.__dict__ for e in episodes],
+    }
+
+
+def rss_summary(values: list[float | None]) -> dict[str, float] | None:
+    """The sim process's resident set over the run (MiB): after the first and the last episode, the peak, and the
+    growth per episode (a least-squares slope over all episodes)."""
+    rss = [v for v in values if v is not None]
+    if not rss:
+        return None
+    slope = float(np.polyfit(np.arange(len(rss)), rss, 1)[0]) if len(rss) > 1 else 0.0
+    return {
+        "first": round(rss[0], 1),
+        "last": round(rss[-1], 1),
+        "max": round(max(rss), 1),
+        "per_episode": round(slope, 2),
     }
 
 
@@ -245,11 +313,20 @@ def spawned_service(timeout_s: float = 180.0) -> Iterator[str]:
             process.kill()
 
 
-def run(scene: Scene, client: GraspClient, seeds: list[int], policy: PollPolicy, out: Path | None) -> list[Episode]:
+def run(
+    scene: Scene,
+    client: GraspClient,
+    seeds: list[int],
+    policy: PollPolicy,
+    out: Path | None,
+    *,
+    selection: str = "service",
+    top_k: int = 1,
+) -> list[Episode]:
     episodes = []
     with tqdm(seeds, unit="episode", file=sys.stderr) as bar:
         for seed in bar:
-            episode = run_episode(scene, client, seed, policy, out=out)
+            episode = run_episode(scene, client, seed, policy, out=out, selection=selection, top_k=top_k)
             episodes.append(episode)
             tqdm.write(episode.line())
             bar.set_postfix(success=f"{sum(e.cause == 'success' for e in episodes)}/{len(episodes)}")
@@ -266,9 +343,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--min-probability", type=float, default=PollPolicy.min_probability)
     parser.add_argument("--polls", type=int, default=PollPolicy.polls)
     parser.add_argument("--api-key", default=None)
+    parser.add_argument(
+        "--selection",
+        choices=SELECTIONS,
+        default="robot",
+        help="robot: choose among the top-k from the robot's own depth frame; service: the service's best pose",
+    )
+    parser.add_argument("--top-k", type=int, default=None, help="rectangles asked for (default 20 robot, 1 service)")
     args = parser.parse_args(argv)
     policy = PollPolicy(polls=args.polls, min_probability=args.min_probability)
     seeds = list(range(args.seed, args.seed + args.episodes))
+    top_k = args.top_k or (ROBOT_TOP_K if args.selection == "robot" else 1)
 
     from clients.baxter_sim.scene import BaxterScene  # robosuite: only in the sim's venv
 
@@ -276,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
         client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
         scene = BaxterScene(seeds[0])
         try:
-            episodes = run(scene, client, seeds, policy, args.out)
+            episodes = run(scene, client, seeds, policy, args.out, selection=args.selection, top_k=top_k)
         finally:
             scene.close()
             client.close()
@@ -289,12 +374,15 @@ def main(argv: list[str] | None = None) -> int:
         service=url if not args.spawn_service else "spawned",
         model=model,
         gripper=GRIPPER,
+        selection=args.selection,
+        top_k=top_k,
         poll_policy=policy.__dict__,
     )
     line = (
         f"{summary['successes']}/{summary['episodes']} lifted ({summary['success_rate']:.0%}, 95 % CI "
         f"{summary['success_rate_95ci_wilson'][0]:.0%}–{summary['success_rate_95ci_wilson'][1]:.0%}); failures "
-        f"{summary['failures_by_cause']}; p50 grasp latency {summary['grasp_latency_ms_p50']} ms"
+        f"{summary['failures_by_cause']}; p50 grasp latency {summary['grasp_latency_ms_p50']} ms; "
+        f"selection {args.selection} (top-{top_k}); RSS {summary['rss_mb']} MiB"
     )
     print(line)
     if args.out is not None:

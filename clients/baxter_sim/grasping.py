@@ -27,7 +27,10 @@ from numpy.typing import NDArray
 from clients.baxter_sim.scene import TABLE_TOP_Z, nearest_symmetric
 
 CAUSES = ("success", "no_detection", "unreachable", "collision", "slip", "miss")
-GRASP_DEPTH_M = 0.035
+#: How far (metres) below the seen top the fingertips go. 2.5 cm rather than 3.5: on the low, rounded loaf of bread
+#: (4.7 cm) 3.5 cm put the pads on its bulging lower half, which squeezed it out upwards (tuning seeds 1000–1039
+#: with the robot's selection: 36/40 lifted at 2.5 cm, 33/40 at 3.5 cm; bread 3/4 against 1/4).
+GRASP_DEPTH_M = 0.025
 TIP_CLEARANCE_M = 0.012
 TIP_BEYOND_SITE_M = 0.01
 #: The neighbourhood (metres around the grasp centre) whose highest point sets the grasp height.

@@ -148,6 +148,22 @@ def test_writes_the_episode_frames(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["episode_0003_grasp.png", "episode_0003_lift.png"]
 
 
+def test_robot_selection_asks_for_the_top_k_and_falls_back_to_the_service_pose_on_a_bare_table() -> None:
+    client, seen = service([(200, answer())])
+    scene = FakeScene()
+    episode = run_episode(scene, client, 0, PollPolicy(), sleep=lambda _: None, selection="robot", top_k=20)
+    assert b'name="top_k"\r\n\r\n20' in seen[0].content
+    # The fake frame is a bare table (flat depth): nothing stands on it, so the robot takes the service's pose.
+    assert episode.selection == "robot" and episode.chosen.startswith("fallback")
+    assert scene.executed == [(POSE["position_m"], POSE["opening_m"])]
+
+
+def test_an_unknown_selection_is_refused() -> None:
+    client, _ = service([(200, answer())])
+    with pytest.raises(ValueError, match="selection"):
+        run_episode(FakeScene(), client, 0, PollPolicy(), selection="oracle")
+
+
 @pytest.mark.parametrize(
     ("successes", "n", "expected", "context"),
     [
@@ -173,6 +189,7 @@ def test_summary_counts_failures_by_cause_and_kind() -> None:
     assert summary["failures_by_cause"] == {"slip": 1, "no_detection": 1}
     assert summary["by_kind"] == {"box": {"episodes": 1, "successes": 0}, "can": {"episodes": 2, "successes": 1}}
     assert summary["grasp_latency_ms_p50"] == 50.0
+    assert summary["rss_mb"] is None  # no episode measured it
     assert json.loads(json.dumps(summary))["successes"] == 1
 
 
