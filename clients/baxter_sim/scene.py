@@ -14,6 +14,7 @@ view, so the detector sees only the table and the object.
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 from typing import NamedTuple
@@ -187,6 +188,10 @@ class BaxterScene:
         self.env.rng = np.random.default_rng(seed)
         self._free_render_context()
         self.env.reset()
+        # A hard reset drops the old MjSim, its model and data (~100 MB), but they sit in reference cycles
+        # (robosuite's observables and sensors point back at the env), so only the cycle collector frees them, at
+        # its own pace: measured ~100 MB per episode for five episodes, then a drop. Collected here, every episode.
+        gc.collect()
         robot = self.env.robots[0]
         self.gripper_models = robot.gripper
         self.object = self.env.cube
