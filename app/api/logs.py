@@ -69,5 +69,6 @@ def configure_logging(level: str, log_format: Literal["json", "text"]) -> None:
         logger = logging.getLogger(name)
         logger.handlers[:] = []
         logger.propagate = True
+        logger.setLevel(level)  # uvicorn set its own (INFO by default), which GRASP_LOG_LEVEL overrides
     # The middleware writes the access log (with the request id and route); uvicorn's would repeat each line.
     logging.getLogger("uvicorn.access").disabled = True
