@@ -392,8 +392,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def client_model(url: str, api_key: str | None) -> dict[str, Any]:
+    """The service's version and the model it answers with (``name/version``), for the summary."""
     with GraspClient(url, api_key=api_key) as client:
-        return client.health()
+        return {"service_version": client.health().get("version"), "serving": client.models().get("serving")}
 
 
 @contextmanager
