@@ -18,6 +18,13 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 QUEUE_PER_SLOT = 16
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its affinity where the OS says, else every core)."""
+    if hasattr(os, "sched_getaffinity"):  # Linux; not macOS or Windows
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 class Settings(BaseSettings):
     """Everything the service can be configured with; each field is ``GRASP_<NAME>`` in the environment."""
 
@@ -39,7 +46,7 @@ class Settings(BaseSettings):
         description="Threads one detection may use (the request's own included); unset = one per available core.",
     )
     max_concurrency: int = Field(
-        default_factory=lambda: len(os.sched_getaffinity(0)),
+        default_factory=available_cores,
         ge=1,
         le=256,
         description="Detections (POST /grasp) run at once; default one per available core.",
