@@ -54,7 +54,7 @@ COPY deploy/entrypoint.sh deploy/healthcheck.py deploy/warm.py /opt/grasp/
 # The numba cache, compiled at build time by the service's user. numba reads a cache only from a folder it can
 # write to (its locator checks by creating a file), hence the folder is that user's; with the cache complete it
 # only reads it at run time. The cache is for the build machine's CPU: on another CPU model numba compiles the
-# kernels at a container's first start instead (about 12 s) and caches them in the container.
+# kernels at a container's first start instead (README: the first start of a fresh install) and caches them.
 ENV NUMBA_CACHE_DIR=/var/cache/grasp/numba \
     GRASP_MODEL_STORE_DIR=/srv/model_store \
     HOME=/home/grasp

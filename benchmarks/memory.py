@@ -13,10 +13,8 @@ sampled too (``busy_rss_mb``), at 1,000 requests and every 2,000.
 
 from __future__ import annotations
 
-import struct
 import threading
 import time
-import zlib
 from pathlib import Path
 
 import httpx
@@ -24,18 +22,10 @@ import numpy as np
 
 from benchmarks.serving import Served, samples, serve, upload
 from benchmarks.timing import benchmark_parser, machine, write_report
+from tests.fuzz_inputs import png_claiming
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: Seconds the clients pause before an idle reading: past the service's idle-trim interval (5 s).
 IDLE_S = 8.0
-
-
-def _png_claiming(width: int, height: int) -> bytes:
-    def chunk(kind: bytes, body: bytes) -> bytes:
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
-
-    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return PNG_MAGIC + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 64)) + chunk(b"IEND", b"")
 
 
 def _requests(rng: np.random.Generator) -> list[tuple[str, str, dict]]:
@@ -50,7 +40,7 @@ def _requests(rng: np.random.Generator) -> list[tuple[str, str, dict]]:
             mix.append(("POST", "/grasp", {"files": files, "data": {**data, "intrinsics": intrinsics}}))
     mix += [
         ("POST", "/grasp", {"files": {"rgb": ("r.png", rng.bytes(2048), "image/png")}}),
-        ("POST", "/grasp", {"files": {"rgb": ("r.png", _png_claiming(30000, 30000), "image/png")}}),
+        ("POST", "/grasp", {"files": {"rgb": ("r.png", png_claiming(30000, 30000), "image/png")}}),
         ("GET", "/health", {}),
         ("GET", "/ready", {}),
         ("GET", "/metrics", {}),

@@ -8,6 +8,8 @@ from one scene at one size, so a draw that picks valid parts for every field rea
 from __future__ import annotations
 
 import io
+import struct
+import zlib
 from functools import cache
 
 import cv2
@@ -16,6 +18,7 @@ import schemathesis
 import tifffile
 from hypothesis import strategies as st
 
+from app.core.png import PNG_MAGIC
 from tests.factories import make_scene
 
 
@@ -37,6 +40,18 @@ def valid_files() -> dict[str, bytes]:
         "depth_npy": npy.getvalue(),
         "mask_png": cv2.imencode(".png", mask)[1].tobytes(),
     }
+
+
+def png_chunk(kind: bytes, body: bytes) -> bytes:
+    """One PNG chunk: length, type, body and CRC."""
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+
+def png_claiming(width: int, height: int, bit_depth: int = 8, colour: int = 2) -> bytes:
+    """A small PNG whose header announces ``width`` × ``height`` (its pixel data is a few bytes)."""
+    header = struct.pack(">IIBBBBB", width, height, bit_depth, colour, 0, 0, 0)
+    body = png_chunk(b"IDAT", zlib.compress(b"\0" * 64))
+    return PNG_MAGIC + png_chunk(b"IHDR", header) + body + png_chunk(b"IEND", b"")
 
 
 def _overwritten(data: bytes, at: int, patch: bytes) -> bytes:

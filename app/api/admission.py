@@ -38,7 +38,7 @@ class DetectionGate:
         self.active = 0
         self.waiting = 0
         self.finished = 0
-        self.mean_hold_s = 0.05  # a first guess (a Cornell frame's detection), replaced as detections finish
+        self.mean_hold_s = 0.05  # a first guess, replaced by the running mean as detections finish
         self._semaphore: asyncio.Semaphore | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
 

@@ -5,7 +5,7 @@ free far more than they keep, but glibc's allocator keeps freed memory mapped fo
 stays at its peak. ``malloc_trim(0)`` returns the free pages; it costs milliseconds and is called after a model
 is loaded (at start-up and after each switch of version) and, on a worker thread, when detections have run and
 the service has then been idle for a while (:func:`trim_when_idle`), never inside a request. Elsewhere than glibc
-(macOS, musl) it does nothing. reports/memory.json has what it saves.
+(macOS, musl) it does nothing. reports/memory.json has the resident sizes the service keeps with it.
 """
 
 from __future__ import annotations

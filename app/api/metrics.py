@@ -22,7 +22,7 @@ from prometheus_client.registry import Collector
 from app.api.state import ServiceState
 from app.training.jobs import JobState, JobStore
 
-#: Request latency buckets, seconds: a Cornell frame's detection is tens of milliseconds, the budget 10 s.
+#: Request latency buckets, seconds: fine where detections fall, coarse up to the default time budget (10 s).
 LATENCY_BUCKETS_S = (0.005, 0.01, 0.02, 0.03, 0.04, 0.05, 0.075, 0.1, 0.15, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0)
 #: Detection stage buckets, seconds (a stage takes from a fraction of a millisecond to tens).
 STAGE_BUCKETS_S = (0.0005, 0.001, 0.0025, 0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28, 5.0)

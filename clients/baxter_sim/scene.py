@@ -188,9 +188,9 @@ class BaxterScene:
         self.env.rng = np.random.default_rng(seed)
         self._free_render_context()
         self.env.reset()
-        # A hard reset drops the old MjSim, its model and data (~100 MB), but they sit in reference cycles
-        # (robosuite's observables and sensors point back at the env), so only the cycle collector frees them, at
-        # its own pace: measured ~100 MB per episode for five episodes, then a drop. Collected here, every episode.
+        # A hard reset drops the old MjSim, its model and data, but they sit in reference cycles (robosuite's
+        # observables and sensors point back at the env), so only the cycle collector frees them, at its own pace,
+        # and the process grew episode by episode (the summary's rss_mb). Collected here, every episode.
         gc.collect()
         robot = self.env.robots[0]
         self.gripper_models = robot.gripper

@@ -4,8 +4,6 @@ bound, log level names in any case, and one JSON error shape for the framework's
 from __future__ import annotations
 
 import io
-import struct
-import zlib
 from collections import OrderedDict
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
@@ -22,12 +20,12 @@ from app.api.fields import MAX_NUMBER_TEXT, parse_intrinsics, parse_roi, parse_t
 from app.config import Settings
 from app.core import rgbd
 from app.core.decode import decode_depth, decode_rgb, image_size
-from app.core.png import PNG_MAGIC
 from app.core.rgbd import CameraIntrinsics
 from app.errors import FrameDtypeError, FrameShapeError, FrameSizeError, ImageDecodeError, RequestFieldError
 from app.main import create_app
 from app.store import ModelStore
 from tests.factories import make_grasp_model
+from tests.fuzz_inputs import png_claiming
 
 IDENTITY = "1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1"
 
@@ -180,16 +178,6 @@ def test_the_ray_length_cache_is_bounded_in_bytes(monkeypatch: pytest.MonkeyPatc
     assert len(rgbd._ray_cache) == 4, "an array over a quarter of the budget is not kept"
 
 
-def _png_claiming(width: int, height: int) -> bytes:
-    """A small PNG whose header announces ``width`` × ``height`` (its pixel data is a few bytes)."""
-
-    def chunk(kind: bytes, body: bytes) -> bytes:
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
-
-    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return PNG_MAGIC + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 64)) + chunk(b"IEND", b"")
-
-
 def _tiff(shape: tuple[int, int]) -> bytes:
     buffer = io.BytesIO()
     tifffile.imwrite(buffer, np.zeros(shape, np.uint8), compression="zlib")
@@ -199,9 +187,9 @@ def _tiff(shape: tuple[int, int]) -> bytes:
 @pytest.mark.parametrize(
     ("data", "decode"),
     [
-        pytest.param(_png_claiming(30000, 30000), decode_rgb, id="png-rgb-30000-square"),
-        pytest.param(_png_claiming(30000, 30000), decode_depth, id="png-depth-30000-square"),
-        pytest.param(_png_claiming(8193, 10), decode_rgb, id="png-side-over-8192"),
+        pytest.param(png_claiming(30000, 30000), decode_rgb, id="png-rgb-30000-square"),
+        pytest.param(png_claiming(30000, 30000), decode_depth, id="png-depth-30000-square"),
+        pytest.param(png_claiming(8193, 10), decode_rgb, id="png-side-over-8192"),
         pytest.param(_tiff((5000, 5000)), decode_depth, id="tiff-25-megapixels"),
     ],
 )
@@ -224,5 +212,5 @@ def test_image_size_reads_headers_only() -> None:
 def test_the_service_refuses_a_huge_png_with_a_422(tmp_path: Path) -> None:
     ModelStore(tmp_path).publish("grasp-forest", make_grasp_model(1), {})
     with TestClient(create_app(Settings(model_store_dir=tmp_path))) as client:
-        response = client.post("/grasp", files={"rgb": ("r.png", _png_claiming(30000, 30000), "image/png")})
+        response = client.post("/grasp", files={"rgb": ("r.png", png_claiming(30000, 30000), "image/png")})
     assert response.status_code == 422 and response.json()["code"] == "frame_size"

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import io
 import struct
-import zlib
 
 import numpy as np
 import pytest
@@ -16,23 +15,13 @@ from hypothesis import strategies as st
 
 from app.api.fields import parse_gripper, parse_intrinsics, parse_roi, parse_transform
 from app.core.decode import DepthKind, decode_depth, decode_mask, decode_rgb, image_size
-from app.core.png import PNG_MAGIC
 from app.core.rgbd import CameraIntrinsics
 from app.errors import InvalidFrameError
-from tests.fuzz_inputs import uploads
+from tests.fuzz_inputs import png_claiming, uploads
 
 FUZZ = settings(max_examples=300, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 CAMERA = CameraIntrinsics(fx=131.25, fy=131.25, cx=79.5, cy=59.5)
 SIDE = st.integers(0, 2**32 - 1)
-
-
-def _chunk(kind: bytes, body: bytes) -> bytes:
-    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
-
-
-def _png(width: int, height: int, bit_depth: int, colour: int) -> bytes:
-    header = struct.pack(">IIBBBBB", width, height, bit_depth, colour, 0, 0, 0)
-    return PNG_MAGIC + _chunk(b"IHDR", header) + _chunk(b"IDAT", zlib.compress(b"\0" * 64)) + _chunk(b"IEND", b"")
 
 
 def _npy(header: str, body: bytes) -> bytes:
@@ -91,7 +80,7 @@ def test_mask_decoding_returns_a_boolean_image_or_an_input_error(data: bytes) ->
 def test_png_headers_of_any_size_are_refused_or_decoded_small(
     width: int, height: int, bit_depth: int, colour: int
 ) -> None:
-    data = _png(width, height, bit_depth, colour)
+    data = png_claiming(width, height, bit_depth, colour)
     for decode in (decode_rgb, decode_depth, decode_mask):
         image = _refused_or(lambda decode=decode: decode(data))
         if image is not None:

@@ -11,6 +11,7 @@ from PIL import Image
 
 from app.core.png import PNG_MAGIC, decode_png
 from app.errors import ImageDecodeError
+from tests.fuzz_inputs import png_chunk
 
 FILTERS = {
     "none": cv2.IMWRITE_PNG_FILTER_NONE,
@@ -31,16 +32,12 @@ def _image(shape: tuple[int, ...], dtype: type, seed: int) -> np.ndarray:
     return np.clip(image, 0, top).astype(dtype)
 
 
-def _chunk(kind: bytes, payload: bytes) -> bytes:
-    return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
-
-
 def _png_with_rows(rows: np.ndarray, filter_bytes: list[int], colour_type: int = 2, interlace: int = 0) -> bytes:
     """A PNG whose rows carry the given filter bytes over unfiltered data (for the decoder's error paths)."""
     height, width = rows.shape[:2]
     header = struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, interlace)
     body = b"".join(bytes([f]) + row.tobytes() for f, row in zip(filter_bytes, rows, strict=True))
-    return PNG_MAGIC + _chunk(b"IHDR", header) + _chunk(b"IDAT", zlib.compress(body)) + _chunk(b"IEND", b"")
+    return PNG_MAGIC + png_chunk(b"IHDR", header) + png_chunk(b"IDAT", zlib.compress(body)) + png_chunk(b"IEND", b"")
 
 
 @pytest.mark.parametrize("filter_name", list(FILTERS))
@@ -116,7 +113,7 @@ def _valid() -> bytes:
         pytest.param(
             _png_with_rows(_image((3, 3, 3), np.uint8, 6), [0, 9, 0]), "row 1 has an unknown filter", id="filter"
         ),
-        pytest.param(PNG_MAGIC + _chunk(b"IEND", b""), "lacks its IHDR", id="no-image"),
+        pytest.param(PNG_MAGIC + png_chunk(b"IEND", b""), "lacks its IHDR", id="no-image"),
     ],
 )
 def test_damaged_files_are_refused(data: bytes, match: str) -> None:
@@ -130,14 +127,14 @@ def test_damaged_image_data_is_refused() -> None:
     body_start, length = idat + 4, struct.unpack(">I", data[idat - 4 : idat])[0]
     body = bytearray(data[body_start : body_start + length])
     body[-1] ^= 0xFF  # breaks the zlib stream's Adler-32
-    forged = data[: idat - 4] + _chunk(b"IDAT", bytes(body)) + data[body_start + length + 4 :]
+    forged = data[: idat - 4] + png_chunk(b"IDAT", bytes(body)) + data[body_start + length + 4 :]
     with pytest.raises(ImageDecodeError, match="could not be inflated"):
         decode_png(forged)
 
 
 def test_an_ancillary_chunk_with_a_bad_crc_is_skipped() -> None:
     data = _valid()
-    text = _chunk(b"tEXt", b"Comment\x00hello")
+    text = png_chunk(b"tEXt", b"Comment\x00hello")
     broken = text[:-1] + bytes([text[-1] ^ 0xFF])
     at = data.index(b"IDAT") - 4
     np.testing.assert_array_equal(decode_png(data[:at] + broken + data[at:]), decode_png(data))
