@@ -40,6 +40,13 @@ class Settings(BaseSettings):
         le=8192 * 8192,
         description="Most pixels an uploaded image may announce in its header (checked before decoding).",
     )
+    heap_mmap_threshold_mb: int = Field(
+        default=32,
+        ge=0,
+        le=32,  # glibc's largest
+        description="Arrays below this size reuse the heap a previous request freed instead of a fresh mmap "
+        "(app/api/memory.py); 0 = glibc's default.",
+    )
     detection_threads: int | None = Field(
         default=None,
         ge=1,

@@ -17,7 +17,7 @@ from app.api.admission import AdmissionMiddleware, DetectionGate
 from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
 from app.api.logs import configure_logging
-from app.api.memory import release_unused_heap, trim_when_idle
+from app.api.memory import keep_freed_heap, release_unused_heap, trim_when_idle
 from app.api.metrics import ServiceMetrics
 from app.api.openapi import install_openapi
 from app.api.reload import ModelWatcher, load_service_state
@@ -39,6 +39,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         configure_logging(settings.log_level, settings.log_format)
         parallel.set_threads(settings.detection_threads)
+        keep_freed_heap(settings.heap_mmap_threshold_mb * 1024 * 1024)
         failed = JobStore(settings.model_store_dir).reconcile()
         if failed:
             logger.warning("training jobs whose worker stopped without a result, now failed: %s", ", ".join(failed))

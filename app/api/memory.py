@@ -6,6 +6,12 @@ stays at its peak. ``malloc_trim(0)`` returns the free pages; it costs milliseco
 is loaded (at start-up and after each switch of version) and, on a worker thread, when detections have run and
 the service has then been idle for a while (:func:`trim_when_idle`), never inside a request. Elsewhere than glibc
 (macOS, musl) it does nothing. reports/memory.json has the resident sizes the service keeps with it.
+
+Between those trims, a request's arrays should reuse the pages the previous request freed. By default glibc gives
+each large array (above a threshold it raises as it sees them freed) its own ``mmap``, and unmaps it on free, so
+every detection faulted its working set in afresh (~1,800 page faults per Cornell frame, each page zeroed by the
+kernel). :func:`keep_freed_heap` raises the mmap threshold and the automatic trim threshold (``mallopt``), so that
+freed arrays stay in the heap for the next request; the idle trim still returns them when the service is quiet.
 """
 
 from __future__ import annotations
@@ -19,12 +25,38 @@ from functools import cache
 
 
 @cache
-def _malloc_trim() -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]
+def _libc() -> ctypes.CDLL | None:
     name = ctypes.util.find_library("c")
     try:
-        return getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+        return ctypes.CDLL(name) if name else None
     except OSError:
         return None
+
+
+# glibc's <malloc.h> parameter numbers for mallopt.
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+
+
+def keep_freed_heap(mmap_threshold_bytes: int) -> bool:
+    """Serve allocations below ``mmap_threshold_bytes`` from the heap, and keep what they free mapped until an
+    explicit trim (:func:`release_unused_heap`); whether the C library took it (glibc only). ``0`` leaves
+    glibc's own dynamic threshold alone."""
+    if mmap_threshold_bytes <= 0:
+        return False
+    libc = _libc()
+    mallopt = None if libc is None else getattr(libc, "mallopt", None)
+    if mallopt is None:
+        return False
+    # The automatic trim at free() would otherwise undo it: keep up to 4 thresholds' worth at the heap's top.
+    trimmed = mallopt(_M_TRIM_THRESHOLD, ctypes.c_int(min(4 * mmap_threshold_bytes, 2**31 - 1)))
+    return bool(mallopt(_M_MMAP_THRESHOLD, ctypes.c_int(mmap_threshold_bytes))) and bool(trimmed)
+
+
+@cache
+def _malloc_trim() -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]
+    libc = _libc()
+    return None if libc is None else getattr(libc, "malloc_trim", None)
 
 
 def release_unused_heap() -> bool:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import subprocess
 import sys
 
 import pytest
@@ -13,6 +14,40 @@ from app.api import memory
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="malloc_trim is glibc's")
 def test_the_heap_is_trimmed_on_glibc() -> None:
     assert memory.release_unused_heap() is True
+
+
+_FAULTS_PER_ROUND = """
+import resource, sys
+import numpy as np
+from app.api.memory import keep_freed_heap
+if sys.argv[1] == "keep":
+    assert keep_freed_heap(32 * 2**20)
+def one_round():  # a request's arrays, 1-16 MiB each
+    arrays = [np.ones(mib * 2**20 // 8) for mib in (1, 2, 4, 8, 16, 3, 5)]
+    del arrays
+for _ in range(5):
+    one_round()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(10):
+    one_round()
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10)
+"""
+
+
+def _page_faults_per_round(mode: str) -> float:
+    done = subprocess.run([sys.executable, "-c", _FAULTS_PER_ROUND, mode], capture_output=True, text=True, check=True)
+    return float(done.stdout)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="mallopt is glibc's")
+def test_kept_heap_serves_the_next_rounds_arrays_without_page_faults() -> None:
+    """Each round touches 9,984 pages; glibc's defaults fault a share of them in afresh every round."""
+    assert _page_faults_per_round("keep") < 50
+    assert _page_faults_per_round("default") > 500
+
+
+def test_a_zero_threshold_leaves_the_allocator_alone() -> None:
+    assert memory.keep_freed_heap(0) is False
 
 
 def test_an_idle_service_trims_once_after_detections(monkeypatch: pytest.MonkeyPatch) -> None:
