@@ -158,6 +158,34 @@ def assess(view: TableView, grasp: Any, points: NDArray[np.float64], centroid: N
     return chosen, ""
 
 
+def as_drawn(view: TableView, grasp: Any) -> ChosenGrasp | None:
+    """The rectangle executed as the service drew it, for labelling it by its outcome
+    (:mod:`clients.baxter_sim.collect`): centred where it is, closing along its axis, the gripper fully open, at
+    the height of the object's points under its strip (those of :func:`assess`), or of the table seen at its
+    centre when the strip holds none. ``None`` without depth at the rectangle."""
+    centre = view.point_at(grasp.x, grasp.y)
+    axis = closing_axis_base(view, grasp)
+    if centre is None or axis is None:
+        return None
+    points = view.object_points()
+    top = float(centre[2])
+    if len(points):
+        offset = points[:, :2] - centre[:2]
+        strip = (np.abs(offset @ np.array([-axis[1], axis[0]])) < STRIP_HALF_M) & (
+            np.abs(offset @ axis[:2]) < MAX_OPENING_M / 2
+        )
+        if np.count_nonzero(strip) >= MIN_STRIP_POINTS:
+            top = max(top, float(np.percentile(points[strip, 2], 95)))
+    return ChosenGrasp(
+        position_m=np.array([centre[0], centre[1], top]),
+        closing_axis=axis,
+        opening_m=MAX_OPENING_M,
+        index=None,
+        probability=float(grasp.probability),
+        reason="as drawn",
+    )
+
+
 def top_centroid(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """The mean of the object's points within :data:`TOP_BAND_M` of its highest (the 99th percentile): seen
     obliquely, a tall object's side facing the camera holds as many points as its top, all on one edge of its

@@ -15,12 +15,18 @@ artefact in column 0) are marked missing.
 
 Object ids come from ``processedData/z.txt`` (lines ``<image number> <object id> [name…]``) when present, else from
 an ``objects.csv`` (``sample,object``) beside the images.
+
+Frames of another camera in Cornell's layout (the simulated Baxter's trials, ``clients/baxter_sim/collect.py``)
+describe it in a ``dataset.json`` at the root (:func:`read_description`): the dataset's name (what evaluation
+reports per dataset), the camera's intrinsics and whether ``d.tiff`` holds range or camera z.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import logging
+import math
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -42,6 +48,9 @@ logger = logging.getLogger(__name__)
 CORNELL_CAMERA_PRESET = "kinect_v1"
 MIN_PLAUSIBLE_RANGE_M = 0.3
 SAMPLE_RE = re.compile(r"^pcd(\d{4})r\.png$")
+DESCRIPTION_FILE = "dataset.json"
+NAME_RE = re.compile(r"^[a-z][a-z0-9_-]{0,39}$")
+DEPTH_KINDS = ("range", "z")
 BACKGROUND_RE = re.compile(r"^pcdb(\d{4})r\.png$")
 
 
@@ -77,6 +86,53 @@ def write_rectangles(path: Path, rectangles: list[GraspRectangle]) -> None:
     Path(path).write_bytes("".join(f"{line}\r\n" for line in lines).encode("ascii"))
 
 
+@dataclass(frozen=True)
+class FolderDescription:
+    """What a ``dataset.json`` says of a folder in Cornell's layout: ``name`` (e.g. ``"baxter-sim"``; Cornell's own
+    folders have none and are ``"cornell"``), ``intrinsics`` (``None``: Cornell's Kinect) and ``depth_kind``
+    (``"range"`` along each ray, as Cornell's TIFFs, or ``"z"``)."""
+
+    name: str = "cornell"
+    intrinsics: CameraIntrinsics | None = None
+    depth_kind: str = "range"
+
+
+def read_description(root: Path) -> FolderDescription:
+    """The folder's ``dataset.json``, checked (:class:`AnnotationFormatError` names the file and the field), or
+    Cornell's defaults when there is none. Keys: ``name`` (lower case, digits, ``-``/``_``, at most 40),
+    ``intrinsics`` (``{"fx", "fy", "cx", "cy"}`` in pixels), ``depth_kind`` (``"range"`` or ``"z"``); others are
+    kept for people (provenance) and ignored here."""
+    path = Path(root) / DESCRIPTION_FILE
+    if not path.is_file():
+        return FolderDescription()
+    try:
+        body = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise AnnotationFormatError(f"{path}: not JSON: {error}") from None
+    if not isinstance(body, dict):
+        raise AnnotationFormatError(f"{path}: expected a JSON object, got {type(body).__name__}")
+    name = body.get("name", "cornell")
+    if not isinstance(name, str) or not NAME_RE.match(name):
+        raise AnnotationFormatError(f"{path}: 'name' must match {NAME_RE.pattern}, got {name!r}")
+    depth_kind = body.get("depth_kind", "range")
+    if depth_kind not in DEPTH_KINDS:
+        raise AnnotationFormatError(f"{path}: 'depth_kind' must be one of {DEPTH_KINDS}, got {depth_kind!r}")
+    intrinsics = None
+    if "intrinsics" in body:
+        given = body["intrinsics"]
+        keys = ("fx", "fy", "cx", "cy")
+        if not isinstance(given, dict) or set(given) != set(keys):
+            raise AnnotationFormatError(f"{path}: 'intrinsics' must be an object with exactly {', '.join(keys)}")
+        values = [given[key] for key in keys]
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+            raise AnnotationFormatError(f"{path}: 'intrinsics' values must be finite numbers, got {values}")
+        try:
+            intrinsics = CameraIntrinsics(*(float(v) for v in values))
+        except ValueError as error:
+            raise AnnotationFormatError(f"{path}: {error}") from None
+    return FolderDescription(name=name, intrinsics=intrinsics, depth_kind=depth_kind)
+
+
 def _read_object_ids(root: Path) -> dict[str, str]:
     z_txt = next(
         (p for p in (root / "processedData" / "z.txt", root.parent / "processedData" / "z.txt") if p.is_file()),
@@ -103,12 +159,13 @@ def _read_object_ids(root: Path) -> dict[str, str]:
 class CornellDataset:
     """Lazy reader over a Cornell folder; iterate for :class:`GraspSample` objects in sample order.
 
-    ``intrinsics`` defaults to the ``kinect_v1`` preset *because that is the camera Cornell was taken with*; pass
-    another model only for data of your own in Cornell's format.
+    ``intrinsics``: the ``dataset.json``'s when the folder has one (:func:`read_description`), else the
+    ``kinect_v1`` preset *because that is the camera Cornell was taken with*; passing them overrides both.
     """
 
     root: Path
-    intrinsics: CameraIntrinsics = field(default_factory=lambda: CameraIntrinsics.preset(CORNELL_CAMERA_PRESET))
+    intrinsics: CameraIntrinsics | None = None
+    description: FolderDescription = field(init=False)
     _rgb_paths: dict[str, Path] = field(init=False, repr=False)
     _object_ids: dict[str, str] = field(init=False, repr=False)
 
@@ -116,6 +173,9 @@ class CornellDataset:
         self.root = Path(self.root)
         if not self.root.is_dir():
             raise DatasetNotFoundError(f"Cornell dataset folder not found: {self.root}")
+        self.description = read_description(self.root)
+        if self.intrinsics is None:
+            self.intrinsics = self.description.intrinsics or CameraIntrinsics.preset(CORNELL_CAMERA_PRESET)
         found = {}
         for path in self.root.rglob("pcd*r.png"):
             if (match := SAMPLE_RE.match(path.name)) is not None:
@@ -152,9 +212,12 @@ class CornellDataset:
             raise DatasetNotFoundError(f"no sample {sample_id!r} under {self.root}") from None
         folder = rgb_path.parent
         rgb = decode_rgb(rgb_path.read_bytes())
-        range_m = self._read_range(folder, sample_id, rgb.shape[:2])
-        range_m[range_m < MIN_PLAUSIBLE_RANGE_M] = np.nan
-        frame = RGBDFrame(rgb=rgb, depth_m=range_to_depth(range_m, self.intrinsics), intrinsics=self.intrinsics)
+        intrinsics = self.intrinsics
+        assert intrinsics is not None  # set in __post_init__
+        stored_m = self._read_range(folder, sample_id, rgb.shape[:2])  # range, or z where the description says
+        stored_m[stored_m < MIN_PLAUSIBLE_RANGE_M] = np.nan
+        depth_m = stored_m if self.description.depth_kind == "z" else range_to_depth(stored_m, intrinsics)
+        frame = RGBDFrame(rgb=rgb, depth_m=depth_m, intrinsics=intrinsics)
         positives, skipped_pos = self._read_optional_rectangles(folder / f"{sample_id}cpos.txt", required=True)
         negatives, skipped_neg = self._read_optional_rectangles(folder / f"{sample_id}cneg.txt", required=False)
         return GraspSample(
@@ -165,7 +228,7 @@ class CornellDataset:
             object_id=self.object_id(sample_id),
             skipped_positives=skipped_pos,
             skipped_negatives=skipped_neg,
-            dataset="cornell",
+            dataset=self.description.name,
         )
 
     def check_annotations(self) -> int:

@@ -23,8 +23,9 @@ class GraspSample:
         object_id: which physical object the frame shows, when known (for object-wise folds).
         mask: object mask (H, W) bool, True on the object, when the dataset ships one (Jacquard).
         skipped_positives / skipped_negatives: labels dropped while reading (non-finite or degenerate vertices).
-        dataset: which kind of dataset it comes from (``"cornell"``, ``"jacquard"``, ``"synthetic"``), ``""`` when
-            unknown; evaluation reports per dataset and keeps every dataset in every fold.
+        dataset: which kind of dataset it comes from (``"cornell"``, ``"jacquard"``, ``"synthetic"``, or the name a
+            Cornell-layout folder gives itself, e.g. ``"baxter-sim"``), ``""`` when unknown; evaluation reports per
+            dataset and keeps every dataset in every fold.
     """
 
     sample_id: str

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import json
 import logging
 from contextlib import nullcontext
 from pathlib import Path
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 
 from app.core.rectangles import GraspRectangle
+from app.core.rgbd import CameraIntrinsics, depth_to_range
 from app.datasets.cornell import CornellDataset, read_rectangles, write_rectangles
 from app.datasets.summary import summarise
 from app.datasets.synthetic import write_cornell_folder
@@ -153,3 +155,62 @@ def test_real_cornell_rectangles_round_trip(cornell_dir: Path) -> None:
             mirrored = min(np.abs(np.roll(fitted[::-1], shift, axis=0) - corners).max() for shift in (0, 2))
             worst_label_residual = max(worst_label_residual, min(residual, mirrored))
     assert worst_label_residual < 1.0
+
+
+def _described(tmp_path: Path, small_scenes, description: object) -> Path:
+    """The generator's folder (range TIFFs) with a ``dataset.json`` beside it (a string is written as it is)."""
+    write_cornell_folder(small_scenes, tmp_path)
+    text = description if isinstance(description, str) else json.dumps(description)
+    (tmp_path / "dataset.json").write_text(text, encoding="utf-8")
+    return tmp_path
+
+
+def test_a_description_names_the_dataset_and_its_camera(tmp_path: Path, small_scenes) -> None:
+    intrinsics = small_scenes[0].sample.frame.intrinsics
+    camera = {"fx": intrinsics.fx, "fy": intrinsics.fy, "cx": intrinsics.cx, "cy": intrinsics.cy}
+    dataset = CornellDataset(_described(tmp_path, small_scenes, {"name": "baxter-sim", "intrinsics": camera}))
+    assert dataset.intrinsics == intrinsics
+    sample = dataset.load("pcd0100")
+    assert sample.dataset == "baxter-sim"
+    np.testing.assert_allclose(sample.frame.depth_m, small_scenes[0].sample.frame.depth_m, atol=1e-4, equal_nan=True)
+
+
+def test_a_described_z_depth_is_read_as_it_is(tmp_path: Path, small_scenes) -> None:
+    """With ``depth_kind: z`` the TIFF is camera z: the generator's range comes back unconverted, i.e. larger off
+    the optical axis than the true z."""
+    intrinsics = small_scenes[0].sample.frame.intrinsics
+    camera = {"fx": intrinsics.fx, "fy": intrinsics.fy, "cx": intrinsics.cx, "cy": intrinsics.cy}
+    root = _described(tmp_path, small_scenes, {"name": "sim", "intrinsics": camera, "depth_kind": "z"})
+    read = CornellDataset(root).load("pcd0100").frame.depth_m
+    truth = small_scenes[0].sample.frame.depth_m
+    np.testing.assert_allclose(read, depth_to_range(truth, intrinsics), atol=1e-6, equal_nan=True)
+    assert np.nanmax(read - truth) > 1e-3
+
+
+def test_without_a_description_a_folder_is_cornell_with_its_kinect(tmp_path: Path, small_scenes) -> None:
+    write_cornell_folder(small_scenes, tmp_path)
+    dataset = CornellDataset(tmp_path)
+    assert dataset.intrinsics == CameraIntrinsics.preset("kinect_v1")
+    assert dataset.load("pcd0100").dataset == "cornell"
+
+
+@pytest.mark.parametrize(
+    ("description", "message"),
+    [
+        pytest.param("{not json", "not JSON", id="not-json"),
+        pytest.param([1, 2], "JSON object", id="a-list"),
+        pytest.param({"name": "Baxter Sim"}, "'name'", id="bad-name"),
+        pytest.param({"name": 3}, "'name'", id="name-not-text"),
+        pytest.param({"depth_kind": "disparity"}, "'depth_kind'", id="bad-depth-kind"),
+        pytest.param({"intrinsics": [1, 2, 3, 4]}, "'intrinsics'", id="intrinsics-a-list"),
+        pytest.param({"intrinsics": {"fx": 1, "fy": 1, "cx": 0}}, "'intrinsics'", id="intrinsics-missing-cy"),
+        pytest.param({"intrinsics": {"fx": "1", "fy": 1, "cx": 0, "cy": 0}}, "finite numbers", id="fx-text"),
+        pytest.param({"intrinsics": {"fx": True, "fy": 1, "cx": 0, "cy": 0}}, "finite numbers", id="fx-bool"),
+        pytest.param({"intrinsics": {"fx": -5, "fy": 1, "cx": 0, "cy": 0}}, "positive", id="fx-negative"),
+    ],
+)
+def test_a_bad_description_names_the_file_and_field(tmp_path: Path, small_scenes, description, message) -> None:
+    root = _described(tmp_path, small_scenes, description)
+    with pytest.raises(AnnotationFormatError, match=message) as raised:
+        CornellDataset(root)
+    assert "dataset.json" in str(raised.value)

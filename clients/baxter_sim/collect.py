@@ -1,0 +1,296 @@
+"""Grasps that no one drew: the simulated Baxter tries the service's rectangles and the outcomes become a dataset.
+
+``python -m clients.baxter_sim.collect --spawn-service --seed 2000 --episodes 60 --tries 5 --out DIR`` (or
+``--service URL``). Per seed: reset, capture, ``POST /grasp`` for the top :data:`ASKED` rectangles, then up to
+``--tries`` of them, the best first and each unlike those before it (:func:`distinct`), are executed one at a
+time, each from the same freshly reset scene, *as drawn*: centred where the rectangle is, closing along its axis,
+the gripper fully open (:func:`clients.grasp_selection.as_drawn`), not the robot's recentred choice, so the label
+belongs to the rectangle. What the simulator judged (:mod:`clients.baxter_sim.grasping`) labels it: lifted and
+held → ``cpos``, anything else → ``cneg``.
+
+The folder is in the project's Cornell layout, which ``python -m app.training --dataset DIR`` reads as it is:
+
+* ``pcdSSSSr.png`` (the head camera's RGB), ``pcdSSSSd.tiff`` (float32 camera **z** in metres, NaN where none),
+  ``pcdSSSScpos.txt`` / ``pcdSSSScneg.txt`` (four ``x y`` corner lines per rectangle, Cornell order), where
+  ``SSSS`` is the seed;
+* ``dataset.json``: the name ``baxter-sim``, the intrinsics, ``depth_kind: z``, and how the trials were made;
+* ``objects.csv``: the object each frame shows: a mesh object (milk, bread, …) is the same object at every seed,
+  so its id is its kind; a box or cylinder has its own size and colour per seed, so its id is ``kind-seed``;
+* ``pcdSSSS.json``: the episode's trials (each rectangle, its rank and probability, the outcome).
+
+Sample ids must not meet Cornell's (``pcd0100``–``pcd1034`` in the full dataset), so seeds start at
+:data:`MIN_SEED`; this also keeps the evaluation seeds (0–29) and the selection's tuning seeds (1000–1039) out of
+every collection. A folder is resumable: a seed whose sidecar exists is skipped, and the index files are rewritten
+after each seed (so two runs on disjoint seeds may share a folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from clients.errors import GraspClientError
+from clients.grasp_client import GraspClient, RetryPolicy
+from clients.grasp_results import Grasp, GraspResult
+from clients.grasp_selection import TableView, as_drawn
+
+#: Seeds below this would name samples as Cornell's own (pcd0100–pcd1034) and include the tuning seeds.
+MIN_SEED = 1100
+MAX_SEED = 9999  # four digits, as Cornell's sample names have
+#: Rectangles asked for; the tried ones are picked from these.
+ASKED = 20
+#: Two rectangles closer than this (pixels, centres) and this (degrees, closing axes) are one grasp.
+SAME_CENTRE_PX = 8.0
+SAME_ANGLE_DEG = 20.0
+GRIPPER = "rethink_electric"
+DATASET_NAME = "baxter-sim"
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One rectangle the robot tried: its ``rank`` among the service's answers and what happened."""
+
+    rank: int
+    grasp: Grasp
+    cause: str
+    outcome: dict[str, Any]
+
+    @property
+    def lifted(self) -> bool:
+        return self.cause == "success"
+
+    def to_json(self) -> dict[str, Any]:
+        g = self.grasp
+        return {
+            "rank": self.rank,
+            "x": g.x,
+            "y": g.y,
+            "angle_rad": g.angle_rad,
+            "opening_px": g.opening_px,
+            "jaw_px": g.jaw_px,
+            "corners": np.round(g.corners, 3).tolist(),
+            "probability": g.probability,
+            "cause": self.cause,
+            "outcome": self.outcome,
+        }
+
+
+def _axis_gap_deg(a_rad: float, b_rad: float) -> float:
+    """The angle between two closing axes (undirected), degrees in [0, 90]."""
+    gap = abs(math.degrees(a_rad - b_rad)) % 180.0
+    return min(gap, 180.0 - gap)
+
+
+def distinct(grasps: Sequence[Grasp], tries: int) -> list[int]:
+    """Indices of up to ``tries`` rectangles, in rank order, none within :data:`SAME_CENTRE_PX` and
+    :data:`SAME_ANGLE_DEG` of one taken before it: the service's top few are often one grasp nudged."""
+    taken: list[int] = []
+    for index, grasp in enumerate(grasps):
+        if len(taken) == tries:
+            break
+        if all(
+            math.hypot(grasp.x - grasps[t].x, grasp.y - grasps[t].y) > SAME_CENTRE_PX
+            or _axis_gap_deg(grasp.angle_rad, grasps[t].angle_rad) > SAME_ANGLE_DEG
+            for t in taken
+        ):
+            taken.append(index)
+    return taken
+
+
+def object_id(spec: Any, seed: int) -> str:
+    """A mesh object is one object at every seed; a primitive is drawn anew (size, colour) each time."""
+    kind = str(getattr(spec, "kind", "unknown"))
+    return kind if getattr(spec, "size", None) is None else f"{kind}-{seed}"
+
+
+def try_rectangles(scene: Any, seed: int, capture: Any, result: GraspResult, tries: int) -> list[Trial]:
+    """Execute the chosen rectangles (:func:`distinct`) one by one, each from the scene reset to ``seed``."""
+    _, depth_m, intrinsics, camera_to_base = capture
+    view = TableView.from_capture(depth_m, intrinsics, camera_to_base)
+    trials = []
+    for rank in distinct(result.grasps, tries):
+        grasp = result.grasps[rank]
+        pose = as_drawn(view, grasp)
+        if pose is None:
+            trials.append(Trial(rank, grasp, "no_depth", {"detail": "no depth at the rectangle's centre"}))
+            continue
+        scene.reset(seed)
+        outcome = scene.execute(pose, pose.opening_m)
+        trials.append(Trial(rank, grasp, str(outcome.cause), outcome.to_json()))
+    return trials
+
+
+def _cornell_lines(trials: Sequence[Trial]) -> str:
+    return "".join(f"{x:.3f} {y:.3f}\r\n" for t in trials for x, y in t.grasp.corners)
+
+
+def _write_atomically(path: Path, data: bytes) -> None:
+    partial = path.with_name(f".{path.name}.{os.getpid()}.part")
+    partial.write_bytes(data)
+    partial.replace(path)
+
+
+def write_sample(out: Path, seed: int, capture: Any, spec: Any, trials: Sequence[Trial], asked: dict) -> None:
+    """The seed's frame, depth, labelled rectangles and trial record (the sidecar last: it marks the seed done)."""
+    rgb, depth_m, _, _ = capture
+    name = f"pcd{seed:04d}"
+    ok, png = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
+    depth = np.where(np.asarray(depth_m) > 0, depth_m, np.nan).astype(np.float32)
+    ok_depth, tiff = cv2.imencode(".tiff", depth)
+    if not (ok and ok_depth):
+        raise RuntimeError(f"seed {seed}: OpenCV could not encode the frame")
+    _write_atomically(out / f"{name}r.png", png.tobytes())
+    _write_atomically(out / f"{name}d.tiff", tiff.tobytes())
+    _write_atomically(out / f"{name}cpos.txt", _cornell_lines([t for t in trials if t.lifted]).encode("ascii"))
+    _write_atomically(out / f"{name}cneg.txt", _cornell_lines([t for t in trials if not t.lifted]).encode("ascii"))
+    record = {
+        "seed": seed,
+        "object": object_id(spec, seed),
+        "spec": spec.to_json() if hasattr(spec, "to_json") else {"kind": str(getattr(spec, "kind", "unknown"))},
+        "asked": asked,
+        "trials": [t.to_json() for t in trials],
+    }
+    _write_atomically(out / f"{name}.json", (json.dumps(record, indent=1) + "\n").encode("utf-8"))
+
+
+def done_seeds(out: Path) -> set[int]:
+    return {int(p.stem[3:]) for p in out.glob("pcd[0-9][0-9][0-9][0-9].json")}
+
+
+def write_index(out: Path, intrinsics: Sequence[float], provenance: dict[str, Any]) -> dict[str, Any]:
+    """``dataset.json`` and ``objects.csv`` from every sidecar in ``out``; returns the counts written."""
+    records = [json.loads(p.read_text()) for p in sorted(out.glob("pcd[0-9][0-9][0-9][0-9].json"))]
+    rows = io.StringIO()
+    writer = csv.writer(rows, lineterminator="\n")
+    writer.writerow(["sample", "object"])
+    for record in records:
+        writer.writerow([f"pcd{record['seed']:04d}", record["object"]])
+    _write_atomically(out / "objects.csv", rows.getvalue().encode("utf-8"))
+    by_kind: dict[str, dict[str, int]] = {}
+    for record in records:
+        entry = by_kind.setdefault(record["spec"]["kind"], {"frames": 0, "tried": 0, "lifted": 0})
+        entry["frames"] += 1
+        entry["tried"] += len(record["trials"])
+        entry["lifted"] += sum(t["cause"] == "success" for t in record["trials"])
+    counts = {
+        "frames": len(records),
+        "frames_with_a_lift": sum(any(t["cause"] == "success" for t in r["trials"]) for r in records),
+        "tried": sum(v["tried"] for v in by_kind.values()),
+        "lifted": sum(v["lifted"] for v in by_kind.values()),
+        "by_kind": dict(sorted(by_kind.items())),
+    }
+    fx, fy, cx, cy = (float(v) for v in intrinsics)
+    description = {
+        "name": DATASET_NAME,
+        "format": "cornell",
+        "intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy},
+        "depth_kind": "z",
+        "made_by": "python -m clients.baxter_sim.collect",
+        **provenance,
+        "seeds": sorted(r["seed"] for r in records),
+        "counts": counts,
+    }
+    _write_atomically(out / "dataset.json", (json.dumps(description, indent=2) + "\n").encode("utf-8"))
+    return counts
+
+
+def collect(
+    scene: Any, client: GraspClient, seeds: Sequence[int], out: Path, *, tries: int, provenance: dict[str, Any]
+) -> dict[str, Any]:
+    """Try ``tries`` rectangles per seed (skipping seeds already in ``out``) and write the dataset."""
+    check_seeds(seeds)
+    out.mkdir(parents=True, exist_ok=True)
+    skipped = done_seeds(out)
+    intrinsics = None
+    counts: dict[str, Any] = {}
+    with tqdm([s for s in seeds if s not in skipped], unit="seed", file=sys.stderr) as bar:
+        for seed in bar:
+            start = time.perf_counter()
+            spec = scene.reset(seed)
+            capture = scene.capture()
+            intrinsics = capture[2]
+            try:
+                result = client.grasp(
+                    capture[0], capture[1], capture[2], camera_to_base=capture[3], gripper=GRIPPER, top_k=ASKED
+                )
+            except GraspClientError as error:  # no object, or the service failed: this seed has nothing to label
+                tqdm.write(f"seed {seed}: no rectangles ({error})")
+                continue
+            trials = try_rectangles(scene, seed, capture, result, tries)
+            asked = {"top_k": ASKED, "model": result.model, "model_version": result.model_version}
+            write_sample(out, seed, capture, spec, trials, asked)
+            counts = write_index(out, intrinsics, provenance)
+            lifted = sum(t.lifted for t in trials)
+            tqdm.write(
+                f"seed {seed} {getattr(spec, 'kind', '?'):8s} {lifted}/{len(trials)} lifted "
+                f"({', '.join(t.cause for t in trials)}) {time.perf_counter() - start:.0f} s"
+            )
+            bar.set_postfix(lifted=f"{counts['lifted']}/{counts['tried']}")
+    return counts
+
+
+def check_seeds(seeds: Sequence[int]) -> None:
+    outside = [s for s in seeds if not MIN_SEED <= s <= MAX_SEED]
+    if outside:
+        raise ValueError(
+            f"collection seeds must be {MIN_SEED}–{MAX_SEED} (sample names pcdSSSS apart from Cornell's, and the "
+            f"evaluation and tuning seeds kept out), got {outside[:5]}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m clients.baxter_sim.collect", description=__doc__.split("\n")[0])
+    parser.add_argument("--service", default="http://127.0.0.1:8000", help="the grasp service's base URL")
+    parser.add_argument("--spawn-service", action="store_true", help="start the service on the default model")
+    parser.add_argument("--seed", type=int, default=2000, help=f"the first seed (at least {MIN_SEED})")
+    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--tries", type=int, default=5, help="rectangles executed per seed")
+    parser.add_argument("--out", type=Path, required=True, help="the dataset folder (created, or resumed)")
+    parser.add_argument("--api-key", default=None)
+    args = parser.parse_args(argv)
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    try:
+        check_seeds(seeds)
+    except ValueError as error:
+        parser.error(str(error))
+    if args.tries < 1:
+        parser.error("--tries must be at least 1")
+
+    from clients.baxter_sim.scene import BaxterScene  # robosuite: only in the sim's venv
+    from clients.robot_client import client_model, spawned_service
+
+    with spawned_service() if args.spawn_service else contextlib.nullcontext(args.service) as url:
+        model = client_model(url, args.api_key)
+        provenance = {"tries_per_seed": args.tries, "asked_top_k": ASKED, "gripper": GRIPPER, "service": model}
+        client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
+        scene = BaxterScene(seeds[0])
+        try:
+            counts = collect(scene, client, seeds, args.out, tries=args.tries, provenance=provenance)
+        finally:
+            scene.close()
+            client.close()
+    if counts:
+        print(
+            f"{counts['frames']} frames in {args.out}; {counts['lifted']}/{counts['tried']} tried rectangles lifted; "
+            f"{counts['frames_with_a_lift']} frames with at least one (the ones training reads)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
