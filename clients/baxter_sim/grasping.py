@@ -13,6 +13,12 @@ descending to it would close the fingertips on the top's edge. The fingertips go
 top, but never lower than :data:`TIP_CLEARANCE_M` above the table (robosuite's pads sit at the fingers' ends, and
 the fingertips are :data:`TIP_BEYOND_SITE_M` beyond the grip site the controller tracks).
 
+**Success** is the issue's "lifted and still between the fingers after the hold": the object rose at least
+:data:`MIN_LIFT_M` and touches both fingers (any of each finger's geoms: its body, tip or pad; :func:`between_fingers`).
+Until 2026-12-16 it was robosuite's own ``_check_grasp``, which wants both *pads* in contact: it called three milk
+cartons carried 14 cm up, wedged between the fingers above the pads, slips (seeds 0–29). Both judgements are
+recorded in every outcome (``between_fingers``, ``held_by_pads``); the reports say which seeds were run with which.
+
 The opening: the gripper opens fully (robosuite's Rethink gripper is driven open / closed, not to a width); the
 service's ``opening_m`` is recorded and refused only when it exceeds what the gripper spans.
 """
@@ -37,7 +43,7 @@ TIP_BEYOND_SITE_M = 0.01
 TOP_RADIUS_M = 0.02
 PRE_GRASP_M = 0.12
 LIFT_M = 0.15
-#: A success lifts the object at least this far (metres) and it is still between the pads after the hold.
+#: A success lifts the object at least this far (metres) and it is still between the fingers after the hold.
 MIN_LIFT_M = 0.10
 #: The tracking error (metres) past which a waypoint counts as not reached.
 REACH_TOLERANCE_M = 0.02
@@ -56,6 +62,8 @@ class Outcome:
     arm: str = ""
     lift_m: float = 0.0
     grasped_after_close: bool = False
+    between_fingers: bool = False
+    held_by_pads: bool = False
     detail: str = ""
     target_world: list[float] = field(default_factory=list)
     steps: int = 0
@@ -70,10 +78,19 @@ class Outcome:
             "arm": self.arm,
             "lift_m": round(self.lift_m, 4),
             "grasped_after_close": self.grasped_after_close,
+            "between_fingers": self.between_fingers,
+            "held_by_pads": self.held_by_pads,
             "detail": self.detail,
             "target_world": [round(v, 4) for v in self.target_world],
             "steps": self.steps,
         }
+
+
+def between_fingers(env, gripper, object_model) -> bool:
+    """Whether the object touches both fingers: a geom of each of the gripper's ``left_finger`` and
+    ``right_finger`` groups (finger, fingertip, pad) in contact with one of the object's."""
+    groups = [gripper.important_geoms["left_finger"], gripper.important_geoms["right_finger"]]
+    return bool(env._check_grasp(gripper=groups, object_geoms=object_model))
 
 
 def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArray[np.float64]):
@@ -155,14 +172,16 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
 
     scene.gripper_action[arm] = 1.0
     scene.hold(15)
-    outcome.grasped_after_close = bool(env._check_grasp(gripper=gripper, object_geoms=scene.object))
+    outcome.grasped_after_close = between_fingers(env, gripper, scene.object)
     _move(scene, arm, position + np.array([0.0, 0.0, LIFT_M]), rotation, steps=30, settle=10)
     scene.hold(20)
     outcome.lift_m = float(scene.object_position()[2] - start_object[2])
-    held = bool(env._check_grasp(gripper=gripper, object_geoms=scene.object))
+    outcome.between_fingers = between_fingers(env, gripper, scene.object)
+    outcome.held_by_pads = bool(env._check_grasp(gripper=gripper, object_geoms=scene.object))
     outcome.steps = int(env.timestep)
-    if held and outcome.lift_m >= MIN_LIFT_M:
-        outcome.cause, outcome.detail = "success", f"lifted {outcome.lift_m * 100:.1f} cm and held"
+    if outcome.between_fingers and outcome.lift_m >= MIN_LIFT_M:
+        pads = "" if outcome.held_by_pads else " (above the pads)"
+        outcome.cause, outcome.detail = "success", f"lifted {outcome.lift_m * 100:.1f} cm and held{pads}"
     elif outcome.grasped_after_close or outcome.lift_m > 0.02:
         outcome.cause = "slip"
         outcome.detail = f"held after closing, lost by the end of the hold (rise {outcome.lift_m * 100:.1f} cm)"
