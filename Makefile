@@ -136,7 +136,12 @@ SIM_SEED ?= 0
 # robot: the robot chooses among the service's top 20 from its own depth frame; service: the service's own best.
 SIM_SELECTION ?= robot
 
-.PHONY: sim-venv demo sim-report
+.PHONY: sim-venv demo sim-report sim-collect
+# sim-collect: where the simulated trials go (a dataset folder, outside the repository), which seeds, how many tries.
+SIM_DATA ?= ../sim-data/baxter-sim
+SIM_COLLECT_SEED ?= 2000
+SIM_COLLECT_EPISODES ?= 60
+SIM_TRIES ?= 6
 
 $(SIM_VENV)/.installed: | system-deps
 	test -x $(SIM_BIN)/python || $(PYTHON) -m venv $(SIM_VENV)
@@ -159,5 +164,10 @@ demo: $(BIN)/.installed $(SIM_VENV)/.installed
 sim-report: $(BIN)/.installed $(SIM_VENV)/.installed
 	$(SIM_BIN)/python -m clients.robot_client --spawn-service --episodes $(SIM_EPISODES) --seed $(SIM_SEED) \
 	  --selection $(SIM_SELECTION) --out reports/sim
+# Simulated trials as a training dataset (clients/baxter_sim/collect.py): then
+# `python -m app.training --dataset $(D)/cornell … --dataset $(SIM_DATA)`.
+sim-collect: $(BIN)/.installed $(SIM_VENV)/.installed
+	$(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --seed $(SIM_COLLECT_SEED) \
+	  --episodes $(SIM_COLLECT_EPISODES) --tries $(SIM_TRIES) --out $(SIM_DATA)
 # An added prerequisite of the `test` rule above (make merges them): the sim venv, best effort.
 test: sim-venv

@@ -1,6 +1,7 @@
 """The simulated Baxter, run in its own venv (``.venv-sim``: robosuite needs numpy < 2) through a subprocess: one
-seeded scene's camera facts and one grasp at the object's true pose (``clients.baxter_sim.selfcheck``, ~10 s).
-Skipped, with the reason, where ``make .venv-sim/.installed`` could not build that venv."""
+seeded scene's camera facts and one grasp at the object's true pose (``clients.baxter_sim.selfcheck``, ~10 s),
+and one seed collected as a dataset against the service on its default model (``clients.baxter_sim.collect``,
+~25 s). Skipped, with the reason, where ``make .venv-sim/.installed`` could not build that venv."""
 
 from __future__ import annotations
 
@@ -11,28 +12,32 @@ from pathlib import Path
 
 import pytest
 
+from app.datasets.cornell import CornellDataset
+
+#: The outcome causes (clients/baxter_sim/grasping.py, which imports robosuite's scene: not importable here).
+CAUSES = {"success", "no_detection", "unreachable", "collision", "slip", "miss", "no_depth"}
+
 REPO = Path(__file__).resolve().parents[2]
 SIM_PYTHON = REPO / ".venv-sim" / "bin" / "python"
 
 
-@pytest.fixture(scope="module")
-def selfcheck() -> dict:
+def _run_in_sim_venv(*args: str, timeout_s: float = 120) -> subprocess.CompletedProcess:
+    """``python -m args…`` in the sim's venv; skips (with the reason) where there is none or it cannot render."""
     if not (REPO / ".venv-sim" / ".installed").exists():
         pytest.skip(f"no sim venv at {SIM_PYTHON.parent.parent} (make .venv-sim/.installed builds it; it needs PyPI)")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["MUJOCO_GL"] = "egl"
-    done = subprocess.run(
-        [str(SIM_PYTHON), "-m", "clients.baxter_sim.selfcheck", "--seed", "1003"],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    command = [str(SIM_PYTHON), "-m", *args]
+    done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout_s, check=False)
     if done.returncode != 0 and "EGL" in done.stderr:
         pytest.skip(f"the sim venv cannot render headless here: {done.stderr.strip().splitlines()[-1]}")
     assert done.returncode == 0, done.stderr[-3000:]
+    return done
+
+
+@pytest.fixture(scope="module")
+def selfcheck() -> dict:
+    done = _run_in_sim_venv("clients.baxter_sim.selfcheck", "--seed", "1003")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -61,3 +66,25 @@ def test_a_grasp_at_the_true_pose_lifts_the_object(selfcheck: dict) -> None:
     outcome = selfcheck["outcome"]
     assert outcome["cause"] == "success", outcome
     assert outcome["lift_m"] >= 0.10
+
+
+def test_one_collected_seed_reads_back_as_a_labelled_frame(tmp_path: Path) -> None:
+    """The real loop: the service on its default model, the sim trying 2 rectangles of seed 1100, the folder read
+    by the training job's Cornell reader with every tried rectangle in ``cpos`` or ``cneg``."""
+    if not (REPO / ".venv" / "bin" / "uvicorn").exists():
+        pytest.skip("--spawn-service needs the service's venv (.venv)")
+    _run_in_sim_venv(
+        "clients.baxter_sim.collect", "--spawn-service", "--seed", "1100", "--episodes", "1", "--tries", "2",
+        "--out", str(tmp_path), timeout_s=240,
+    )  # fmt: skip
+    trials = json.loads((tmp_path / "pcd1100.json").read_text())["trials"]
+    assert 1 <= len(trials) <= 2
+    assert all(t["cause"] in CAUSES for t in trials)
+    sample = CornellDataset(tmp_path).load("pcd1100")
+    assert sample.dataset == "baxter-sim"
+    assert (len(sample.positives), len(sample.negatives)) == (
+        sum(t["cause"] == "success" for t in trials),
+        sum(t["cause"] != "success" for t in trials),
+    )
+    description = json.loads((tmp_path / "dataset.json").read_text())
+    assert description["name"] == "baxter-sim" and description["seeds"] == [1100]
