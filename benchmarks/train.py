@@ -2,7 +2,8 @@
 
 Run with ``make bench`` or ``python -m benchmarks.train [--config FILE]``. Runs ``python -m app.training`` on every
 dataset folder present under ``../shared/data`` (Cornell, Jacquard, Jacquard-more; the default model's data) with
-``--no-cv``, into a temporary store, in a child process: the wall time from start to the published version (what
+``--no-cv`` (plus any ``--extra-dataset``, e.g. the simulated trials the shipped model also learnt from), into a
+temporary store, in a child process: the wall time from start to the published version (what
 the job prints) and the whole command's, and the child's peak resident memory. Skipped (no file written) without
 ``../shared/data``.
 """
@@ -24,11 +25,12 @@ from benchmarks.timing import SHARED_DATA, machine
 DATASETS = ("cornell", "jacquard", "jacquard-more")
 
 
-def run(config: Path | None, out: Path) -> dict | None:
+def run(config: Path | None, out: Path, extra: list[Path] | None = None) -> dict | None:
     folders = [SHARED_DATA / name for name in DATASETS if (SHARED_DATA / name).is_dir()]
     if not folders:
         print(f"skipped: no dataset under {SHARED_DATA}")
         return None
+    folders += extra or []
     with tempfile.TemporaryDirectory() as store:
         argv = [sys.executable, "-m", "app.training", "--store", store, "--no-cv", "--quiet"]
         for folder in folders:
@@ -57,8 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path)
     parser.add_argument("--out", type=Path, default=Path("reports/bench_train.json"))
+    parser.add_argument("--extra-dataset", type=Path, action="append", default=[], help="another folder (repeatable)")
     args = parser.parse_args(argv)
-    report = run(args.config, args.out)
+    report = run(args.config, args.out, args.extra_dataset)
     if report is not None:
         print(
             f"training: {report['train_to_published_s']} s to the published version, {report['command_s']} s "

@@ -165,6 +165,7 @@ def measure_compose(settings: dict[str, str], lb_url: str) -> dict[str, object]:
     with httpx.Client(base_url=lb_url, timeout=30) as client:
         out["ready_by_upstream"] = ready_by_upstream(client)
         out["new_volume_models"] = {m["name"]: m["active_version"] for m in client.get("/models").json()["models"]}
+        shipped_version = str(out["new_volume_models"]["grasp-forest"])  # the rollback target after the job
         config = {"search_rounds": 0, "ranking_folds": 0, "cv_folds": 2, "forest": {"n_estimators": 16}}
         body = {"dataset_path": "/data/cornell", "config": config}
         accepted = client.post("/train", json=body)
@@ -188,11 +189,11 @@ def measure_compose(settings: dict[str, str], lb_url: str) -> dict[str, object]:
             "both_replicas_serve_it_within_s": round(time.perf_counter() - ended, 1),
             "ready_by_upstream_after": served,
         }
-        shipped = client.post("/models/grasp-forest/v0003/activate")
-        out["rollback_to_v0003"] = shipped.status_code
+        shipped = client.post(f"/models/grasp-forest/{shipped_version}/activate")
+        out["rollback_to_shipped"] = {"version": shipped_version, "status": shipped.status_code}
         # The latencies measured next should not share the cores with the replicas loading it.
         deadline = time.perf_counter() + 60
-        while set(ready_by_upstream(client, 6).values()) != {"v0003"} and time.perf_counter() < deadline:
+        while set(ready_by_upstream(client, 6).values()) != {shipped_version} and time.perf_counter() < deadline:
             time.sleep(0.2)
         time.sleep(2)
     return out

@@ -90,18 +90,21 @@ def write_rectangles(path: Path, rectangles: list[GraspRectangle]) -> None:
 class FolderDescription:
     """What a ``dataset.json`` says of a folder in Cornell's layout: ``name`` (e.g. ``"baxter-sim"``; Cornell's own
     folders have none and are ``"cornell"``), ``intrinsics`` (``None``: Cornell's Kinect) and ``depth_kind``
-    (``"range"`` along each ray, as Cornell's TIFFs, or ``"z"``)."""
+    (``"range"`` along each ray, as Cornell's TIFFs, or ``"z"``), ``trial_labels`` (a robot's trials, not a
+    labeller's rectangles)."""
 
     name: str = "cornell"
     intrinsics: CameraIntrinsics | None = None
     depth_kind: str = "range"
+    trial_labels: bool = False
 
 
 def read_description(root: Path) -> FolderDescription:
     """The folder's ``dataset.json``, checked (:class:`AnnotationFormatError` names the file and the field), or
     Cornell's defaults when there is none. Keys: ``name`` (lower case, digits, ``-``/``_``, at most 40),
-    ``intrinsics`` (``{"fx", "fy", "cx", "cy"}`` in pixels), ``depth_kind`` (``"range"`` or ``"z"``); others are
-    kept for people (provenance) and ignored here."""
+    ``intrinsics`` (``{"fx", "fy", "cx", "cy"}`` in pixels), ``depth_kind`` (``"range"`` or ``"z"``),
+    ``trial_labels`` (``true``: the rectangles are a robot's trials labelled by outcome, see
+    :class:`GraspSample`); others are kept for people (provenance) and ignored here."""
     path = Path(root) / DESCRIPTION_FILE
     if not path.is_file():
         return FolderDescription()
@@ -117,6 +120,9 @@ def read_description(root: Path) -> FolderDescription:
     depth_kind = body.get("depth_kind", "range")
     if depth_kind not in DEPTH_KINDS:
         raise AnnotationFormatError(f"{path}: 'depth_kind' must be one of {DEPTH_KINDS}, got {depth_kind!r}")
+    trial_labels = body.get("trial_labels", False)
+    if not isinstance(trial_labels, bool):
+        raise AnnotationFormatError(f"{path}: 'trial_labels' must be true or false, got {trial_labels!r}")
     intrinsics = None
     if "intrinsics" in body:
         given = body["intrinsics"]
@@ -130,7 +136,7 @@ def read_description(root: Path) -> FolderDescription:
             intrinsics = CameraIntrinsics(*(float(v) for v in values))
         except ValueError as error:
             raise AnnotationFormatError(f"{path}: {error}") from None
-    return FolderDescription(name=name, intrinsics=intrinsics, depth_kind=depth_kind)
+    return FolderDescription(name=name, intrinsics=intrinsics, depth_kind=depth_kind, trial_labels=trial_labels)
 
 
 def _read_object_ids(root: Path) -> dict[str, str]:
@@ -229,6 +235,7 @@ class CornellDataset:
             skipped_positives=skipped_pos,
             skipped_negatives=skipped_neg,
             dataset=self.description.name,
+            trial_labels=self.description.trial_labels,
         )
 
     def check_annotations(self) -> int:

@@ -26,6 +26,10 @@ class GraspSample:
         dataset: which kind of dataset it comes from (``"cornell"``, ``"jacquard"``, ``"synthetic"``, or the name a
             Cornell-layout folder gives itself, e.g. ``"baxter-sim"``), ``""`` when unknown; evaluation reports per
             dataset and keeps every dataset in every fold.
+        trial_labels: the rectangles are a robot's trials labelled by their outcomes (the simulated Baxter's,
+            ``clients/baxter_sim/collect.py``), not a labeller's: only what was tried is labelled (an untried good
+            grasp is no negative) and their sizes are what the service drew for a gripper. The forest learns from
+            them; the search's sizes and the ranking study (blend weight, calibration) use the labellers' images.
     """
 
     sample_id: str
@@ -37,6 +41,7 @@ class GraspSample:
     skipped_positives: int = 0
     skipped_negatives: int = 0
     dataset: str = ""
+    trial_labels: bool = False
 
     def __post_init__(self) -> None:
         if not self.sample_id:

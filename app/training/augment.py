@@ -48,4 +48,5 @@ def mirror_sample(sample: GraspSample) -> GraspSample:
         object_id=sample.object_id,
         mask=None if sample.mask is None else np.ascontiguousarray(sample.mask[:, ::-1]),
         dataset=sample.dataset,
+        trial_labels=sample.trial_labels,
     )

@@ -58,6 +58,7 @@ def resample_sample(sample: GraspSample, crop: Region, factor: float) -> GraspSa
         skipped_positives=sample.skipped_positives,
         skipped_negatives=sample.skipped_negatives,
         dataset=sample.dataset,
+        trial_labels=sample.trial_labels,
     )
 
 

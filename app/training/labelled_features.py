@@ -31,6 +31,8 @@ class LabelledFeatures:
         kinds: (n,) where each row comes from (see :data:`app.training.examples.KINDS`), ``"labelled"`` for labels.
         mirrored: (n,) bool, whether the row comes from a mirrored copy of its image.
         rescaled: (n,) bool, whether the row comes from a rescaled copy of its image (scale augmentation).
+        trial_labels: (n,) bool, whether its image's labels are a robot's trials (:attr:`GraspSample.trial_labels`):
+            those never set the search's sizes.
     """
 
     features: NDArray[np.float32]
@@ -41,6 +43,7 @@ class LabelledFeatures:
     kinds: NDArray[np.str_]
     mirrored: NDArray[np.bool_]
     rescaled: NDArray[np.bool_]
+    trial_labels: NDArray[np.bool_]
 
     def subset(self, rows: NDArray[np.bool_] | NDArray[np.intp]) -> LabelledFeatures:
         """The rows selected by a mask or index array."""
@@ -73,6 +76,7 @@ def _rows(
         "kinds": kinds,
         "mirrored": np.full(n, mirrored),
         "rescaled": np.full(n, rescaled),
+        "trial_labels": np.full(n, sample.trial_labels),
     }
 
 

@@ -15,6 +15,10 @@ each is right (the rectangle metric against the image's positives). On those out
   that blended score over the grasps a detection would return — each image's top ``CALIBRATION_TOP_K`` after
   thinning — so that the reported probability is a frequency over the grasps a robot is handed.
 
+Images whose labels are a robot's trials (:attr:`GraspSample.trial_labels`) are left out of the study: they
+label only the rectangles tried, so a right grasp that was never tried would count as wrong. Their rows still
+train every fold's model.
+
 The candidates are the held-out model's own: an earlier version scored the training rows' search candidates, which
 the full model's search had produced with those images in its training set, and its probabilities came out too high
 on the outer folds' best grasps (run rank5_corn of ``reports/studies``). Nothing here sees an image outside
@@ -190,6 +194,10 @@ def choose_ranking(
     module docstring; ``columns`` as :func:`out_of_fold` takes them); ``None`` when nothing could be scored (too few
     images or groups)."""
     start = time.perf_counter()
+    # A robot's trials label only what it tried: there, a right grasp it never tried would count as wrong.
+    samples = [s for s in samples if not s.trial_labels]
+    if not samples:
+        return None
     images, used_folds, grouped_by = out_of_fold(rows, samples, config, folds, columns)
     if not images:
         return None

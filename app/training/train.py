@@ -232,7 +232,9 @@ def fit_model(rows: LabelledFeatures, config: TrainingConfig, columns: NDArray[n
     forest = _forest(config).fit(rows.features[:, columns], rows.labels)
     scorer = fit_scorer(rows.features, rows.labels, config.scorer_c, config.seed)
     positives = rows.labels == 1
-    labelled = positives & (rows.kinds == "labelled") & ~rows.rescaled
+    labelled = positives & (rows.kinds == "labelled") & ~rows.rescaled & ~rows.trial_labels
+    if not labelled.any():
+        raise ValueError("every positive is a robot's trial: the search's sizes need a labeller's (Cornell, Jacquard)")
     weights = None
     if config.size_weighting == "image":
         _, image_of, counts = np.unique(rows.sample_ids[labelled], return_inverse=True, return_counts=True)

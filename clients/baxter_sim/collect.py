@@ -13,7 +13,9 @@ The folder is in the project's Cornell layout, which ``python -m app.training --
 * ``pcdSSSSr.png`` (the head camera's RGB), ``pcdSSSSd.tiff`` (float32 camera **z** in metres, NaN where none),
   ``pcdSSSScpos.txt`` / ``pcdSSSScneg.txt`` (four ``x y`` corner lines per rectangle, Cornell order), where
   ``SSSS`` is the seed;
-* ``dataset.json``: the name ``baxter-sim``, the intrinsics, ``depth_kind: z``, and how the trials were made;
+* ``dataset.json``: the name ``baxter-sim``, the intrinsics, ``depth_kind: z``, ``trial_labels: true`` (the
+  training job then learns the forest from them, not the search's sizes or its ranking study), and how the trials
+  were made;
 * ``objects.csv``: the object each frame shows: a mesh object (milk, bread, …) is the same object at every seed,
   so its id is its kind; a box or cylinder has its own size and colour per seed, so its id is ``kind-seed``;
 * ``pcdSSSS.json``: the episode's trials (each rectangle, its rank and probability, the outcome).
@@ -200,6 +202,9 @@ def write_index(out: Path, intrinsics: Sequence[float], provenance: dict[str, An
         "format": "cornell",
         "intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy},
         "depth_kind": "z",
+        # Labelled by outcome, only what was tried, sized as the service drew them: the training job learns the
+        # forest from them but not the search's sizes or its ranking study (app/datasets/sample.py).
+        "trial_labels": True,
         "made_by": "python -m clients.baxter_sim.collect",
         **provenance,
         "seeds": sorted(r["seed"] for r in records),

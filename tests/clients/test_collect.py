@@ -162,13 +162,13 @@ def test_trials_become_a_dataset_the_cornell_reader_reads(tmp_path: Path) -> Non
     assert counts["by_kind"] == {"milk": {"frames": 2, "tried": 6, "lifted": 4}}
 
     description = json.loads((tmp_path / "dataset.json").read_text())
-    assert description["name"] == "baxter-sim" and description["depth_kind"] == "z"
+    assert description["name"] == "baxter-sim" and description["depth_kind"] == "z" and description["trial_labels"]
     assert description["seeds"] == [2000, 2001] and description["note"] == "test"
     dataset = CornellDataset(tmp_path)
     assert dataset.sample_ids == ["pcd2000", "pcd2001"]
     assert dataset.intrinsics is not None and dataset.intrinsics.fx == INTRINSICS[0]
     sample = dataset.load("pcd2000")
-    assert sample.dataset == "baxter-sim" and sample.object_id == "milk"
+    assert sample.dataset == "baxter-sim" and sample.object_id == "milk" and sample.trial_labels
     np.testing.assert_allclose(sample.frame.depth_m, depth_frame())
     # Lifted: the two on-block rectangles (0 and 2); missed: the one beside the block (3). Corners to 3 decimals.
     assert len(sample.positives) == 2

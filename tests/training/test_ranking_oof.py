@@ -1,8 +1,11 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
+from app.training import ranking_oof
 from app.training import train as train_module
 from app.training.labelled_features import LabelledFeatures, training_rows
 from app.training.ranking_oof import (
@@ -55,6 +58,23 @@ def test_every_image_is_scored_by_a_model_that_never_saw_its_object(samples, row
     for image in images:  # the held-out model's own candidates, each labelled by the metric
         assert image.params.shape[0] == image.forest.size == image.first_step.size == image.correct.size > 0
         assert ((image.forest >= 0) & (image.forest <= 1)).all()
+
+
+def test_images_labelled_by_a_robots_trials_stay_out_of_the_study(samples, rows, monkeypatch) -> None:
+    """They label only what was tried: the study scores the labellers' images alone (their rows still train)."""
+    trials = [dataclasses.replace(s, trial_labels=k < 2) for k, s in enumerate(samples)]
+    scored: list[str] = []
+    real = ranking_oof.out_of_fold
+
+    def recording(rows_, samples_, *args, **kwargs):
+        scored.extend(s.sample_id for s in samples_)
+        return real(rows_, samples_, *args, **kwargs)
+
+    monkeypatch.setattr(ranking_oof, "out_of_fold", recording)
+    assert choose_ranking(rows, trials, SMALL, 2) is not None
+    assert sorted(scored) == ["s2", "s3", "s4", "s5"]
+    every = [dataclasses.replace(s, trial_labels=True) for s in samples]
+    assert choose_ranking(rows, every, SMALL, 2) is None
 
 
 def test_the_choice_is_a_weight_of_the_grid_and_a_monotone_calibration(samples, rows) -> None:

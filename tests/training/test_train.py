@@ -36,6 +36,20 @@ def test_fit_model_selects_features_and_scores(rows) -> None:
     assert model.positive_sizes_px.shape[1] == 2
 
 
+def test_a_robots_trials_train_the_forest_but_never_set_the_search_sizes(rows) -> None:
+    """Rows of trial-labelled images (their rectangles sized by what the service drew) stay out of the sizes."""
+    trials = rows.subset(np.arange(len(rows.labels)))
+    marked = np.isin(trials.sample_ids, ["pcd0100", "pcd0101"])
+    object.__setattr__(trials, "trial_labels", marked)
+    labelled = (trials.labels == 1) & (trials.kinds == "labelled") & ~trials.rescaled
+    model = fit_model(trials, SMALL)
+    np.testing.assert_array_equal(model.positive_sizes_px, trials.params[labelled & ~marked][:, 3:5])
+    assert len(model.positive_sizes_px) < int(labelled.sum())  # the marked images had labelled positives
+    object.__setattr__(trials, "trial_labels", np.ones(len(rows.labels), bool))
+    with pytest.raises(ValueError, match="every positive is a robot's trial"):
+        fit_model(trials, SMALL)
+
+
 def test_without_selection_the_forest_reads_every_feature(rows) -> None:
     config = TrainingConfig(
         feature_set="thesis-v1", forest=ForestConfig(n_estimators=4), select_features=False, n_jobs=1
