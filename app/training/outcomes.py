@@ -78,6 +78,11 @@ def _rates(rows: list[dict]) -> dict[str, float]:
     return {k: round(sum(bool(r[k]) for r in rows) / len(rows), 4) for k in keys}
 
 
+def _best_grasp_ece(rows: list[dict]) -> float | None:
+    found = [r for r in rows if r.get("found")]
+    return reliability([r["probability"] for r in found], [r["correct"] for r in found])["ece"] if found else None
+
+
 def summarise(rows: list[dict]) -> dict:
     """Rates over images (overall and per dataset), latency, calibration, and the per-object table."""
     latencies = [r["latency_ms"] for r in rows if r.get("found")]
@@ -93,7 +98,12 @@ def summarise(rows: list[dict]) -> dict:
         "correct_images": sum(bool(r["correct"]) for r in rows),
         "rates": _rates(rows),
         "per_dataset": {
-            k: {"images": len(v), "correct_images": sum(bool(r["correct"]) for r in v), "rates": _rates(v)}
+            k: {
+                "images": len(v),
+                "correct_images": sum(bool(r["correct"]) for r in v),
+                "rates": _rates(v),
+                "best_grasp_ece": _best_grasp_ece(v),
+            }
             for k, v in sorted(per_dataset.items())
         },
         "latency_ms": {
@@ -140,9 +150,10 @@ def markdown(summary: dict, meta: dict) -> str:
                 f"| {calibration['ece']:.3f} |"
             )
     if len(summary["per_dataset"]) > 1:
-        lines += ["", "| dataset | images | top-1 correct |", "|---|---:|---:|"]
+        lines += ["", "| dataset | images | top-1 correct | ECE, best grasp |", "|---|---:|---:|---:|"]
         lines += [
-            f"| {k} | {v['images']} | {v['rates']['correct']:.3f} ({v['correct_images']}/{v['images']}) |"
+            f"| {k} | {v['images']} | {v['rates']['correct']:.3f} ({v['correct_images']}/{v['images']}) "
+            f"| {'—' if v.get('best_grasp_ece') is None else format(v['best_grasp_ece'], '.3f')} |"
             for k, v in summary["per_dataset"].items()
         ]
     lines += ["", "| object | images | top-1 correct |", "|---|---:|---:|"]

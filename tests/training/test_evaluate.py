@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -9,6 +10,7 @@ from app.datasets.synthetic import write_cornell_folder, write_jacquard_folder
 from app.store import ModelStore
 from app.training.cross_dataset import main as cross_main
 from app.training.evaluate import main
+from app.training.reliability import reliability
 from app.training.train import ForestConfig, TrainingConfig, train_model
 from tests.factories import make_scene
 
@@ -67,6 +69,12 @@ def test_evaluate_by_object_wise_cross_validation_over_two_datasets(
     assert summary["meta"]["mode"] == "3-fold object-wise CV" and summary["images"] == 9
     assert set(summary["per_dataset"]) == {"cornell", "jacquard"}
     assert summary["per_dataset"]["jacquard"]["images"] == 3
+    # Each dataset's own calibration, from its images' best grasps as images.csv lists them.
+    rows = list(csv.DictReader((out / "images.csv").read_text().splitlines()))
+    for name, entry in summary["per_dataset"].items():
+        mine = [r for r in rows if r["dataset"] == name and r["found"] == "True"]
+        expected = reliability([float(r["probability"]) for r in mine], [r["correct"] == "True" for r in mine])
+        assert entry["best_grasp_ece"] == pytest.approx(expected["ece"], abs=1e-4)
     assert "first-step weight in the ranking 0" in (out / "summary.md").read_text()
     folds = {line.split(",")[3] for line in (out / "images.csv").read_text().splitlines()[1:]}
     assert folds <= {"0", "1", "2"} and len(folds) >= 2
