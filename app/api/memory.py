@@ -9,9 +9,9 @@ the service has then been idle for a while (:func:`trim_when_idle`), never insid
 
 Between those trims, a request's arrays should reuse the pages the previous request freed. By default glibc gives
 each large array (above a threshold it raises as it sees them freed) its own ``mmap``, and unmaps it on free, so
-every detection faulted its working set in afresh (~1,800 page faults per Cornell frame, each page zeroed by the
-kernel). :func:`keep_freed_heap` raises the mmap threshold and the automatic trim threshold (``mallopt``), so that
-freed arrays stay in the heap for the next request; the idle trim still returns them when the service is quiet.
+every detection faulted its working set in afresh (each page zeroed by the kernel; the test counts the faults).
+:func:`keep_freed_heap` raises the mmap threshold and the automatic trim threshold (``mallopt``), so that freed
+arrays stay in the heap for the next request; the idle trim still returns them when the service is quiet.
 """
 
 from __future__ import annotations

@@ -18,6 +18,8 @@ from clients.baxter_sim.collect import MIN_SEED, check_seeds, collect, distinct,
 from clients.grasp_client import GraspClient, RetryPolicy
 from clients.grasp_results import Grasp
 from clients.grasp_selection import MAX_OPENING_M, TableView, as_drawn
+from tests.clients.test_robot_client import Outcome
+from tests.clients.test_robot_client import answer as robot_answer
 
 H, W = 48, 64
 INTRINSICS = (60.0, 60.0, 31.5, 23.5)
@@ -64,23 +66,8 @@ RECTANGLES = [
 
 
 def answer() -> dict:
-    return {
-        "best": RECTANGLES[0],
-        "grasps": RECTANGLES,
-        "pose": None,
-        "pose_base": None,
-        "pose_unavailable_reason": "not needed here",
-        "model": "grasp-forest",
-        "model_version": "v0003",
-    }
-
-
-@dataclass
-class Outcome:
-    cause: str
-
-    def to_json(self) -> dict:
-        return {"cause": self.cause, "detail": "fake"}
+    """The robot client's test answer, with these rectangles and no pose (the collector computes its own)."""
+    return {**robot_answer(pose=False), "best": RECTANGLES[0], "grasps": RECTANGLES}
 
 
 @dataclass
