@@ -137,10 +137,11 @@ SIM_SEED ?= 0
 SIM_SELECTION ?= robot
 
 .PHONY: sim-venv demo sim-report sim-collect
-# sim-collect: where the simulated trials go (a dataset folder, outside the repository), which seeds, how many tries.
+# sim-collect: where the simulated trials go (a dataset folder, outside the repository), which seeds, how many tries
+# (the defaults make the shipped model's trials, seeds 2000–2119, 6 tries each).
 SIM_DATA ?= ../sim-data/baxter-sim
 SIM_COLLECT_SEED ?= 2000
-SIM_COLLECT_EPISODES ?= 60
+SIM_COLLECT_EPISODES ?= 120
 SIM_TRIES ?= 6
 
 $(SIM_VENV)/.installed: | system-deps
