@@ -217,7 +217,8 @@ def write_index(out: Path, intrinsics: Sequence[float], provenance: dict[str, An
 def collect(
     scene: Any, client: GraspClient, seeds: Sequence[int], out: Path, *, tries: int, provenance: dict[str, Any]
 ) -> dict[str, Any]:
-    """Try ``tries`` rectangles per seed (skipping seeds already in ``out``) and write the dataset."""
+    """Try ``tries`` rectangles per seed (skipping seeds already in ``out``) and write the dataset; returns the
+    folder's counts (:func:`write_index`), ``{}`` when it holds no frame."""
     check_seeds(seeds)
     out.mkdir(parents=True, exist_ok=True)
     skipped = done_seeds(out)
@@ -246,6 +247,8 @@ def collect(
                 f"({', '.join(t.cause for t in trials)}) {time.perf_counter() - start:.0f} s"
             )
             bar.set_postfix(lifted=f"{counts['lifted']}/{counts['tried']}")
+    if not counts and (out / "dataset.json").is_file():  # every seed was done already: the folder's counts
+        counts = json.loads((out / "dataset.json").read_text())["counts"]
     return counts
 
 

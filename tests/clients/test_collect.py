@@ -175,6 +175,9 @@ def test_a_folder_resumes_where_it_stopped(tmp_path: Path) -> None:
     assert set(again.resets) == {2001}  # seed 2000 was done
     assert counts["frames"] == 2
     assert (tmp_path / "objects.csv").read_text().splitlines() == ["sample,object", "pcd2000,milk", "pcd2001,box-2001"]
+    third = BlockScene()
+    assert collect(third, service(), [2000, 2001], tmp_path, tries=2, provenance={}) == counts
+    assert third.resets == []  # nothing left to do; the folder's counts come back
 
 
 def test_a_frame_the_service_finds_nothing_in_is_skipped(tmp_path: Path) -> None:
