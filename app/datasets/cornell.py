@@ -110,8 +110,8 @@ def read_description(root: Path) -> FolderDescription:
         return FolderDescription()
     try:
         body = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise AnnotationFormatError(f"{path}: not JSON: {error}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:  # RecursionError: nested too deep
+        raise AnnotationFormatError(f"{path}: not JSON: {type(error).__name__}: {error}") from None
     if not isinstance(body, dict):
         raise AnnotationFormatError(f"{path}: expected a JSON object, got {type(body).__name__}")
     name = body.get("name", "cornell")

@@ -198,6 +198,7 @@ def test_without_a_description_a_folder_is_cornell_with_its_kinect(tmp_path: Pat
     ("description", "message"),
     [
         pytest.param("{not json", "not JSON", id="not-json"),
+        pytest.param("[" * 100_000 + "]" * 100_000, "not JSON", id="nested-too-deep"),
         pytest.param([1, 2], "JSON object", id="a-list"),
         pytest.param({"name": "Baxter Sim"}, "'name'", id="bad-name"),
         pytest.param({"name": 3}, "'name'", id="name-not-text"),
