@@ -15,9 +15,10 @@ the fingertips are :data:`TIP_BEYOND_SITE_M` beyond the grip site the controller
 
 **Success** is the issue's "lifted and still between the fingers after the hold": the object rose at least
 :data:`MIN_LIFT_M` and touches both fingers (any of each finger's geoms: its body, tip or pad; :func:`between_fingers`).
-Until 2026-12-16 it was robosuite's own ``_check_grasp``, which wants both *pads* in contact: it called three milk
-cartons carried 14 cm up, wedged between the fingers above the pads, slips (seeds 0–29). Both judgements are
-recorded in every outcome (``between_fingers``, ``held_by_pads``); the reports say which seeds were run with which.
+Until 2026-12-16 it was robosuite's own ``_check_grasp``, which wants both *pads* in contact: it called milk
+cartons carried well past the lift, wedged between the fingers above the pads, slips (``reports/sim/earlier/``).
+Both judgements are recorded in every outcome (``between_fingers``, ``held_by_pads``); the reports say which seeds
+were run with which.
 
 The opening: the gripper opens fully (robosuite's Rethink gripper is driven open / closed, not to a width); the
 service's ``opening_m`` is recorded and refused only when it exceeds what the gripper spans.
