@@ -17,8 +17,10 @@ top-k rectangles, in the table plane (base frame, metres):
   pushes the object before it holds it), and kept only when the strip's width leaves :data:`CLEARANCE_M` between
   each side and a fully open finger — i.e. the fingers can descend beside the object onto free table;
 * the kept grasps are ranked by the distance of their recentred centre to the object's centroid (a grasp through
-  the middle neither slips off a tip nor tips the object on lifting), with the service's probability breaking
-  near-ties (:data:`PROBABILITY_WEIGHT_M` metres per unit of probability).
+  the middle neither slips off a tip nor tips the object on lifting), plus :data:`WIDTH_WEIGHT` times the strip's
+  width (of two grasps through the middle, the narrower closes across the object's short axis: on a rounded loaf
+  or an elongated lemon the long axis's tapering ends squeeze it out of the pads), with the service's probability
+  breaking near-ties (:data:`PROBABILITY_WEIGHT_M` metres per unit of probability).
 
 When no rectangle passes, the service's best is used as it came (``fallback``). The chosen grasp becomes a
 base-frame pose here (the service gives a pose for its best rectangle only): its centre, its closing axis in the
@@ -48,6 +50,10 @@ TOP_BAND_M = 0.015
 MIN_STRIP_POINTS = 15
 #: How many metres of distance to the centroid one unit of the service's probability is worth.
 PROBABILITY_WEIGHT_M = 0.02
+#: Metres of distance to the centroid that one metre of strip width costs: 1 cm wider weighs as 5 mm further out.
+#: Chosen on the tuning seeds 1000–1099 only (reports/sim/tuning/README.md): on their 13 loaves of bread, 10 lifted
+#: at 0, 12 at 0.5 and 12 at 1.0 (which picked a 2.3 cm strip on a loaf's corner, and it slipped).
+WIDTH_WEIGHT = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,7 +215,7 @@ def choose(capture: Any, result: Any) -> ChosenGrasp:
         chosen, _ = assess(view, grasp, points, centroid)
         if chosen is None:
             continue
-        score = chosen.centroid_distance_m - PROBABILITY_WEIGHT_M * chosen.probability
+        score = chosen.centroid_distance_m - PROBABILITY_WEIGHT_M * chosen.probability + WIDTH_WEIGHT * chosen.opening_m
         if best is None or score < best[0]:
             best = (score, _with_index(chosen, index))
     return fallback if best is None else best[1]

@@ -43,6 +43,8 @@ TIP_BEYOND_SITE_M = 0.01
 #: The neighbourhood (metres around the grasp centre) whose highest point sets the grasp height.
 TOP_RADIUS_M = 0.02
 PRE_GRASP_M = 0.12
+CLOSE_STEPS = 15
+LIFT_STEPS = 30
 LIFT_M = 0.15
 #: A success lifts the object at least this far (metres) and it is still between the fingers after the hold.
 MIN_LIFT_M = 0.10
@@ -51,6 +53,7 @@ REACH_TOLERANCE_M = 0.02
 #: How far (metres) the object may be pushed before the fingers close without it counting as a collision.
 PUSH_TOLERANCE_M = 0.02
 MAX_OPENING_M = 0.079
+OTHER_ARM = {"right": "left", "left": "right"}
 
 
 @dataclass
@@ -94,10 +97,10 @@ def between_fingers(env, gripper, object_model) -> bool:
     return bool(env._check_grasp(gripper=groups, object_geoms=object_model))
 
 
-def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArray[np.float64]):
+def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArray[np.float64], arm: str | None = None):
     """The arm to use, and its grip site's world position and rotation, for a top-down grasp at the service's pose
-    (base frame). The arm on the object's side of the table's midline: Baxter's upper arm hits its torso reaching
-    across (measured: every reach of the right arm to y = +0.1 m stalled, ~5 cm short)."""
+    (base frame). Unless ``arm`` is given, the arm on the object's side of the table's midline: Baxter's upper arm
+    hits its torso reaching across (measured: every reach of the right arm to y = +0.1 m stalled, ~5 cm short)."""
     base_to_world = scene.base_to_world()
     top = base_to_world[:3, :3] @ position_base + base_to_world[:3, 3]
     closing = base_to_world[:3, :3] @ closing_base
@@ -108,7 +111,8 @@ def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArra
     top_z = top[2] if seen_top is None else max(top[2], seen_top)
     tip_z = max(top_z - GRASP_DEPTH_M, TABLE_TOP_Z + TIP_CLEARANCE_M)
     position = np.array([top[0], top[1], tip_z + TIP_BEYOND_SITE_M])
-    arm = "right" if position[1] < 0 else "left"
+    if arm is None:
+        arm = "right" if position[1] < 0 else "left"
     _, current = scene.eef_pose(arm)
     return arm, position, nearest_symmetric(closing[:2], current)
 
@@ -137,29 +141,45 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
     """Open, pre-grasp :data:`PRE_GRASP_M` above, descend, close, lift :data:`LIFT_M`, hold; judge from the sim.
 
     ``pose_base`` is the service's pose in the base frame (anything with ``position_m`` and ``closing_axis``).
+    When the first arm (:func:`grasp_target`) stalls short of the pre-grasp, it goes back to where it was parked
+    and the other arm tries: near the table's midline either may be the one that reaches, and the pre-grasp is in
+    free air above the object, so nothing has been touched yet. The outcome's ``detail`` then names the first
+    arm's miss.
     """
-    env = scene.env
     if not np.isfinite(opening_m) or opening_m > MAX_OPENING_M + 1e-3:
         return Outcome("unreachable", detail=f"opening {opening_m:.3f} m is wider than the gripper's {MAX_OPENING_M}")
-    arm, position, rotation = grasp_target(scene, np.asarray(pose_base.position_m), np.asarray(pose_base.closing_axis))
+    position_base, closing_base = np.asarray(pose_base.position_m), np.asarray(pose_base.closing_axis)
+    start_object = scene.object_position()
+    first_arm, _, _ = grasp_target(scene, position_base, closing_base)
+    misses: list[str] = []
+    for arm in (first_arm, OTHER_ARM[first_arm]):
+        arm, position, rotation = grasp_target(scene, position_base, closing_base, arm)
+        parked = scene.targets[arm]
+        scene.gripper_action[arm] = -1.0
+        error = _move(scene, arm, position + np.array([0.0, 0.0, PRE_GRASP_M]), rotation, steps=30, settle=30)
+        if error <= REACH_TOLERANCE_M:
+            outcome = _grasp_from_above(scene, arm, position, rotation, start_object)
+            if misses:
+                outcome.detail = f"{misses[0]}; the {arm} arm: {outcome.detail}"
+            return outcome
+        misses.append(f"the {arm} arm's pre-grasp missed by {error * 100:.1f} cm")
+        _move(scene, arm, parked[0], parked[1], steps=30, settle=0)
+    return Outcome("unreachable", arm=first_arm, target_world=[float(v) for v in position], detail="; ".join(misses))
+
+
+def _grasp_from_above(scene, arm: str, position, rotation, start_object) -> Outcome:
+    """From the pre-grasp: descend to ``position`` (the grip site's, world), close, lift, hold, and judge."""
+    env = scene.env
     gripper = scene.gripper_models[arm]
     table_geoms = ["table_collision"]
     outcome = Outcome("miss", arm=arm, target_world=[float(v) for v in position])
-    start_object = scene.object_position()
-    above = position + np.array([0.0, 0.0, PRE_GRASP_M])
-    scene.gripper_action[arm] = -1.0
-    error = _move(scene, arm, above, rotation, steps=30, settle=30)
-    if error > REACH_TOLERANCE_M:
-        outcome.cause, outcome.detail = "unreachable", f"pre-grasp missed by {error * 100:.1f} cm"
-        return outcome
-
     touched_table = []
 
     def watch() -> None:
         if env.check_contact(gripper, table_geoms):
             touched_table.append(True)
 
-    error = _move(scene, arm, position, rotation, steps=20, settle=20, watch=watch)
+    error = _move(scene, arm, position, rotation, steps=20, settle=60, watch=watch)
     pushed = float(np.linalg.norm((scene.object_position() - start_object)[:2]))
     if touched_table:
         outcome.cause, outcome.detail = "collision", "the gripper touched the table on the way down"
@@ -172,9 +192,9 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
         return outcome
 
     scene.gripper_action[arm] = 1.0
-    scene.hold(15)
+    scene.hold(int(CLOSE_STEPS))
     outcome.grasped_after_close = between_fingers(env, gripper, scene.object)
-    _move(scene, arm, position + np.array([0.0, 0.0, LIFT_M]), rotation, steps=30, settle=10)
+    _move(scene, arm, position + np.array([0.0, 0.0, LIFT_M]), rotation, steps=int(LIFT_STEPS), settle=10)
     scene.hold(20)
     outcome.lift_m = float(scene.object_position()[2] - start_object[2])
     outcome.between_fingers = between_fingers(env, gripper, scene.object)

@@ -23,13 +23,13 @@ CAMERA_TO_BASE = np.array(
 BLOCK_M = (0.03, 0.10, 0.04)  # across x, along y, tall
 
 
-def frame() -> tuple:
+def frame(block_m: tuple[float, float, float] = BLOCK_M) -> tuple:
     depth = np.full((SIZE, SIZE), CAMERA_HEIGHT_M, np.float32)
-    top = CAMERA_HEIGHT_M - BLOCK_M[2]
+    top = CAMERA_HEIGHT_M - block_m[2]
     rows, cols = np.indices(depth.shape)
     x = (cols - INTRINSICS[2]) / F * top
     y = -(rows - INTRINSICS[3]) / F * top
-    depth[(np.abs(x) < BLOCK_M[0] / 2) & (np.abs(y) < BLOCK_M[1] / 2)] = top
+    depth[(np.abs(x) < block_m[0] / 2) & (np.abs(y) < block_m[1] / 2)] = top
     return np.zeros((SIZE, SIZE, 3), np.uint8), depth, INTRINSICS, CAMERA_TO_BASE
 
 
@@ -84,3 +84,15 @@ def test_falls_back_to_the_service_pose_when_nothing_fits() -> None:
     chosen = choose(frame(), answer(grasp(0.0, 0.0, math.pi / 2), grasp(0.06, 0.0, 0.0)))
     assert chosen.index is None
     assert chosen.reason.startswith("fallback")
+
+
+def test_of_two_grasps_through_the_middle_the_narrower_wins() -> None:
+    # A 3 × 5.5 cm block: the gripper spans either side, and both grasps close through its centre.
+    block = (0.03, 0.055, 0.04)
+    result = answer(
+        grasp(0.0, 0.0, math.pi / 2, probability=0.7),  # along the 5.5 cm side, first and as probable
+        grasp(0.0, 0.0, 0.0, probability=0.7),  # across the 3 cm side
+    )
+    chosen = choose(frame(block), result)
+    assert chosen.index == 1, chosen.reason
+    assert chosen.opening_m == pytest.approx(block[0], abs=4e-3)
