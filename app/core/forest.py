@@ -51,6 +51,22 @@ def _mean_importance(trees: list[DecisionTreeClassifier]) -> NDArray[np.float64]
     return importances / total if total > 0 else importances
 
 
+def scoring_rows(rows: NDArray[np.intp] | NDArray[np.bool_], counts: NDArray[np.float64]) -> NDArray[np.intp]:
+    """The rows (indices) a tree is scored on: ``rows`` (indices or a mask), or, when that is empty (nothing held
+    out), the rows it trained on (``counts`` > 0)."""
+    rows = np.flatnonzero(rows) if rows.dtype == bool else rows
+    return np.flatnonzero(counts > 0) if rows.size == 0 else rows
+
+
+def _accuracy(
+    tree: DecisionTreeClassifier, X: NDArray[np.float32], y: NDArray[np.intp], rows: NDArray[np.intp] | None
+) -> float:
+    """The tree's accuracy on ``X``, ``y`` (or on their ``rows``)."""
+    if rows is not None:
+        X, y = X[rows], y[rows]
+    return float(np.mean(tree.predict(X, check_input=False) == y))
+
+
 class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
     """Random forest with weighted tree votes; see the module docstring for ``weighting``.
 
@@ -131,28 +147,35 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
             delayed(_grow)(tree, X, y_encoded, counts) for tree, counts in zip(trees, tree_counts, strict=True)
         )
         self.feature_importances_ = _mean_importance(self.estimators_)
-        self.tree_scores_ = np.array(
-            [
-                self._held_out_accuracy(tree, X, y_encoded, validation if not self.bootstrap else counts == 0, counts)
-                for tree, counts in zip(self.estimators_, tree_counts, strict=True)
-            ]
-        )
+        self.tree_scores_ = self._tree_scores(X, y_encoded, validation, tree_counts)
         self.tree_weights_ = self._weights()
         self._pack()
         return self
 
-    @staticmethod
-    def _held_out_accuracy(
-        tree: DecisionTreeClassifier,
+    def _tree_scores(
+        self,
         X: NDArray[np.float32],
         y: NDArray[np.intp],
-        rows: NDArray[np.intp] | NDArray[np.bool_],
-        counts: NDArray[np.float64],
-    ) -> float:
-        rows = np.flatnonzero(rows) if rows.dtype == bool else rows
-        if rows.size == 0:
-            rows = np.flatnonzero(counts > 0)  # nothing held out: fall back to the training rows
-        return float(np.mean(tree.predict(X[rows], check_input=False) == y[rows]))
+        validation: NDArray[np.intp],
+        tree_counts: list[NDArray[np.float64]],
+    ) -> NDArray[np.float64]:
+        """Each tree's accuracy on the rows it did not learn from: its out-of-bag rows with ``bootstrap``, else the
+        held-out ``validation`` rows, or its training rows when none are held out (``weighting="none"``).
+
+        Without ``bootstrap`` every tree has the same rows, so they are gathered once, and not at all when they
+        are every row: a copy of X per tree was most of a feature-selection fit (2110 columns × 30k rows, 64
+        times). The trees predict in threads (the tree walk releases the GIL)."""
+        if self.bootstrap:
+            tasks = [
+                (tree, X, y, scoring_rows(counts == 0, counts))
+                for tree, counts in zip(self.estimators_, tree_counts, strict=True)
+            ]
+        else:
+            rows = scoring_rows(validation, tree_counts[0])
+            X_rows, y_rows = (X, y) if rows.size == X.shape[0] else (X[rows], y[rows])
+            tasks = [(tree, X_rows, y_rows, None) for tree in self.estimators_]
+        scores = Parallel(n_jobs=self.n_jobs, prefer="threads")(delayed(_accuracy)(*task) for task in tasks)
+        return np.array(scores, dtype=np.float64)
 
     def _weights(self) -> NDArray[np.float64]:
         n = len(self.estimators_)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.core.rectangles import GraspRectangle, angle_difference, iou_many, iou_matrix, rectangles_to_array
+from app.core.rectangles import GraspRectangle, angle_difference, iou_many, iou_pairs, rectangles_to_array
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,10 +54,25 @@ class RectangleMetric:
         t = np.asarray(truths, dtype=np.float64).reshape(-1, 5)
         close = np.degrees(angle_difference(p[:, None, 2], t[None, :, 2])) <= self.max_angle_deg
         mask = np.zeros(close.shape, dtype=bool)
-        rows = np.flatnonzero(close.any(axis=1))
-        if rows.size:
-            mask[rows] = close[rows] & (iou_matrix(p[rows], t) >= self.min_iou)
+        i, j = np.nonzero(close & self._may_reach_min_iou(p, t))
+        if i.size:
+            mask[i, j] = iou_pairs(p[i], t[j]) >= self.min_iou
         return mask
+
+    def _may_reach_min_iou(self, p: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(n, m) False only where the IoU is sure to fall short of ``min_iou``, so that :meth:`match_matrix` clips
+        polygons (the bulk of labelling a training's search candidates) only for the pairs that may match: pairs
+        whose bounding circles lie apart (IoU 0), and pairs whose areas differ more than ``min_iou`` allows (the
+        intersection is at most the smaller area and the union at least the larger, so IoU ≤ smaller / larger).
+        Margins of 1e-9 keep rounding on the computed side; the matches are those of the full IoU matrix."""
+        radius_p, radius_t = 0.5 * np.hypot(p[:, 3], p[:, 4]), 0.5 * np.hypot(t[:, 3], t[:, 4])
+        distance = np.hypot(p[:, None, 0] - t[None, :, 0], p[:, None, 1] - t[None, :, 1])
+        apart = distance > (radius_p[:, None] + radius_t[None, :]) * (1 + 1e-9) + 1e-9
+        area_p, area_t = np.abs(p[:, 3] * p[:, 4]), np.abs(t[:, 3] * t[:, 4])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.minimum(area_p[:, None], area_t[None, :]) / np.maximum(area_p[:, None], area_t[None, :])
+        too_unequal = ratio < self.min_iou * (1 - 1e-9)  # NaN (two empty rectangles) is not: it is computed
+        return ~apart & ~too_unequal
 
 
 @dataclass(frozen=True, slots=True)

@@ -188,6 +188,19 @@ def iou_many(prediction: GraspRectangle, truths: Sequence[GraspRectangle] | Arra
     return np.asarray(inter / union, dtype=np.float64)
 
 
+def iou_pairs(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """Exact polygon IoU of ``a[k]`` against ``b[k]`` for each k, (n, 5) and (n, 5) → (n,): the same operations, and
+    so the same bits, as those pairs' entries of :func:`iou_matrix`."""
+    polys_a, polys_b = _polygons(a), _polygons(b)
+    if polys_a.size != polys_b.size:
+        raise ValueError(f"iou_pairs needs as many rectangles in a as in b, got {polys_a.size} and {polys_b.size}")
+    if polys_a.size == 0:
+        return np.zeros(0, dtype=np.float64)
+    inter = shapely.area(shapely.intersection(polys_a, polys_b))
+    union = shapely.area(polys_a) + shapely.area(polys_b) - inter
+    return np.asarray(inter / union, dtype=np.float64)
+
+
 def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     """Exact polygon IoU of every rectangle of ``a`` (n, 5) against every one of ``b`` (m, 5) → (n, m)."""
     polys_a, polys_b = _polygons(a), _polygons(b)

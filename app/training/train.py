@@ -12,6 +12,7 @@ import json
 import logging
 import tomllib
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -204,7 +205,9 @@ def fit_scorer(features: NDArray[np.float32], labels: NDArray[np.int8], c: float
     additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)
     scaler = StandardScaler().fit(additive)
     scale = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
-    model = LogisticRegression(C=c, max_iter=5000, random_state=seed).fit((additive - scaler.mean_) / scale, labels)
+    additive -= scaler.mean_  # in place: the same bits as (additive - mean) / scale, without two 200 MB temporaries
+    additive /= scale
+    model = LogisticRegression(C=c, max_iter=5000, random_state=seed).fit(additive, labels)
     return StripLinearScorer.from_standardised(model.coef_[0], float(model.intercept_[0]), scaler.mean_, scale)
 
 
@@ -226,11 +229,16 @@ def fit_model(rows: LabelledFeatures, config: TrainingConfig, columns: NDArray[n
         raise ValueError(
             f"rows have {rows.features.shape[1]} features, feature set {config.feature_set} has {expected}"
         )
-    if columns is None:
-        columns = select_columns(rows.features, rows.labels, config)
-        logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
-    forest = _forest(config).fit(rows.features[:, columns], rows.labels)
-    scorer = fit_scorer(rows.features, rows.labels, config.scorer_c, config.seed)
+    # The scorer's logistic regression runs on about one core (L-BFGS steps between BLAS calls) and the forest's
+    # trees on all of them with the GIL released, so the scorer is fitted in a thread beside the forest: each fit
+    # is deterministic on its own, and the model is the same as fitting them one after the other.
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="scorer-fit") as pool:
+        scorer_fit = pool.submit(fit_scorer, rows.features, rows.labels, config.scorer_c, config.seed)
+        if columns is None:
+            columns = select_columns(rows.features, rows.labels, config)
+            logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
+        forest = _forest(config).fit(rows.features[:, columns], rows.labels)
+        scorer = scorer_fit.result()
     positives = rows.labels == 1
     labelled = positives & (rows.kinds == "labelled") & ~rows.rescaled & ~rows.trial_labels
     if not labelled.any():

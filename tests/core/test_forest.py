@@ -71,6 +71,32 @@ def test_weights_are_normalised_and_follow_the_held_out_accuracy(data, weighting
     np.testing.assert_allclose(proba, manual)
 
 
+@pytest.mark.parametrize(
+    ("weighting", "bootstrap", "rows"),
+    [("accuracy", False, "held out"), ("accuracy", True, "out of bag"), ("none", False, "trained on")],
+)
+def test_each_tree_is_scored_on_the_rows_it_did_not_learn_from(data, weighting: str, bootstrap: bool, rows) -> None:
+    """``tree_scores_`` are each tree's accuracy on its own rows, recomputed here one tree at a time."""
+    X, y = data
+    X32 = X.astype(np.float32)
+    forest = WeightedRandomForestClassifier(
+        n_estimators=12, weighting=weighting, bootstrap=bootstrap, validation_fraction=0.25, random_state=4
+    ).fit(X, y)
+    rng = np.random.RandomState(4)
+    order = rng.permutation(len(y))
+    held_out = order[: int(len(y) * 0.25)] if rows == "held out" else None
+    seeds = rng.randint(np.iinfo(np.int32).max, size=12)
+    for tree, seed, score in zip(forest.estimators_, seeds, forest.tree_scores_, strict=True):
+        if rows == "held out":
+            chosen = held_out
+        elif rows == "out of bag":
+            drawn = np.random.RandomState(seed).randint(0, len(y), len(y))
+            chosen = np.setdiff1d(np.arange(len(y)), drawn)  # no row is held out with bootstrap: train = every row
+        else:
+            chosen = np.arange(len(y))
+        assert score == float(np.mean(tree.predict(X32[chosen]) == y[chosen]))
+
+
 def test_a_useless_tree_gets_less_weight_than_a_good_one() -> None:
     """Stumps on a random single feature: under accuracy weighting, those that split on the signal weigh more than
     the 1/n of no weighting, those that split on noise less. (Under the thesis weighting this is not so: impurity

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from app.core.metrics import CORNELL_METRIC, THESIS_METRIC, PointMetric, RectangleMetric
-from app.core.rectangles import GraspRectangle, rectangles_to_array
+from app.core.rectangles import GraspRectangle, angle_difference, iou_matrix, iou_pairs, rectangles_to_array
 
 PRED = GraspRectangle(100.0, 100.0, 0.0, 40.0, 20.0)
 
@@ -82,3 +82,55 @@ def test_match_matrix_agrees_with_one_by_one_matching() -> None:
     np.testing.assert_array_equal(matrix, expected)
     assert 0 < matrix.sum() < matrix.size  # both outcomes occur
     assert CORNELL_METRIC.match_matrix(np.empty((0, 5)), rectangles_to_array(truths)).shape == (0, 4)
+
+
+def test_match_matrix_equals_the_full_iou_matrix_where_it_skips_pairs() -> None:
+    """The pairs the shortcut leaves unclipped (circles apart, areas too unequal) never match in the full matrix,
+    down to the bounds: a rectangle 4× another's area inside it has IoU exactly 0.25."""
+    rng = np.random.default_rng(11)
+    n = 400
+    preds = np.column_stack(
+        [
+            rng.uniform(0, 300, n),
+            rng.uniform(0, 300, n),
+            rng.uniform(-1.6, 1.6, n),
+            rng.uniform(5, 120, n),
+            rng.uniform(5, 60, n),
+        ]
+    )
+    truths = np.array([[150, 150, 0.2, 40, 20], [60, 220, -0.5, 80, 30], [250, 50, 1.2, 20, 10]], dtype=np.float64)
+    edge_cases = np.array(
+        [
+            [150, 150, 0.2, 80, 40],  # 4× the first truth's area, centred on it: IoU 0.25 exactly
+            [150, 150, 0.2, 80, 40.01],  # just over 4×: IoU just under 0.25
+            [150 + 30 * np.cos(0.2) + 10, 150 + 30 * np.sin(0.2), 0.2, 40, 20],  # overlapping by 10 px along the axis
+            [60, 220, -0.5, 0.0, 30],  # zero area
+        ]
+    )
+    # Two long thin rectangles end to end, 5 px overlapping: IoU 20/780, matched at min_iou 0.01 with their centres
+    # 95 % of the sum of their circles' radii apart.
+    truths = np.vstack([truths, [[500, 500, 0.0, 100, 4]]])
+    edge_cases = np.vstack([edge_cases, [[595, 500, 0.0, 100, 4]]])
+    jittered = truths[rng.integers(0, len(truths), 120)] + rng.normal(0, [6, 6, 0.3, 8, 5], (120, 5))
+    preds = np.vstack([preds, jittered, edge_cases])
+    thin = RectangleMetric(max_angle_deg=30.0, min_iou=0.01)
+    for metric in (CORNELL_METRIC, THESIS_METRIC, RectangleMetric(max_angle_deg=90.0, min_iou=0.05), thin):
+        close = np.degrees(angle_difference(preds[:, None, 2], truths[None, :, 2])) <= metric.max_angle_deg
+        full = close & (iou_matrix(preds, truths) >= metric.min_iou)
+        np.testing.assert_array_equal(metric.match_matrix(preds, truths), full)
+        assert full.any()
+    assert CORNELL_METRIC.match_matrix(edge_cases[:2], truths[:1]).ravel().tolist() == [True, False]
+    assert thin.match_matrix(edge_cases[-1:], truths[-1:]).item()
+
+
+def test_iou_pairs_are_the_matrix_diagonal() -> None:
+    rng = np.random.default_rng(3)
+    a = np.column_stack(
+        [rng.uniform(0, 50, 30), rng.uniform(0, 50, 30), rng.uniform(-1, 1, 30), *rng.uniform(5, 40, (2, 30))]
+    )
+    b = np.column_stack(
+        [rng.uniform(0, 50, 30), rng.uniform(0, 50, 30), rng.uniform(-1, 1, 30), *rng.uniform(5, 40, (2, 30))]
+    )
+    np.testing.assert_array_equal(iou_pairs(a, b), np.diag(iou_matrix(a, b)))
+    with pytest.raises(ValueError, match="as many rectangles"):
+        iou_pairs(a, b[:3])
