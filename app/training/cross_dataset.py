@@ -61,6 +61,7 @@ def _record(name: str, slug: str, rows: list[dict], samples: list, out: Path, me
         "top1": per_dataset,
         "counts": counts,
         "ece_best_grasp": None if calibration is None else calibration["ece"],
+        "ece_best_grasp_95ci_objects": None if calibration is None else calibration.get("ece_95ci_objects"),
         "seconds": round(seconds, 1),
     }
 
@@ -72,12 +73,14 @@ def _markdown(results: list[dict], meta: dict) -> str:
         f"Model: {meta['model']}; top-1 under the rectangle metric (30°, IoU 0.25); {meta['folds']}-fold object-wise "
         "CV where the run says CV.",
         "",
-        "| run | Cornell | Jacquard | ECE (best grasp) |",
+        "| run | Cornell | Jacquard | ECE (best grasp; 95 % interval, objects resampled) |",
         "|---|---:|---:|---:|",
     ]
     for r in results:
         cells = [f"{r['top1'][d]:.3f} ({r['counts'][d]})" if d in r["top1"] else "—" for d in ("cornell", "jacquard")]
         ece = "—" if r["ece_best_grasp"] is None else f"{r['ece_best_grasp']:.3f}"
+        interval = r.get("ece_best_grasp_95ci_objects")
+        ece += "" if interval is None else f" ({interval[0]:.3f}–{interval[1]:.3f})"
         lines.append(f"| {r['run']} | {cells[0]} | {cells[1]} | {ece} |")
     return "\n".join(lines) + "\n"
 

@@ -22,7 +22,7 @@ from app.core.metrics import CORNELL_METRIC, THESIS_METRIC, PointMetric
 from app.core.rectangles import corners_many, rectangles_to_array
 from app.datasets.sample import GraspSample
 from app.errors import NoObjectFound
-from app.training.reliability import reliability
+from app.training.reliability import ece_interval, reliability
 
 POINT_METRIC = PointMetric(20.0)
 CSV_KEYS = (
@@ -83,6 +83,15 @@ def _best_grasp_ece(rows: list[dict]) -> float | None:
     return reliability([r["probability"] for r in found], [r["correct"] for r in found])["ece"] if found else None
 
 
+def best_grasp_ece_interval(rows: list[dict]) -> tuple[float, float] | None:
+    """The 95 % interval of the best grasps' ECE, whole objects resampled (:func:`.reliability.ece_interval`)."""
+    found = [r for r in rows if r.get("found")]
+    if not found:
+        return None
+    groups = [str(r.get("object_id") or r.get("sample_id")) for r in found]
+    return ece_interval([r["probability"] for r in found], [r["correct"] for r in found], groups)
+
+
 def summarise(rows: list[dict]) -> dict:
     """Rates over images (overall and per dataset), latency, calibration, and the per-object table."""
     latencies = [r["latency_ms"] for r in rows if r.get("found")]
@@ -103,6 +112,7 @@ def summarise(rows: list[dict]) -> dict:
                 "correct_images": sum(bool(r["correct"]) for r in v),
                 "rates": _rates(v),
                 "best_grasp_ece": _best_grasp_ece(v),
+                "best_grasp_ece_95ci_objects": best_grasp_ece_interval(v),
             }
             for k, v in sorted(per_dataset.items())
         },
@@ -113,7 +123,12 @@ def summarise(rows: list[dict]) -> dict:
         if latencies
         else None,
         "calibration": {
-            "best_grasp": reliability([p for p, _ in best], [c for _, c in best]) if best else None,
+            "best_grasp": {
+                **reliability([p for p, _ in best], [c for _, c in best]),
+                "ece_95ci_objects": best_grasp_ece_interval(rows),
+            }
+            if best
+            else None,
             "returned_grasps": reliability([p for p, _ in returned], [c for _, c in returned]) if returned else None,
         },
         "per_object": {
@@ -145,9 +160,11 @@ def markdown(summary: dict, meta: dict) -> str:
         lines.append(f"| detection latency, median / p90 (ms) | {latency['median']} / {latency['p90']} |")
     for name, calibration in summary["calibration"].items():
         if calibration:
+            interval = calibration.get("ece_95ci_objects")
+            within = "" if interval is None else f" (95 % interval over objects {interval[0]:.3f}–{interval[1]:.3f})"
             lines.append(
                 f"| calibration of the {name.replace('_', ' ')}: ECE ({calibration['count']} grasps) "
-                f"| {calibration['ece']:.3f} |"
+                f"| {calibration['ece']:.3f}{within} |"
             )
     if len(summary["per_dataset"]) > 1:
         lines += ["", "| dataset | images | top-1 correct | ECE, best grasp |", "|---|---:|---:|---:|"]

@@ -7,7 +7,11 @@ and the observed rate of right grasps (accuracy). ECE = Σ_b (n_b / n) · |accur
 
 from __future__ import annotations
 
+import argparse
+import csv
+import json
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -51,6 +55,47 @@ def reliability(probabilities: Sequence[float], correct: Sequence[bool], bins: i
     }
 
 
+def ece_interval(
+    probabilities: Sequence[float],
+    correct: Sequence[bool],
+    groups: Sequence[str] | None = None,
+    *,
+    resamples: int = 2000,
+    seed: int = 0,
+    bins: int = N_BINS,
+) -> tuple[float, float]:
+    """The 95 % bootstrap interval (2.5th and 97.5th percentiles) of the ECE: how far the figure of a few dozen
+    images may move by chance alone. With ``groups`` (an object id per prediction) whole groups are resampled, since
+    the views of one object share their outcome more often than not, and an image bootstrap would be too narrow."""
+    p = np.asarray(probabilities, dtype=np.float64)
+    y = np.asarray(correct, dtype=bool)
+    labels = np.asarray(groups if groups is not None else np.arange(p.size).astype(str))
+    if labels.shape != p.shape:
+        raise ValueError(f"need one group per prediction, got {labels.shape} for {p.shape}")
+    names, group_of = np.unique(labels, return_inverse=True)
+    members = [np.flatnonzero(group_of == g) for g in range(names.size)]
+    rng = np.random.default_rng(seed)
+    values = []
+    for _ in range(resamples):
+        rows = np.concatenate([members[g] for g in rng.integers(0, names.size, names.size)])
+        values.append(reliability(p[rows], y[rows], bins)["ece"])
+    low, high = np.percentile(values, [2.5, 97.5])
+    return round(float(low), 4), round(float(high), 4)
+
+
+def calibrated_ece(
+    probabilities: Sequence[float], *, draws: int = 2000, seed: int = 0, bins: int = N_BINS
+) -> tuple[float, float, float]:
+    """The ECE a perfectly calibrated predictor would show on these predictions (each outcome drawn as a coin that
+    lands right with the stated probability): the 2.5th, 50th and 97.5th percentiles over ``draws``. The binned
+    ECE of a few dozen predictions is well above 0 by chance alone; this is that floor."""
+    p = np.asarray(probabilities, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    values = [reliability(p, rng.random(p.size) < p, bins)["ece"] for _ in range(draws)]
+    low, middle, high = np.percentile(values, [2.5, 50, 97.5])
+    return round(float(low), 4), round(float(middle), 4), round(float(high), 4)
+
+
 def plot_reliability(calibration: dict, path: str, title: str) -> None:
     """A reliability diagram (accuracy against confidence per bin, bar widths ∝ counts) as a PNG (matplotlib, from
     the dev/train extras)."""
@@ -76,3 +121,41 @@ def plot_reliability(calibration: dict, path: str, title: str) -> None:
     figure.tight_layout()
     figure.savefig(path)
     plt.close(figure)
+
+
+def interval_of_report(images_csv: Path, datasets: Sequence[str] = ()) -> dict:
+    """The best-grasp ECE of an evaluation's ``images.csv`` (its images of ``datasets``, or all), with its 95 %
+    interval over objects: for reports written before the interval was part of the summary."""
+    with images_csv.open(newline="") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["found"] == "True"]
+    rows = [r for r in rows if not datasets or r["dataset"] in datasets]
+    if not rows:
+        raise ValueError(f"{images_csv} has no found image of {', '.join(datasets) or 'any dataset'}")
+    probabilities = [float(r["probability"]) for r in rows]
+    correct = [r["correct"] == "True" for r in rows]
+    groups = [r["object_id"] or r["sample_id"] for r in rows]
+    return {
+        "report": str(images_csv),
+        "datasets": sorted({r["dataset"] for r in rows}),
+        "images": len(rows),
+        "objects": len(set(groups)),
+        "ece": reliability(probabilities, correct)["ece"],
+        "ece_95ci_objects": list(ece_interval(probabilities, correct, groups)),
+        "ece_if_calibrated_2.5_50_97.5": list(calibrated_ece(probabilities)),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m app.training.reliability",
+        description="The best-grasp ECE of evaluation reports (images.csv), with a 95 % interval over objects.",
+    )
+    parser.add_argument("images_csv", type=Path, nargs="+")
+    parser.add_argument("--dataset", action="append", default=[], help="only this dataset's images (repeatable)")
+    args = parser.parse_args(argv)
+    print(json.dumps([interval_of_report(path, args.dataset) for path in args.images_csv], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

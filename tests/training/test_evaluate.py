@@ -10,7 +10,7 @@ from app.datasets.synthetic import write_cornell_folder, write_jacquard_folder
 from app.store import ModelStore
 from app.training.cross_dataset import main as cross_main
 from app.training.evaluate import main
-from app.training.reliability import reliability
+from app.training.reliability import ece_interval, reliability
 from app.training.train import ForestConfig, TrainingConfig, train_model
 from tests.factories import make_scene
 
@@ -75,7 +75,14 @@ def test_evaluate_by_object_wise_cross_validation_over_two_datasets(
         mine = [r for r in rows if r["dataset"] == name and r["found"] == "True"]
         expected = reliability([float(r["probability"]) for r in mine], [r["correct"] == "True" for r in mine])
         assert entry["best_grasp_ece"] == pytest.approx(expected["ece"], abs=1e-4)
+        groups = [r["object_id"] for r in mine]
+        assert entry["best_grasp_ece_95ci_objects"] == list(
+            ece_interval([float(r["probability"]) for r in mine], [r["correct"] == "True" for r in mine], groups)
+        )
+    low, high = summary["calibration"]["best_grasp"]["ece_95ci_objects"]
+    assert 0.0 <= low <= high <= 1.0
     assert "first-step weight in the ranking 0" in (out / "summary.md").read_text()
+    assert "95 % interval over objects" in (out / "summary.md").read_text()
     folds = {line.split(",")[3] for line in (out / "images.csv").read_text().splitlines()[1:]}
     assert folds <= {"0", "1", "2"} and len(folds) >= 2
     assert not list(out.glob("failure_*.png"))

@@ -7,7 +7,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.training.reliability import N_BINS, plot_reliability, reliability
+from app.training.reliability import (
+    N_BINS,
+    calibrated_ece,
+    ece_interval,
+    interval_of_report,
+    main,
+    plot_reliability,
+    reliability,
+)
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -104,3 +112,50 @@ def test_plot_reliability_writes_a_png(tmp_path: Path, predictions: tuple[list[f
     plot_reliability(reliability(*predictions), str(path), title="test")
     assert path.read_bytes()[:8] == PNG_SIGNATURE
     assert path.stat().st_size > 1000
+
+
+def test_a_sure_and_right_predictor_has_no_ece_and_no_spread() -> None:
+    p = [1.0, 0.0, 1.0, 0.0, 1.0]
+    y = [True, False, True, False, True]
+    assert ece_interval(p, y, ["a", "a", "b", "c", "c"], resamples=200) == (0.0, 0.0)
+    assert calibrated_ece(p, draws=200) == (0.0, 0.0, 0.0)
+
+
+def test_resampling_whole_objects_widens_the_interval_when_their_views_agree() -> None:
+    # 10 objects × 6 views at p = 0.6; each object's views are all right or all wrong (6 of 10 right).
+    p = [0.6] * 60
+    y = [k < 6 for k in range(10) for _ in range(6)]
+    groups = [f"object{k}" for k in range(10) for _ in range(6)]
+    by_image = ece_interval(p, y, resamples=500)
+    by_object = ece_interval(p, y, groups, resamples=500)
+    assert by_object[1] - by_object[0] > 1.5 * (by_image[1] - by_image[0])
+    assert ece_interval(p, y, groups, resamples=500) == by_object  # seeded
+    with pytest.raises(ValueError, match="one group per prediction"):
+        ece_interval(p, y, groups[:10])
+
+
+def test_a_calibrated_predictor_on_few_images_shows_an_ece_well_above_zero() -> None:
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0.05, 0.95, 40)
+    low, middle, high = calibrated_ece(p, draws=500)
+    assert 0.0 < low < middle < high
+    assert middle > 0.05  # 40 predictions: chance alone puts the binned ECE past the 0.05
+    assert calibrated_ece(np.repeat(p, 50), draws=100)[1] < middle / 3  # shrinks with the count
+
+
+def test_the_interval_of_a_written_report(tmp_path: Path, capsys) -> None:
+    images = tmp_path / "images.csv"
+    rows = ["sample_id,object_id,dataset,found,correct,probability"]
+    rows += [f"c{k},obj{k % 4},cornell,True,{k % 3 != 0},0.7" for k in range(12)]
+    rows += ["j0,jar,jacquard,True,True,0.9", "j1,jar,jacquard,False,False,0.0"]
+    images.write_text("\n".join(rows) + "\n")
+    cornell = interval_of_report(images, ["cornell"])
+    assert (cornell["images"], cornell["objects"], cornell["datasets"]) == (12, 4, ["cornell"])
+    assert cornell["ece"] == reliability([0.7] * 12, [k % 3 != 0 for k in range(12)])["ece"]
+    low, high = cornell["ece_95ci_objects"]
+    assert 0.0 <= low <= high
+    assert interval_of_report(images)["images"] == 13  # the image with no object found is left out
+    with pytest.raises(ValueError, match="no found image of baxter-sim"):
+        interval_of_report(images, ["baxter-sim"])
+    assert main([str(images), "--dataset", "jacquard"]) == 0
+    assert '"images": 1' in capsys.readouterr().out
