@@ -18,9 +18,9 @@ top-k rectangles, in the table plane (base frame, metres):
   each side and a fully open finger — i.e. the fingers can descend beside the object onto free table;
 * the kept grasps are ranked by the distance of their recentred centre to the object's centroid (a grasp through
   the middle neither slips off a tip nor tips the object on lifting), plus :data:`WIDTH_WEIGHT` times the strip's
-  width (of two grasps through the middle, the narrower closes across the object's short axis: on a rounded loaf
-  or an elongated lemon the long axis's tapering ends squeeze it out of the pads), with the service's probability
-  breaking near-ties (:data:`PROBABILITY_WEIGHT_M` metres per unit of probability).
+  width (of two grasps through the middle, the narrower closes across the object's short axis, where a rounded
+  loaf is squeezed out of the pads less often: see :data:`WIDTH_WEIGHT`), with the service's probability breaking
+  near-ties (:data:`PROBABILITY_WEIGHT_M` metres per unit of probability).
 
 When no rectangle passes, the service's best is used as it came (``fallback``). The chosen grasp becomes a
 base-frame pose here (the service gives a pose for its best rectangle only): its centre, its closing axis in the
