@@ -174,7 +174,9 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
             rows = scoring_rows(validation, tree_counts[0])
             X_rows, y_rows = (X, y) if rows.size == X.shape[0] else (X[rows], y[rows])
             tasks = [(tree, X_rows, y_rows, None) for tree in self.estimators_]
-        scores = Parallel(n_jobs=self.n_jobs, prefer="threads")(delayed(_accuracy)(*task) for task in tasks)
+        # Threads on this machine, even under a Dask backend (app.training.backend): a cluster would be sent every
+        # tree and X again for a few milliseconds of prediction each.
+        scores = Parallel(n_jobs=self.n_jobs, require="sharedmem")(delayed(_accuracy)(*task) for task in tasks)
         return np.array(scores, dtype=np.float64)
 
     def _weights(self) -> NDArray[np.float64]:

@@ -73,7 +73,7 @@ def _markdown(results: list[dict], meta: dict) -> str:
         f"Model: {meta['model']}; top-1 under the rectangle metric (30°, IoU 0.25); {meta['folds']}-fold object-wise "
         "CV where the run says CV.",
         "",
-        "| run | Cornell | Jacquard | ECE (best grasp; 95 % interval, objects resampled) |",
+        "| run | Cornell | Jacquard | ECE (best grasp; bootstrap 2.5–97.5 %, objects resampled) |",
         "|---|---:|---:|---:|",
     ]
     for r in results:

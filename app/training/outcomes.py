@@ -84,7 +84,7 @@ def _best_grasp_ece(rows: list[dict]) -> float | None:
 
 
 def best_grasp_ece_interval(rows: list[dict]) -> tuple[float, float] | None:
-    """The 95 % interval of the best grasps' ECE, whole objects resampled (:func:`.reliability.ece_interval`)."""
+    """The best grasps' ECE's bootstrap spread, whole objects resampled (:func:`.reliability.ece_interval`)."""
     found = [r for r in rows if r.get("found")]
     if not found:
         return None
@@ -161,7 +161,7 @@ def markdown(summary: dict, meta: dict) -> str:
     for name, calibration in summary["calibration"].items():
         if calibration:
             interval = calibration.get("ece_95ci_objects")
-            within = "" if interval is None else f" (95 % interval over objects {interval[0]:.3f}–{interval[1]:.3f})"
+            within = "" if interval is None else f" (bootstrap over objects {interval[0]:.3f}–{interval[1]:.3f})"
             lines.append(
                 f"| calibration of the {name.replace('_', ' ')}: ECE ({calibration['count']} grasps) "
                 f"| {calibration['ece']:.3f}{within} |"

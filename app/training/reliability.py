@@ -64,8 +64,10 @@ def ece_interval(
     seed: int = 0,
     bins: int = N_BINS,
 ) -> tuple[float, float]:
-    """The 95 % bootstrap interval (2.5th and 97.5th percentiles) of the ECE: how far the figure of a few dozen
-    images may move by chance alone. With ``groups`` (an object id per prediction) whole groups are resampled, since
+    """The 2.5th and 97.5th percentiles of the ECE over bootstrap resamples: how far the figure of a few dozen
+    images moves by chance alone. The binned ECE is biased upwards on few predictions, so the observed figure sits
+    near the low end: this is a spread, not a confidence interval for the true ECE (:func:`calibrated_ece` gives
+    the floor to compare with). With ``groups`` (an object id per prediction) whole groups are resampled, since
     the views of one object share their outcome more often than not, and an image bootstrap would be too narrow."""
     p = np.asarray(probabilities, dtype=np.float64)
     y = np.asarray(correct, dtype=bool)
@@ -148,7 +150,7 @@ def interval_of_report(images_csv: Path, datasets: Sequence[str] = ()) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m app.training.reliability",
-        description="The best-grasp ECE of evaluation reports (images.csv), with a 95 % interval over objects.",
+        description="The best-grasp ECE of evaluation reports (images.csv), its spread, and a calibrated floor.",
     )
     parser.add_argument("images_csv", type=Path, nargs="+")
     parser.add_argument("--dataset", action="append", default=[], help="only this dataset's images (repeatable)")

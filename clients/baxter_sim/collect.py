@@ -21,7 +21,7 @@ The folder is in the project's Cornell layout, which ``python -m app.training --
 * ``pcdSSSS.json``: the episode's trials (each rectangle, its rank and probability, the outcome).
 
 Sample ids must not meet Cornell's (``pcd0100``–``pcd1034`` in the full dataset), so seeds start at
-:data:`MIN_SEED`; this also keeps the evaluation seeds (0–29) and the selection's tuning seeds (1000–1039) out of
+:data:`MIN_SEED`; this also keeps the evaluation seeds (0–29) and the robot side's tuning seeds (1000–1099) out of
 every collection. A folder is resumable: a seed whose sidecar exists is skipped, and the index files are rewritten
 after each seed (so two runs on disjoint seeds may share a folder).
 """

@@ -164,7 +164,9 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
             return outcome
         misses.append(f"the {arm} arm's pre-grasp missed by {error * 100:.1f} cm")
         _move(scene, arm, parked[0], parked[1], steps=30, settle=0)
-    return Outcome("unreachable", arm=first_arm, target_world=[float(v) for v in position], detail="; ".join(misses))
+    outcome = Outcome("unreachable", arm=first_arm, target_world=[float(v) for v in position], detail="; ".join(misses))
+    outcome.steps = int(scene.env.timestep)
+    return outcome
 
 
 def _grasp_from_above(scene, arm: str, position, rotation, start_object) -> Outcome:

@@ -34,7 +34,8 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def apply_setting(text: str) -> tuple[str, float]:
-    """``"module.CONSTANT=number"``: sets an existing upper-case constant of a :data:`TUNABLE_MODULES` module."""
+    """``"module.CONSTANT=number"``: sets an existing upper-case numeric constant of a :data:`TUNABLE_MODULES`
+    module (an int or float, never a bool, tuple or mapping such as ``CAUSES``)."""
     name, _, value = text.partition("=")
     module_name, _, attribute = name.rpartition(".")
     if module_name not in TUNABLE_MODULES or not attribute.isupper():
@@ -42,6 +43,9 @@ def apply_setting(text: str) -> tuple[str, float]:
     module = importlib.import_module(module_name)
     if not hasattr(module, attribute):
         raise ValueError(f"{module_name} has no constant {attribute}")
+    current = getattr(module, attribute)
+    if isinstance(current, bool) or not isinstance(current, int | float):
+        raise ValueError(f"{module_name}.{attribute} is not a number ({type(current).__name__}): it cannot be tuned")
     setattr(module, attribute, float(value))
     return name, float(value)
 
@@ -68,7 +72,16 @@ def main(argv: list[str] | None = None) -> int:
         for seed in seeds:
             episode = run_episode(scene, client, seed, PollPolicy(), selection="robot", top_k=20)
             print(episode.line(), flush=True)
-            rows.append({"seed": seed, "kind": episode.kind, "cause": episode.cause, "outcome": episode.outcome})
+            rows.append(
+                {
+                    "seed": seed,
+                    "kind": episode.kind,
+                    "cause": episode.cause,
+                    "opening_m": episode.opening_m,
+                    "chosen": episode.chosen,
+                    "outcome": episode.outcome,
+                }
+            )
     lifted = sum(row["cause"] == "success" for row in rows)
     print(f"lifted {lifted}/{len(rows)} with {settings or 'the committed constants'}")
     if args.out is not None:

@@ -54,7 +54,8 @@ class FakeScene:
         self.object = "object"
         self.object_world = OBJECT_WORLD.copy()
         self.holding: str | None = None
-        self.visits: list[tuple[str, np.ndarray]] = []
+        self.rest = {arm: position.copy() for arm, position in rest.items()}
+        self.visits: list[tuple[str, np.ndarray]] = []  # (arm, grip site) per arm per step, in order
         self.env = FakeEnv(self)
 
     def base_to_world(self) -> np.ndarray:
@@ -105,7 +106,7 @@ def test_the_nearer_arm_grasps_when_it_reaches(monkeypatch) -> None:
     assert outcome.arm == "left"
     assert outcome.lift_m > 0.1
     assert "pre-grasp" not in outcome.detail
-    assert all(site[2] >= 1.1 - 1e-9 for arm, site in scene.visits if arm == "right")  # the right arm never moved
+    assert all(np.allclose(site, scene.rest["right"]) for arm, site in scene.visits if arm == "right")  # never moved
 
 
 def test_the_other_arm_tries_when_the_first_stalls_short_of_the_pre_grasp(monkeypatch) -> None:
@@ -115,8 +116,11 @@ def test_the_other_arm_tries_when_the_first_stalls_short_of_the_pre_grasp(monkey
     assert outcome.cause == "success", outcome.detail
     assert outcome.arm == "right"
     assert outcome.detail.startswith("the left arm's pre-grasp missed by 5.0 cm; the right arm: lifted")
-    # The left arm went back to where it was parked before the right arm moved.
-    assert np.allclose(scene.sites["left"][:2], [0.0, 0.5])
+    # The left arm went to its stall, then was sent back to where it was parked before the right arm moved.
+    steps = list(zip(scene.visits[0::2], scene.visits[1::2], strict=True))  # (right, left) per step
+    first_right_move = next(k for k, (right, _) in enumerate(steps) if not np.allclose(right[1], scene.rest["right"]))
+    assert any(np.linalg.norm(left[1][:2] - OBJECT_WORLD[:2]) < 1e-6 for _, left in steps[:first_right_move])
+    assert np.allclose(steps[first_right_move - 1][1][1], scene.rest["left"])  # and was back at its park
     assert scene.holding == "right"
     assert outcome.lift_m >= LIFT_M - 0.02
 

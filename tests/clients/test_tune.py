@@ -30,6 +30,8 @@ def test_sets_a_constant_of_a_tunable_module(monkeypatch) -> None:
         ("app.config.ANYTHING=1", "MODULE one of"),
         ("clients.grasp_selection.choose=1", "MODULE one of"),
         ("clients.grasp_selection.NO_SUCH_CONSTANT=1", "has no constant"),
+        ("clients.baxter_sim.grasping.CAUSES=1", "not a number"),
+        ("clients.baxter_sim.grasping.OTHER_ARM=1", "not a number"),
     ],
 )
 def test_refuses_anything_else(text: str, why: str) -> None:

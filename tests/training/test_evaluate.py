@@ -82,7 +82,7 @@ def test_evaluate_by_object_wise_cross_validation_over_two_datasets(
     low, high = summary["calibration"]["best_grasp"]["ece_95ci_objects"]
     assert 0.0 <= low <= high <= 1.0
     assert "first-step weight in the ranking 0" in (out / "summary.md").read_text()
-    assert "95 % interval over objects" in (out / "summary.md").read_text()
+    assert "bootstrap over objects" in (out / "summary.md").read_text()
     folds = {line.split(",")[3] for line in (out / "images.csv").read_text().splitlines()[1:]}
     assert folds <= {"0", "1", "2"} and len(folds) >= 2
     assert not list(out.glob("failure_*.png"))
