@@ -51,8 +51,8 @@ MIN_STRIP_POINTS = 15
 #: How many metres of distance to the centroid one unit of the service's probability is worth.
 PROBABILITY_WEIGHT_M = 0.02
 #: Metres of distance to the centroid that one metre of strip width costs: 1 cm wider weighs as 5 mm further out.
-#: Chosen on the tuning seeds 1000–1099 only (reports/sim/tuning/README.md): on their 13 loaves of bread, 10 lifted
-#: at 0, 12 at 0.5 and 12 at 1.0 (which picked a 2.3 cm strip on a loaf's corner, and it slipped).
+#: Chosen on the tuning seeds 1000–1099 only (their loaves of bread; the runs are in reports/sim/tuning/README.md):
+#: a larger weight starts to prefer thin strips across an object's corner.
 WIDTH_WEIGHT = 0.5
 
 
@@ -132,18 +132,26 @@ def closing_axis_base(view: TableView, grasp: Any) -> NDArray[np.float64] | None
     return None if norm < 1e-6 else np.array([axis[0] / norm, axis[1] / norm, 0.0])
 
 
+def strip_of(
+    points: NDArray[np.float64], centre: NDArray[np.float64], axis: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """The object's ``points`` (N, 3) against a rectangle's ``centre`` and unit closing ``axis`` (base frame):
+    each point's offset ``along`` the axis (metres), whether it lies in the ``strip`` (within :data:`STRIP_HALF_M`
+    of the axis), and whether it lies in the strip ``between`` the fully open fingers."""
+    offset = points[:, :2] - centre[:2]
+    along = offset @ axis[:2]
+    strip = np.abs(offset @ np.array([-axis[1], axis[0]])) < STRIP_HALF_M
+    return along, strip, strip & (np.abs(along) < MAX_OPENING_M / 2)
+
+
 def assess(view: TableView, grasp: Any, points: NDArray[np.float64], centroid: NDArray[np.float64]):
     """One rectangle in the table plane: ``(chosen grasp or None, why not)``."""
     centre = view.point_at(grasp.x, grasp.y)
     axis = closing_axis_base(view, grasp)
     if centre is None or axis is None:
         return None, "no depth at the rectangle"
-    across = np.array([-axis[1], axis[0]])
-    offset = points[:, :2] - centre[:2]
-    along = offset @ axis[:2]
-    side = offset @ across
-    strip = np.abs(side) < STRIP_HALF_M
-    if np.count_nonzero(strip & (np.abs(along) < MAX_OPENING_M / 2)) < MIN_STRIP_POINTS:
+    along, strip, between = strip_of(points, centre, axis)
+    if np.count_nonzero(between) < MIN_STRIP_POINTS:
         return None, "beside the object"
     low, high = np.percentile(along[strip], [1, 99])
     width = float(high - low)
@@ -176,12 +184,9 @@ def as_drawn(view: TableView, grasp: Any) -> ChosenGrasp | None:
     points = view.object_points()
     top = float(centre[2])
     if len(points):
-        offset = points[:, :2] - centre[:2]
-        strip = (np.abs(offset @ np.array([-axis[1], axis[0]])) < STRIP_HALF_M) & (
-            np.abs(offset @ axis[:2]) < MAX_OPENING_M / 2
-        )
-        if np.count_nonzero(strip) >= MIN_STRIP_POINTS:
-            top = max(top, float(np.percentile(points[strip, 2], 95)))
+        _, _, between = strip_of(points, centre, axis)
+        if np.count_nonzero(between) >= MIN_STRIP_POINTS:
+            top = max(top, float(np.percentile(points[between, 2], 95)))
     return ChosenGrasp(
         position_m=np.array([centre[0], centre[1], top]),
         closing_axis=axis,

@@ -163,8 +163,8 @@ class WeightedRandomForestClassifier(ClassifierMixin, BaseEstimator):
         held-out ``validation`` rows, or its training rows when none are held out (``weighting="none"``).
 
         Without ``bootstrap`` every tree has the same rows, so they are gathered once, and not at all when they
-        are every row: a copy of X per tree was most of a feature-selection fit (2110 columns × 30k rows, 64
-        times). The trees predict in threads (the tree walk releases the GIL)."""
+        are every row (a feature-selection fit would otherwise copy all of X once per tree). The trees predict in
+        threads (the tree walk releases the GIL)."""
         if self.bootstrap:
             tasks = [
                 (tree, X, y, scoring_rows(counts == 0, counts))

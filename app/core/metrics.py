@@ -61,7 +61,7 @@ class RectangleMetric:
 
     def _may_reach_min_iou(self, p: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.bool_]:
         """(n, m) False only where the IoU is sure to fall short of ``min_iou``, so that :meth:`match_matrix` clips
-        polygons (the bulk of labelling a training's search candidates) only for the pairs that may match: pairs
+        polygons (the costly part of labelling a training's search candidates) only for the pairs that may match: pairs
         whose bounding circles lie apart (IoU 0), and pairs whose areas differ more than ``min_iou`` allows (the
         intersection is at most the smaller area and the union at least the larger, so IoU ≤ smaller / larger).
         Margins of 1e-9 keep rounding on the computed side; the matches are those of the full IoU matrix."""

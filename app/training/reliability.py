@@ -126,8 +126,8 @@ def plot_reliability(calibration: dict, path: str, title: str) -> None:
 
 
 def interval_of_report(images_csv: Path, datasets: Sequence[str] = ()) -> dict:
-    """The best-grasp ECE of an evaluation's ``images.csv`` (its images of ``datasets``, or all), with its 95 %
-    interval over objects: for reports written before the interval was part of the summary."""
+    """The best-grasp ECE of an evaluation's ``images.csv`` (its images of ``datasets``, or all), with its
+    bootstrap spread over objects and a calibrated predictor's ECE: for reports written before the summary held them."""
     with images_csv.open(newline="") as handle:
         rows = [r for r in csv.DictReader(handle) if r["found"] == "True"]
     rows = [r for r in rows if not datasets or r["dataset"] in datasets]

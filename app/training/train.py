@@ -205,7 +205,7 @@ def fit_scorer(features: NDArray[np.float32], labels: NDArray[np.int8], c: float
     additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)
     scaler = StandardScaler().fit(additive)
     scale = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
-    additive -= scaler.mean_  # in place: the same bits as (additive - mean) / scale, without two 200 MB temporaries
+    additive -= scaler.mean_  # in place: the same bits as (additive - mean) / scale, without two full-size temporaries
     additive /= scale
     model = LogisticRegression(C=c, max_iter=5000, random_state=seed).fit(additive, labels)
     return StripLinearScorer.from_standardised(model.coef_[0], float(model.intercept_[0]), scaler.mean_, scale)

@@ -100,7 +100,7 @@ def between_fingers(env, gripper, object_model) -> bool:
 def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArray[np.float64], arm: str | None = None):
     """The arm to use, and its grip site's world position and rotation, for a top-down grasp at the service's pose
     (base frame). Unless ``arm`` is given, the arm on the object's side of the table's midline: Baxter's upper arm
-    hits its torso reaching across (measured: every reach of the right arm to y = +0.1 m stalled, ~5 cm short)."""
+    hits its torso reaching across, and the controller stalls short of the target."""
     base_to_world = scene.base_to_world()
     top = base_to_world[:3, :3] @ position_base + base_to_world[:3, 3]
     closing = base_to_world[:3, :3] @ closing_base
