@@ -201,6 +201,8 @@ class ModelStore:
             raise ModelIntegrityError(f"{path} cannot be read as a model: {error}") from error
         if not isinstance(model, GraspModel):
             raise ModelIntegrityError(f"{path} holds a {type(model).__name__}, not a GraspModel")
+        if model.forest is None:
+            raise ModelIntegrityError(f"{path} holds a search-only model (no forest), which cannot rank grasps")
         return StoredModel(name=name, version=version, model=model, metadata=metadata)
 
     # -- writing ------------------------------------------------------------------------------------------
@@ -208,6 +210,8 @@ class ModelStore:
         """Write a new version atomically and (by default) make it the active one."""
         if not re.fullmatch(MODEL_NAME_PATTERN, name):
             raise ModelStoreError(f"model name {name!r} must be letters, digits, '.', '_' or '-'")
+        if model.forest is None:
+            raise ModelStoreError("a search-only model (no forest) cannot rank grasps and is not published")
         folder = self.root / name
         folder.mkdir(parents=True, exist_ok=True)
         # Deflate level 6, not 9: level 9 took an order of magnitude longer for a file a few per cent smaller.

@@ -4,7 +4,8 @@ Run with ``make bench`` or ``python -m benchmarks.train [--config FILE]``. Runs 
 dataset folder present under ``../shared/data`` (Cornell, Jacquard, Jacquard-more; the default model's data) with
 ``--no-cv`` (plus any ``--extra-dataset``, e.g. the simulated trials the shipped model also learnt from), into a
 temporary store, in a child process: the wall time from start to the published version (what
-the job prints) and the whole command's, and the child's peak resident memory. Skipped (no file written) without
+the job prints) and the whole command's, the child's peak resident memory, and the published model's fingerprint (so
+two runs show whether they made the same model). Skipped (no file written) without
 ``../shared/data``.
 """
 
@@ -40,6 +41,8 @@ def run(config: Path | None, out: Path, extra: list[Path] | None = None) -> dict
         start = time.perf_counter()
         done = subprocess.run(argv, capture_output=True, text=True, check=True)
         command_s = time.perf_counter() - start
+        published = sorted(Path(store).glob("*/v*/metadata.json"))
+        fingerprint = json.loads(published[-1].read_text()).get("model_fingerprint") if published else None
     printed = re.search(r"([0-9.]+) s from reading the files to the published version", done.stdout)
     report = {
         "datasets": [str(f) for f in folders],
@@ -49,6 +52,7 @@ def run(config: Path | None, out: Path, extra: list[Path] | None = None) -> dict
         "command_s": round(command_s, 1),
         "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
         "job_output": done.stdout.strip().splitlines()[-1],
+        "model_fingerprint": fingerprint,  # equal for equal models (GraspModel.fingerprint)
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2) + "\n")

@@ -148,6 +148,23 @@ def test_untrusted_types_are_refused_even_with_a_matching_digest(tmp_path: Path)
         store.load("grasp-forest")
 
 
+def test_a_search_only_model_is_neither_published_nor_loaded(tmp_path: Path) -> None:
+    """A model without a forest (training's intermediate rounds) cannot rank: the store refuses it both ways."""
+    import dataclasses
+    import hashlib
+
+    store = ModelStore(tmp_path)
+    _publish(store, 1)
+    search_only = dataclasses.replace(make_grasp_model(2), forest=None, selected_columns=np.zeros(0, dtype=np.intp))
+    with pytest.raises(ModelStoreError, match="search-only"):
+        store.publish("grasp-forest", search_only, {})
+    data = sio.dumps(search_only)
+    (tmp_path / "grasp-forest" / "v0001" / ARTEFACT).write_bytes(data)
+    _rewrite_metadata(tmp_path, sha256=hashlib.sha256(data).hexdigest())
+    with pytest.raises(ModelIntegrityError, match="search-only"):
+        store.load("grasp-forest")
+
+
 class _CrashBeforeRename(ModelStore):
     def _before_rename(self, staging: Path) -> None:
         os._exit(17)  # the process dies between writing the version and renaming it into place

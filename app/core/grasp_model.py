@@ -25,7 +25,10 @@ class GraspModel:
     Attributes:
         feature_set_name: layout of the full vectors the model reads (e.g. ``thesis-v1``).
         selected_columns: (k,) indices into that layout of the features the forest uses, ascending.
-        forest: classifier over the selected features; class 1 = graspable.
+        forest: classifier over the selected features; class 1 = graspable. ``None`` makes a *search-only*
+            model, which proposes the first step's candidates but cannot rank them: training's search rounds before
+            the last need nothing more (:func:`app.training.train.train_model`), and the store refuses to publish
+            one.
         scorer: the search's linear first step over the additive strip histograms.
         positive_sizes_px: (m, 2) opening and jaw length (pixels) of the training positives, for the search's sizes.
         first_step_weight: how much the first step's σ(log-odds) weighs in the ranking (see
@@ -45,7 +48,7 @@ class GraspModel:
 
     feature_set_name: str
     selected_columns: NDArray[np.intp]
-    forest: WeightedRandomForestClassifier
+    forest: WeightedRandomForestClassifier | None
     scorer: StripLinearScorer
     positive_sizes_px: NDArray[np.float64]
     first_step_weight: float = 0.075
@@ -58,6 +61,10 @@ class GraspModel:
 
     def __post_init__(self) -> None:
         size = feature_set(self.feature_set_name).size
+        if self.forest is None:
+            if np.asarray(self.selected_columns).size:
+                raise ValueError("a search-only model (no forest) selects no columns")
+            return
         cols = np.asarray(self.selected_columns)
         if cols.ndim != 1 or cols.size == 0 or cols.min() < 0 or cols.max() >= size or (np.diff(cols) <= 0).any():
             raise ValueError(f"selected_columns must be ascending indices into the {size} features")
@@ -105,12 +112,13 @@ class GraspModel:
 
         add(self.feature_set_name)
         add(np.asarray(self.selected_columns))
-        for tree in self.forest.estimators_:
-            nodes = tree.tree_
-            for array in (nodes.children_left, nodes.children_right, nodes.feature, nodes.threshold, nodes.value):
-                add(np.asarray(array))
-        add(np.asarray(self.forest.tree_weights_))
-        add(np.asarray(self.forest.classes_))
+        if self.forest is not None:
+            for tree in self.forest.estimators_:
+                nodes = tree.tree_
+                for array in (nodes.children_left, nodes.children_right, nodes.feature, nodes.threshold, nodes.value):
+                    add(np.asarray(array))
+            add(np.asarray(self.forest.tree_weights_))
+            add(np.asarray(self.forest.classes_))
         add(np.asarray(self.scorer.weights))
         add(float(self.scorer.bias))
         add(np.asarray(self.positive_sizes_px))
@@ -123,7 +131,10 @@ class GraspModel:
         return digest.hexdigest()
 
     def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:
-        """P(graspable) (n,) for full feature vectors (n, D) of the model's feature set."""
+        """P(graspable) (n,) for full feature vectors (n, D) of the model's feature set; ``ValueError`` for a
+        search-only model."""
+        if self.forest is None:
+            raise ValueError("a search-only model (no forest) cannot rank candidates")
         size = feature_set(self.feature_set_name).size
         if features.ndim != 2 or features.shape[1] != size:
             raise ValueError(f"expected (n, {size}) {self.feature_set_name} vectors, got shape {features.shape}")

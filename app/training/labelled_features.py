@@ -99,6 +99,7 @@ def training_rows(
     seed: int,
     config: ExampleConfig | None = None,
     mirror: bool = True,
+    mirror_trials: bool = True,
     candidate_source: CandidateSource | None = None,
     feature_set_name: str = DEFAULT_FEATURE_SET,
     progress: bool = False,
@@ -106,8 +107,9 @@ def training_rows(
     foreground: ForegroundConfig | None = None,
     workers: int | None = None,
 ) -> LabelledFeatures:
-    """Labelled and mined rectangles of every sample (and of its mirror image), with features; ``rescaled`` marks
-    the samples that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask.
+    """Labelled and mined rectangles of every sample (and of its mirror image, unless ``mirror`` is off, or
+    ``mirror_trials`` is and the sample's labels are a robot's trials), with features; ``rescaled`` marks the samples
+    that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask.
 
     Deterministic for a ``seed``: each image's draws come from its own generator seeded by (seed, image index),
     so the images are worked on ``workers`` at a time (default: one per core, or the Dask cluster's; the maps,
@@ -118,7 +120,9 @@ def training_rows(
         (index, copy_index, mirrored)
         for index, sample in enumerate(samples)
         if sample.positives
-        for copy_index, mirrored in enumerate((False, True) if mirror else (False,))
+        for copy_index, mirrored in enumerate(
+            (False, True) if mirror and (mirror_trials or not sample.trial_labels) else (False,)
+        )
     ]
 
     def rows_of(job: tuple[int, int, bool]) -> LabelledFeatures:

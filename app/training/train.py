@@ -74,6 +74,9 @@ class TrainingConfig:
     feature_set: str = "plus-v1"
     examples: ExampleConfig = field(default_factory=ExampleConfig)
     mirror: bool = True
+    # Mirror copies of a robot's trial frames too (the simulated Baxter's), or only the labelled datasets' frames
+    # (False: a fifth fewer rows for the shipped recipe; app/training/configs/fast.json).
+    mirror_trials: bool = True
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
     # Two rounds of the search's own candidates (hard negatives, and the positives it finds) rather than the one of
@@ -81,6 +84,10 @@ class TrainingConfig:
     # runs base_* and r2_*) more of Jacquard's left-out views came out right in every seed, Cornell's the same.
     search_rounds: int = 2
     scorer_c: float = 0.05
+    # The scorer's solver: scikit-learn's default L-BFGS on float64 rows, or Newton steps with a Cholesky solve on
+    # float32 rows ("newton-cholesky": a few passes over the rows, to nearer the optimum than L-BFGS stops;
+    # app/training/configs/fast.json).
+    scorer_solver: Literal["lbfgs", "newton-cholesky"] = "lbfgs"
     cv_folds: int = 5
     n_jobs: int = -1
     # The canonical scale frames are brought to before anything is learnt (app.core.scale); {"mode": "none"} uses
@@ -120,6 +127,10 @@ class TrainingConfig:
         except KeyError as error:
             raise ValueError(error.args[0]) from None
         _check_choice("calibration", self.calibration, ("platt", "isotonic"))
+        _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "newton-cholesky"))
+        for key in ("mirror", "mirror_trials", "select_features"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"{key} must be true or false, got {getattr(self, key)!r}")
         _check_choice("size_weighting", self.size_weighting, ("image", "positive"))
         for key in ("opening_percentiles", "jaw_percentiles"):
             values = getattr(self, key)
@@ -200,15 +211,36 @@ def select_columns(features: NDArray[np.float32], labels: NDArray[np.int8], conf
     return np.flatnonzero(importances >= importances.mean())
 
 
-def fit_scorer(features: NDArray[np.float32], labels: NDArray[np.int8], c: float, seed: int) -> StripLinearScorer:
-    """The first-step linear scorer: L2 logistic regression on the standardised additive histograms."""
-    additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)
-    scaler = StandardScaler().fit(additive)
-    scale = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
-    additive -= scaler.mean_  # in place: the same bits as (additive - mean) / scale, without two full-size temporaries
-    additive /= scale
-    model = LogisticRegression(C=c, max_iter=5000, random_state=seed).fit(additive, labels)
-    return StripLinearScorer.from_standardised(model.coef_[0], float(model.intercept_[0]), scaler.mean_, scale)
+def fit_scorer(
+    features: NDArray[np.float32],
+    labels: NDArray[np.int8],
+    c: float,
+    seed: int,
+    solver: Literal["newton-cholesky", "lbfgs"] = "lbfgs",
+) -> StripLinearScorer:
+    """The first-step linear scorer: L2 logistic regression on the standardised additive histograms.
+
+    ``lbfgs`` standardises in float64 (scikit-learn's L-BFGS needs it) and stops at its default tolerance;
+    ``newton-cholesky`` standardises in float32 (half the memory each pass reads; the means and spreads are
+    accumulated in float64) and takes a few Newton steps to the same optimum, closer to it than L-BFGS stops."""
+    if solver == "newton-cholesky":
+        additive32 = features[:, ADDITIVE_COLUMNS]
+        mean = additive32.mean(axis=0, dtype=np.float64)
+        spread = additive32.std(axis=0, dtype=np.float64)
+        scale = np.where(spread > 0, spread, 1.0)
+        additive32 -= mean.astype(np.float32)  # a fresh copy (fancy indexing), so in place is safe
+        additive32 /= scale.astype(np.float32)
+        model = LogisticRegression(C=c, solver="newton-cholesky", max_iter=100, random_state=seed)
+        model.fit(additive32, labels)
+    else:
+        additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)
+        scaler = StandardScaler().fit(additive)
+        mean, scale = scaler.mean_, np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
+        additive -= mean  # in place: the same bits as (additive - mean) / scale, without two full-size temporaries
+        additive /= scale
+        model = LogisticRegression(C=c, max_iter=5000, random_state=seed).fit(additive, labels)
+    coef = model.coef_[0].astype(np.float64)
+    return StripLinearScorer.from_standardised(coef, float(model.intercept_[0]), mean, scale)
 
 
 def training_frames(samples: Sequence[GraspSample], config: TrainingConfig) -> tuple[list[GraspSample], list[bool]]:
@@ -219,9 +251,15 @@ def training_frames(samples: Sequence[GraspSample], config: TrainingConfig) -> t
     return canonical + copies, [False] * len(canonical) + [True] * len(copies)
 
 
-def fit_model(rows: LabelledFeatures, config: TrainingConfig, columns: NDArray[np.intp] | None = None) -> GraspModel:
+def fit_model(
+    rows: LabelledFeatures,
+    config: TrainingConfig,
+    columns: NDArray[np.intp] | None = None,
+    *,
+    search_only: bool = False,
+) -> GraspModel:
     """Select features (unless ``columns`` are given), fit the forest on them and the scorer on the additive
-    histograms."""
+    histograms; with ``search_only``, the scorer alone (a model that proposes candidates, :class:`GraspModel`)."""
     if len(np.unique(rows.labels)) < 2:
         raise ValueError("training needs both graspable and non-graspable rectangles")
     expected = feature_set(config.feature_set).size
@@ -229,16 +267,22 @@ def fit_model(rows: LabelledFeatures, config: TrainingConfig, columns: NDArray[n
         raise ValueError(
             f"rows have {rows.features.shape[1]} features, feature set {config.feature_set} has {expected}"
         )
-    # The scorer's logistic regression runs on about one core (L-BFGS steps between BLAS calls) and the forest's
-    # trees on all of them with the GIL released, so the scorer is fitted in a thread beside the forest: each fit
-    # is deterministic on its own, and the model is the same as fitting them one after the other.
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="scorer-fit") as pool:
-        scorer_fit = pool.submit(fit_scorer, rows.features, rows.labels, config.scorer_c, config.seed)
-        if columns is None:
-            columns = select_columns(rows.features, rows.labels, config)
-            logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
-        forest = _forest(config).fit(rows.features[:, columns], rows.labels)
-        scorer = scorer_fit.result()
+    forest: WeightedRandomForestClassifier | None = None
+    if search_only:
+        columns = np.zeros(0, dtype=np.intp)
+        scorer = fit_scorer(rows.features, rows.labels, config.scorer_c, config.seed, config.scorer_solver)
+    else:
+        # The scorer is fitted in a thread beside the forest, whose trees grow with the GIL released: each fit is
+        # deterministic on its own, and the model is the same as fitting them one after the other.
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="scorer-fit") as pool:
+            scorer_fit = pool.submit(
+                fit_scorer, rows.features, rows.labels, config.scorer_c, config.seed, config.scorer_solver
+            )
+            if columns is None:
+                columns = select_columns(rows.features, rows.labels, config)
+                logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
+            forest = _forest(config).fit(rows.features[:, columns], rows.labels)
+            scorer = scorer_fit.result()
     positives = rows.labels == 1
     labelled = positives & (rows.kinds == "labelled") & ~rows.rescaled & ~rows.trial_labels
     if not labelled.any():
@@ -275,9 +319,10 @@ def train_model(
 ) -> tuple[GraspModel, LabelledFeatures]:
     """The whole recipe on labelled samples: mined examples → model, then ``search_rounds`` times: the model's
     own first-step candidates on every training image (labelled by the metric) join the examples and the model
-    is refitted — so the forest learns to rank the population the search hands it. Everything happens on the
-    samples at the canonical scale (:func:`training_frames`). ``on_stage`` hears each of :func:`training_stages`
-    as it starts."""
+    is refitted — so the forest learns to rank the population the search hands it. The candidates come from the
+    first step alone (:meth:`GraspDetector.candidates`), so every model before the last is search-only: its forest
+    and feature selection would change no row. Everything happens on the samples at the canonical scale
+    (:func:`training_frames`). ``on_stage`` hears each of :func:`training_stages` as it starts."""
     report = on_stage or (lambda _stage: None)
     report("features")
     samples, rescaled = training_frames(samples, config)
@@ -286,12 +331,13 @@ def train_model(
         seed=config.seed,
         config=config.examples,
         mirror=config.mirror,
+        mirror_trials=config.mirror_trials,
         feature_set_name=config.feature_set,
         progress=progress,
         rescaled=rescaled,
         foreground=config.foreground,
     )
-    model = fit_model(rows, config)
+    model = fit_model(rows, config, search_only=config.search_rounds > 0)
     for round_index in range(config.search_rounds):
         report(f"search round {round_index + 1}")
         detector = GraspDetector(model)
@@ -307,13 +353,14 @@ def train_model(
             seed=config.seed,
             config=config.examples,
             mirror=config.mirror,
+            mirror_trials=config.mirror_trials,
             candidate_source=search_candidates,
             feature_set_name=config.feature_set,
             progress=progress,
             rescaled=rescaled,
             foreground=config.foreground,
         )
-        model = fit_model(rows, config)
+        model = fit_model(rows, config, search_only=round_index < config.search_rounds - 1)
         logger.info(
             "search round %d: %d rows, %d from the search",
             round_index + 1,

@@ -1,17 +1,29 @@
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from app.core.detector import GraspDetector
 from app.datasets.synthetic import write_cornell_folder, write_jacquard_folder
+from app.errors import ModelStoreError
 from app.store import ModelStore
 from app.training.__main__ import main
 from app.training.cross_validation import cross_validate
+from app.training.examples import ExampleConfig
 from app.training.labelled_features import training_rows
-from app.training.train import ForestConfig, TrainingConfig, fit_model, selected_per_group
+from app.training.train import (
+    ForestConfig,
+    TrainingConfig,
+    fit_model,
+    fit_scorer,
+    selected_per_group,
+    train_model,
+    training_frames,
+)
 from tests.factories import make_scene
 
 SMALL = TrainingConfig(feature_set="thesis-v1", forest=ForestConfig(n_estimators=12), cv_folds=3, n_jobs=1)
@@ -165,3 +177,90 @@ def test_recipe_study_runs_every_variant(tmp_path: Path) -> None:
     report = json.loads((tmp_path / "out" / "recipe.json").read_text())
     assert set(report["variants"]) == names
     assert report["variants"]["all 2110, w=thesis"]["selected_features"] == 2110
+
+
+def test_a_search_only_model_proposes_candidates_but_cannot_rank_or_be_published(rows, tmp_path: Path) -> None:
+    model = fit_model(rows, SMALL, search_only=True)
+    assert model.forest is None and model.selected_columns.size == 0
+    full = fit_model(rows, SMALL)
+    np.testing.assert_array_equal(model.scorer.weights, full.scorer.weights)
+    np.testing.assert_array_equal(model.positive_sizes_px, full.positive_sizes_px)
+    frame = make_scene(seed=70, sample_id="pcd0100").sample.frame
+    np.testing.assert_array_equal(
+        GraspDetector(model).candidates(frame).params, GraspDetector(full).candidates(frame).params
+    )
+    with pytest.raises(ValueError, match="cannot rank"):
+        model.probability(rows.features)
+    with pytest.raises(ModelStoreError, match="search-only"):
+        ModelStore(tmp_path).publish("grasp-forest", model, {})
+    assert not (tmp_path / "grasp-forest").exists()
+
+
+def test_search_rounds_before_the_last_need_no_forest() -> None:
+    """train_model fits only the scorer before the last round; fitting a whole model in every round, as it once
+    did, gives the same final model bit for bit (the rounds' candidates come from the first step alone)."""
+    samples = [make_scene(seed=90 + k, sample_id=f"pcd{200 + k:04d}").sample for k in range(4)]
+    config = dataclasses.replace(SMALL, search_rounds=2, ranking_folds=0)
+    model, _ = train_model(samples, config)
+    frames, rescaled = training_frames(samples, config)
+    every_round = fit_model(training_rows(frames, seed=config.seed, feature_set_name=config.feature_set), config)
+    for _ in range(config.search_rounds):
+        detector = GraspDetector(every_round)
+        rows_k = training_rows(
+            frames,
+            seed=config.seed,
+            feature_set_name=config.feature_set,
+            candidate_source=lambda s, d=detector: d.candidates(s.frame).params,
+            rescaled=rescaled,
+        )
+        every_round = fit_model(rows_k, config)
+    every_round.first_step_weight = model.first_step_weight  # set by the (here disabled) ranking study
+    assert model.forest is not None and model.fingerprint() == every_round.fingerprint()
+
+
+def test_a_robots_trial_frames_are_mirrored_only_when_asked() -> None:
+    scenes = [make_scene(seed=80 + k, small=True, sample_id=f"pcd{300 + k:04d}").sample for k in range(2)]
+    samples = [scenes[0], dataclasses.replace(scenes[1], trial_labels=True)]
+    for mirror_trials, expected in ((False, {"pcd0300"}), (True, {"pcd0300", "pcd0301"})):
+        rows = training_rows(samples, seed=0, config=ExampleConfig(random_per_image=2), mirror_trials=mirror_trials)
+        assert set(rows.sample_ids[rows.mirrored].tolist()) == expected
+        assert set(rows.sample_ids[~rows.mirrored].tolist()) == {"pcd0300", "pcd0301"}
+    assert not training_rows(samples, seed=0, config=ExampleConfig(random_per_image=2), mirror=False).mirrored.any()
+
+
+def _penalised_log_loss(scorer, features: np.ndarray, labels: np.ndarray, c: float) -> float:
+    """scikit-learn's L2 logistic objective in the standardised space the scorer was fitted in."""
+    from app.core.linear_scorer import ADDITIVE_COLUMNS
+
+    additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)
+    scale = additive.std(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    coef = scorer.weights.reshape(-1).astype(np.float64) * scale  # back to the standardised coefficients
+    logits = scorer.score(features).astype(np.float64)
+    y = np.where(labels == 1, 1.0, -1.0)
+    return float(0.5 * coef @ coef + c * np.logaddexp(0.0, -y * logits).sum())
+
+
+def test_the_newton_scorer_reaches_the_lbfgs_optimum_or_nearer(rows) -> None:
+    newton = fit_scorer(rows.features, rows.labels, 0.05, 0, "newton-cholesky")
+    lbfgs = fit_scorer(rows.features, rows.labels, 0.05, 0, "lbfgs")
+    a = newton.score(rows.features).astype(np.float64)
+    b = lbfgs.score(rows.features).astype(np.float64)
+    assert np.corrcoef(a, b)[0, 1] > 0.999
+    assert np.abs(a - b).mean() < 0.05 * b.std()
+    assert _penalised_log_loss(newton, rows.features, rows.labels, 0.05) <= (
+        _penalised_log_loss(lbfgs, rows.features, rows.labels, 0.05) * (1 + 1e-4)  # float32 weights
+    )
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"scorer_solver": "sgd"}, "scorer_solver must be one of"),
+        ({"mirror_trials": "yes"}, "mirror_trials must be true or false"),
+        ({"mirror": 1}, "mirror must be true or false"),
+    ],
+)
+def test_config_refuses_bad_solver_and_switches(values: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        TrainingConfig.from_dict(values)
