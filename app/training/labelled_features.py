@@ -107,9 +107,9 @@ def training_rows(
     foreground: ForegroundConfig | None = None,
     workers: int | None = None,
 ) -> LabelledFeatures:
-    """Labelled and mined rectangles of every sample (and of its mirror image, unless ``mirror`` is off, or
-    ``mirror_trials`` is and the sample's labels are a robot's trials), with features; ``rescaled`` marks the samples
-    that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask.
+    """Labelled and mined rectangles of every sample and, with ``mirror``, of its mirror image (only for samples
+    whose labels are not a robot's trials when ``mirror_trials`` is off), with features; ``rescaled`` marks the
+    samples that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask.
 
     Deterministic for a ``seed``: each image's draws come from its own generator seeded by (seed, image index),
     so the images are worked on ``workers`` at a time (default: one per core, or the Dask cluster's; the maps,

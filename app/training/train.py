@@ -75,7 +75,7 @@ class TrainingConfig:
     examples: ExampleConfig = field(default_factory=ExampleConfig)
     mirror: bool = True
     # Mirror copies of a robot's trial frames too (the simulated Baxter's), or only the labelled datasets' frames
-    # (False: a fifth fewer rows for the shipped recipe; app/training/configs/fast.json).
+    # (False: fewer rows, a faster training; app/training/configs/fast.json).
     mirror_trials: bool = True
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
