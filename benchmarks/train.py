@@ -47,6 +47,7 @@ def run(config: Path | None, out: Path, extra: list[Path] | None = None) -> dict
     report = {
         "datasets": [str(f) for f in folders],
         "config": None if config is None else str(config),
+        "config_text": None if config is None else config.read_text(),  # a temporary file's settings stay on record
         "machine": machine(),
         "train_to_published_s": float(printed.group(1)) if printed else None,
         "command_s": round(command_s, 1),
