@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from app.core.detector import GraspDetector
+from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
 from app.datasets.synthetic import write_cornell_folder, write_jacquard_folder
 from app.errors import ModelStoreError
 from app.store import ModelStore
@@ -228,10 +229,8 @@ def test_a_robots_trial_frames_are_mirrored_only_when_asked() -> None:
     assert not training_rows(samples, seed=0, config=ExampleConfig(random_per_image=2), mirror=False).mirrored.any()
 
 
-def _penalised_log_loss(scorer, features: np.ndarray, labels: np.ndarray, c: float) -> float:
+def _penalised_log_loss(scorer: StripLinearScorer, features: np.ndarray, labels: np.ndarray, c: float) -> float:
     """scikit-learn's L2 logistic objective in the standardised space the scorer was fitted in."""
-    from app.core.linear_scorer import ADDITIVE_COLUMNS
-
     additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)
     scale = additive.std(axis=0)
     scale = np.where(scale > 0, scale, 1.0)
