@@ -75,8 +75,9 @@ class TrainingConfig:
     examples: ExampleConfig = field(default_factory=ExampleConfig)
     mirror: bool = True
     # Mirror copies of a robot's trial frames too (the simulated Baxter's), or only the labelled datasets' frames
-    # (False: fewer rows, a faster training; app/training/configs/fast.json).
-    mirror_trials: bool = True
+    # (False, the default since v0005: a quarter fewer rows on the shipped data and a faster training, with no loss
+    # over three seeds of the object-wise CV; runs nomirror_sim_* of reports/studies).
+    mirror_trials: bool = False
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
     # Two rounds of the search's own candidates (hard negatives, and the positives it finds) rather than the one of

@@ -68,16 +68,20 @@ def _moment_integrals(mask: NDArray[np.bool_], x0: int, y0: int) -> NDArray[np.f
     return out
 
 
-def _window_moments(mask: NDArray[np.bool_], params: NDArray[np.float64], x0: int, y0: int) -> NDArray[np.float64]:
+def _window_moments(frame_mask: NDArray[np.bool_], params: NDArray[np.float64]) -> NDArray[np.float64]:
     """(n, 7) sums of m, m·x, m·y, m·x², m·y², m·x·y over each rectangle's square window (image coordinates), and
-    the window's area."""
-    h, w = mask.shape
-    integral = _moment_integrals(np.ascontiguousarray(mask), x0, y0)
+    the window's area, both clipped to the frame: the whole frame's mask (H, W) is read over the box the windows
+    span, so a rectangle's values are the same whatever other rectangles share its batch."""
+    h, w = frame_mask.shape
     half = WINDOW_SCALE * np.maximum(params[:, 3], params[:, 4]) / 2
-    left = np.clip(np.floor(params[:, 0] - half).astype(int) - x0, 0, w)
-    right = np.clip(np.ceil(params[:, 0] + half).astype(int) + 1 - x0, 0, w)
-    top = np.clip(np.floor(params[:, 1] - half).astype(int) - y0, 0, h)
-    bottom = np.clip(np.ceil(params[:, 1] + half).astype(int) + 1 - y0, 0, h)
+    left = np.clip(np.floor(params[:, 0] - half).astype(int), 0, w)
+    right = np.clip(np.ceil(params[:, 0] + half).astype(int) + 1, 0, w)
+    top = np.clip(np.floor(params[:, 1] - half).astype(int), 0, h)
+    bottom = np.clip(np.ceil(params[:, 1] + half).astype(int) + 1, 0, h)
+    x0, y0 = int(left.min()), int(top.min())
+    box = np.ascontiguousarray(frame_mask[y0 : int(bottom.max()), x0 : int(right.max())])
+    integral = _moment_integrals(box, x0, y0)
+    left, right, top, bottom = left - x0, right - x0, top - y0, bottom - y0
     sums = integral[bottom, right] - integral[top, right] - integral[bottom, left] + integral[top, left]
     area = np.maximum((right - left) * (bottom - top), 1)
     return np.column_stack([sums, area])
@@ -86,8 +90,8 @@ def _window_moments(mask: NDArray[np.bool_], params: NDArray[np.float64], x0: in
 def context_features(
     frame: RGBDFrame, maps: FrameMaps, params: NDArray[np.float64], samples: StripSamples
 ) -> NDArray[np.float32]:
-    """(n, 10) context features of rectangles (n, 5); needs ``maps.foreground``."""
-    if maps.foreground is None:
+    """(n, 10) context features of rectangles (n, 5); needs ``maps.foreground`` and ``maps.frame_foreground``."""
+    if maps.foreground is None or maps.frame_foreground is None:
         raise ValueError("context features need the frame's foreground mask in its maps")
     n = params.shape[0]
     out = np.zeros((n, len(CONTEXT_NAMES)), dtype=np.float64)
@@ -95,8 +99,7 @@ def context_features(
     for strip in range(3):
         picked = samples.strip == strip
         out[:, strip] = on_object[:, picked].mean(axis=1)
-    region = maps.region
-    moments = _window_moments(maps.foreground, params, region.x0, region.y0)
+    moments = _window_moments(maps.frame_foreground, params)
     mass, sx, sy, sxx, syy, sxy, area = moments.T
     present = mass > 0
     safe = np.where(present, mass, 1.0)

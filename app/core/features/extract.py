@@ -89,7 +89,8 @@ def extract(
         return np.zeros((0, layout.size), dtype=np.float32)
     maps = maps_for(frame, params) if maps is None else maps
     if layout.context and maps.foreground is None:
-        maps = dataclasses.replace(maps, foreground=maps.region.cut(_foreground_or_nothing(frame, foreground)))
+        whole = _foreground_or_nothing(frame, foreground)
+        maps = dataclasses.replace(maps, foreground=maps.region.cut(whole), frame_foreground=whole)
     samples = strip_samples(params, maps.region)
 
     def strip_blocks() -> list[NDArray[np.floating]]:

@@ -98,6 +98,9 @@ class FrameMaps:
         points_m: (h, w, 3) float32 organised cloud in the camera optical frame, NaN where missing; ``None``
             without depth and intrinsics.
         foreground: (h, w) bool object mask over the region, when known (context features need it).
+        frame_foreground: the whole frame's object mask (H, W) that ``foreground`` is cut from: the context
+            features' windows reach beyond the region, and read it there, so that a rectangle's features do not
+            depend on the region its batch spans.
     """
 
     region: Region
@@ -105,6 +108,7 @@ class FrameMaps:
     cues: CloudCues | None
     points_m: NDArray[np.float32] | None
     foreground: NDArray[np.bool_] | None = None
+    frame_foreground: NDArray[np.bool_] | None = None
 
     @property
     def surface(self) -> SurfaceMaps | None:
@@ -129,7 +133,7 @@ def frame_maps(
 
     if frame.depth_m is None:
         image_bins()
-        return FrameMaps(region=region, bins=bins, cues=None, points_m=None, foreground=fg)
+        return FrameMaps(region=region, bins=bins, cues=None, points_m=None, foreground=fg, frame_foreground=foreground)
     depth_m = frame.depth_m
 
     def cloud() -> tuple[CloudCues, NDArray[np.float32] | None]:
@@ -146,4 +150,4 @@ def frame_maps(
     # The image filters beside the cloud (:mod:`app.core.parallel`); the cloud's surface fit splits further.
     (cues, points), _ = parallel.run_all([cloud, image_bins])
     bins[N_IMAGE_CHANNELS:] = cues.bins
-    return FrameMaps(region=region, bins=bins, cues=cues, points_m=points, foreground=fg)
+    return FrameMaps(region=region, bins=bins, cues=cues, points_m=points, foreground=fg, frame_foreground=foreground)

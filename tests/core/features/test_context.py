@@ -10,6 +10,7 @@ from app.core.features.extract import extract, maps_for
 from app.core.features.maps import frame_maps
 from app.core.features.registry import feature_set
 from app.core.features.strips import strip_samples
+from app.core.foreground import find_foreground
 from app.core.rgbd import RGBDFrame
 from tests.factories import KINECT, make_scene
 
@@ -84,3 +85,20 @@ def test_moment_integrals_equal_opencv_integrals_of_the_moment_planes() -> None:
     m = mask.astype(np.float64)
     planes = np.stack([m, m * xs, m * ys, m * xs * xs, m * ys * ys, m * xs * ys], axis=-1)
     np.testing.assert_array_equal(_moment_integrals(mask, x0, y0), cv2.integral(planes, sdepth=cv2.CV_64F))
+
+
+def test_a_rectangles_context_does_not_depend_on_its_batch() -> None:
+    """The window around a rectangle reaches beyond the region its batch spans: alone, its maps cover it and
+    little else, beside a far rectangle they cover both; its features must be the same bits either way, as they
+    are over the whole frame's maps (what the detector's wider search region gives)."""
+    frame, _ = _bar_frame()
+    objects = find_foreground(frame).objects  # what extract finds itself
+    near = np.array([[100.0, 100.0, 0.0, 60.0, 20.0]])  # on the bar's left end: its window holds more of the bar
+    far = np.array([[280.0, 180.0, 0.3, 20.0, 10.0]])
+    alone = extract(frame, near, feature_set_name="plus-v1")
+    batched = extract(frame, np.vstack([near, far]), feature_set_name="plus-v1")[:1]
+    whole = extract(frame, near, feature_set_name="plus-v1", maps=frame_maps(frame, foreground=objects))
+    np.testing.assert_array_equal(alone, batched)
+    np.testing.assert_array_equal(alone[:, 2110:], whole[:, 2110:])
+    named = dict(zip(CONTEXT_NAMES, alone[0, 2110:], strict=True))
+    assert named["ctx.offset.closing"] > 0.1  # the bar's centroid in the window lies to the right, along +x
