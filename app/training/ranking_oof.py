@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from joblib import Parallel, delayed
 from numpy.typing import NDArray
 from sklearn.model_selection import GroupKFold
 
@@ -134,18 +135,24 @@ def out_of_fold(
             continue
         model = fit_model(rows.subset(train_rows), config, columns)
         detector = GraspDetector(model, DetectorConfig(first_step_weight=0.0))
-        for index in test:
-            sample = samples[index]
-            try:
-                candidates, forest = detector.scored_candidates(sample.frame)
-            except NoObjectFound:
-                continue
-            truths = rectangles_to_array(sample.positives)
-            correct = CORNELL_METRIC.match_matrix(candidates.params, truths).any(axis=1)
-            scored.append(
-                ImageCandidates(sample.sample_id, candidates.params, candidates.scores, forest, correct, fold)
-            )
+        # The held-out images side by side on this machine's threads, each on its own: the same as one at a time.
+        found = Parallel(n_jobs=config.n_jobs, require="sharedmem")(
+            delayed(_held_out_candidates)(detector, samples[index], fold) for index in test
+        )
+        scored += [image for image in found if image is not None]
     return scored, folds, "object" if by_object else "image"
+
+
+def _held_out_candidates(detector: GraspDetector, sample: GraspSample, fold: int) -> ImageCandidates | None:
+    """``sample``'s candidates under ``detector`` (a model that did not see it), or ``None`` when it finds no
+    object."""
+    try:
+        candidates, forest = detector.scored_candidates(sample.frame)
+    except NoObjectFound:
+        return None
+    truths = rectangles_to_array(sample.positives)
+    correct = CORNELL_METRIC.match_matrix(candidates.params, truths).any(axis=1)
+    return ImageCandidates(sample.sample_id, candidates.params, candidates.scores, forest, correct, fold)
 
 
 def _ranked_correct(image: ImageCandidates, weight: float) -> NDArray[np.bool_]:

@@ -8,6 +8,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
+from joblib import Parallel, delayed
+
 from app.datasets.opening import open_dataset
 from app.datasets.sample import GraspSample
 from app.errors import DatasetError
@@ -27,7 +29,11 @@ def load_samples(paths: Sequence[Path], *, locked: Locked = "exclude") -> list[G
     samples: list[GraspSample] = []
     seen: dict[str, Path] = {}
     for path in paths:
-        for sample in open_dataset(Path(path)):
+        dataset = open_dataset(Path(path))
+        # Files read and decoded side by side on this machine's threads (PNG/TIFF decoding releases the GIL), in
+        # the folder's order.
+        loaded = Parallel(n_jobs=-1, require="sharedmem")(delayed(dataset.load)(i) for i in dataset.sample_ids)
+        for sample in loaded:
             if sample.sample_id in seen:
                 raise DatasetError(f"sample {sample.sample_id!r} is in both {seen[sample.sample_id]} and {path}")
             seen[sample.sample_id] = Path(path)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from joblib import Parallel, delayed
 from numpy.typing import NDArray
 from sklearn.linear_model import LogisticRegression
 from sklearn.preprocessing import StandardScaler
@@ -247,7 +248,11 @@ def fit_scorer(
 def training_frames(samples: Sequence[GraspSample], config: TrainingConfig) -> tuple[list[GraspSample], list[bool]]:
     """The samples at the canonical scale (:mod:`app.training.canonical_samples`), then their rescaled copies, and
     which of them are copies."""
-    canonical = [canonical_sample(s, config.scale, config.foreground) for s in samples]
+    # Frames side by side on this machine's threads (the foreground and the resampling release the GIL for most of
+    # their work); each frame on its own, so the result is the same as one at a time.
+    canonical = Parallel(n_jobs=config.n_jobs, require="sharedmem")(
+        delayed(canonical_sample)(s, config.scale, config.foreground) for s in samples
+    )
     copies = [rescaled_sample(s, factor) for factor in config.scale_augment for s in canonical]
     return canonical + copies, [False] * len(canonical) + [True] * len(copies)
 
