@@ -40,6 +40,16 @@ def rows(samples) -> LabelledFeatures:
     return training_rows(samples, seed=0, mirror=True, candidate_source=lambda s: detector.candidates(s.frame).params)
 
 
+def test_held_out_images_searched_side_by_side_give_what_one_at_a_time_gives(samples, rows) -> None:
+    serial, _, _ = out_of_fold(rows, samples, SMALL, 3)
+    threaded, _, _ = out_of_fold(rows, samples, dataclasses.replace(SMALL, n_jobs=2), 3)
+    assert [i.sample_id for i in threaded] == [i.sample_id for i in serial]
+    for a, b in zip(threaded, serial, strict=True):
+        np.testing.assert_array_equal(a.params, b.params)
+        np.testing.assert_array_equal(a.forest, b.forest)
+        np.testing.assert_array_equal(a.correct, b.correct)
+
+
 def test_every_image_is_scored_by_a_model_that_never_saw_its_object(samples, rows, monkeypatch) -> None:
     fitted_on: list[set[str]] = []
     real_fit = train_module.fit_model

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from app.datasets.opening import open_dataset
 from app.datasets.sample import GraspSample
 from app.datasets.synthetic import write_cornell_folder, write_jacquard_folder
 from app.errors import DatasetError
@@ -37,6 +38,9 @@ def test_several_folders_read_together_with_the_lockbox(folders, locked, images:
     assert len(samples) == images
     assert any(is_locked(s) for s in samples) == has_locked
     assert {s.dataset for s in samples} == ({"cornell"} if locked == "only" else {"cornell", "jacquard"})
+    if locked == "include":  # read side by side, kept in each folder's own order
+        in_order = [s.sample_id for folder in folders for s in open_dataset(folder)]
+        assert [s.sample_id for s in samples] == in_order
 
 
 def test_the_lockbox_names_what_was_drawn() -> None:
