@@ -86,6 +86,8 @@ class _Worker:
                 )
             return 1
         cv = result.cross_validation
+        # Logged before the record says succeeded: whoever sees that state finds the line in the job's log tail.
+        print(f"published {record.name} {result.published.version}", flush=True)
         with self.guard:
             self.jobs.update(
                 self.job_id,
@@ -96,7 +98,6 @@ class _Worker:
                 version=result.published.version,
                 cross_validation=None if cv is None else {k: cv.get(k) for k in ("split", "folds", "mean", "seconds")},
             )
-        print(f"published {record.name} {result.published.version}", flush=True)
         return 0
 
 
