@@ -69,3 +69,31 @@ def test_one_job_per_name_and_the_lock_lives_with_the_holder(tmp_path: Path) -> 
         holder.send_signal(signal.SIGKILL)  # however the holder ends, the kernel drops its lock
         holder.wait()
     os.close(store.claim("grasp-forest", "d" * 32))
+
+
+def test_the_worker_logs_its_version_before_its_record_says_succeeded(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Whoever reads the record as succeeded must find the published line in the job's log (the worker's stdout)."""
+    from types import SimpleNamespace
+
+    from app.training import worker as worker_module
+
+    store = JobStore(tmp_path)
+    record = _record(store)
+    (store.folder(record.job_id) / jobs_module.CONFIG).write_text("{}")
+    result = SimpleNamespace(published=SimpleNamespace(version="v0007"), cross_validation=None)
+    monkeypatch.setattr(worker_module, "train_and_publish", lambda *args, **kwargs: result)
+    monkeypatch.setattr(worker_module._Worker, "_heartbeat", lambda self: None)
+    logged_when_succeeded: list[str] = []
+    real_update = JobStore.update
+
+    def update(self: JobStore, job_id: str, **changes: object) -> JobRecord:
+        if changes.get("state") == JobState.SUCCEEDED:
+            logged_when_succeeded.append(capsys.readouterr().out)
+        return real_update(self, job_id, **changes)
+
+    monkeypatch.setattr(JobStore, "update", update)
+    assert worker_module._Worker(store.folder(record.job_id)).run() == 0
+    assert store.get(record.job_id).state == JobState.SUCCEEDED
+    assert len(logged_when_succeeded) == 1 and "published grasp-forest v0007" in logged_when_succeeded[0]
