@@ -72,6 +72,8 @@ def _window_moments(frame_mask: NDArray[np.bool_], params: NDArray[np.float64]) 
     """(n, 7) sums of m, m·x, m·y, m·x², m·y², m·x·y over each rectangle's square window (image coordinates), and
     the window's area, both clipped to the frame: the whole frame's mask (H, W) is read over the box the windows
     span, so a rectangle's values are the same whatever other rectangles share its batch."""
+    if params.shape[0] == 0:
+        return np.zeros((0, 7))
     h, w = frame_mask.shape
     half = WINDOW_SCALE * np.maximum(params[:, 3], params[:, 4]) / 2
     left = np.clip(np.floor(params[:, 0] - half).astype(int), 0, w)

@@ -102,3 +102,10 @@ def test_a_rectangles_context_does_not_depend_on_its_batch() -> None:
     np.testing.assert_array_equal(alone[:, 2110:], whole[:, 2110:])
     named = dict(zip(CONTEXT_NAMES, alone[0, 2110:], strict=True))
     assert named["ctx.offset.closing"] > 0.1  # the bar's centroid in the window lies to the right, along +x
+
+
+def test_no_rectangles_give_no_window_moments() -> None:
+    from app.core.features.context import _window_moments
+
+    _, mask = _bar_frame()
+    assert _window_moments(mask, np.zeros((0, 5))).shape == (0, 7)
