@@ -76,9 +76,8 @@ class TrainingConfig:
     examples: ExampleConfig = field(default_factory=ExampleConfig)
     mirror: bool = True
     # Mirror copies of a robot's trial frames too (the simulated Baxter's), or only the labelled datasets' frames
-    # (False, the default since v0005: a quarter fewer rows on the shipped data and a faster training; over three
-    # seeds of the object-wise CV the same Cornell + Jacquard total as mirrored, Cornell higher and Jacquard lower,
-    # within one seed's spread; runs nomirror_sim_* of reports/studies).
+    # (False, the default since v0005: fewer rows and a faster training, with no difference on Cornell + Jacquard
+    # that three seeds of the object-wise CV could show; runs nomirror_sim_* of reports/studies).
     mirror_trials: bool = False
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
