@@ -89,7 +89,7 @@ class TrainingConfig:
     # The scorer's solver: scikit-learn's default L-BFGS on float64 rows, or Newton steps with a Cholesky solve on
     # float32 rows ("newton-cholesky": a few passes over the rows, to nearer the optimum than L-BFGS stops;
     # app/training/configs/fast.json).
-    scorer_solver: Literal["lbfgs", "newton-cholesky"] = "lbfgs"
+    scorer_solver: Literal["lbfgs", "lbfgs-float32", "newton-cholesky"] = "lbfgs"
     cv_folds: int = 5
     n_jobs: int = -1
     # The canonical scale frames are brought to before anything is learnt (app.core.scale); {"mode": "none"} uses
@@ -129,7 +129,7 @@ class TrainingConfig:
         except KeyError as error:
             raise ValueError(error.args[0]) from None
         _check_choice("calibration", self.calibration, ("platt", "isotonic"))
-        _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "newton-cholesky"))
+        _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "lbfgs-float32", "newton-cholesky"))
         for key in ("mirror", "mirror_trials", "select_features"):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"{key} must be true or false, got {getattr(self, key)!r}")
@@ -218,21 +218,26 @@ def fit_scorer(
     labels: NDArray[np.int8],
     c: float,
     seed: int,
-    solver: Literal["newton-cholesky", "lbfgs"] = "lbfgs",
+    solver: Literal["lbfgs", "lbfgs-float32", "newton-cholesky"] = "lbfgs",
 ) -> StripLinearScorer:
     """The first-step linear scorer: L2 logistic regression on the standardised additive histograms.
 
-    ``lbfgs`` standardises in float64 (scikit-learn's L-BFGS needs it) and stops at its default tolerance;
-    ``newton-cholesky`` standardises in float32 (half the memory each pass reads; the means and spreads are
-    accumulated in float64) and takes a few Newton steps to the same optimum, closer to it than L-BFGS stops."""
-    if solver == "newton-cholesky":
+    ``lbfgs`` standardises in float64 and runs scikit-learn's L-BFGS on float64 rows to its default tolerance;
+    ``lbfgs-float32`` and ``newton-cholesky`` standardise in float32 (half the memory each pass reads; the means and
+    spreads are accumulated in float64). ``lbfgs-float32`` runs the same L-BFGS on those rows and stops at the same
+    tolerance, near where the float64 run stops; ``newton-cholesky`` takes a few Newton steps to the same optimum,
+    closer to it than L-BFGS stops."""
+    if solver in ("lbfgs-float32", "newton-cholesky"):
         additive32 = features[:, ADDITIVE_COLUMNS]
         mean = additive32.mean(axis=0, dtype=np.float64)
         spread = additive32.std(axis=0, dtype=np.float64)
         scale = np.where(spread > 0, spread, 1.0)
         additive32 -= mean.astype(np.float32)  # a fresh copy (fancy indexing), so in place is safe
         additive32 /= scale.astype(np.float32)
-        model = LogisticRegression(C=c, solver="newton-cholesky", max_iter=100, random_state=seed)
+        if solver == "newton-cholesky":
+            model = LogisticRegression(C=c, solver="newton-cholesky", max_iter=100, random_state=seed)
+        else:
+            model = LogisticRegression(C=c, max_iter=5000, random_state=seed)
         model.fit(additive32, labels)
     else:
         additive = features[:, ADDITIVE_COLUMNS].astype(np.float64)

@@ -252,6 +252,19 @@ def test_the_newton_scorer_reaches_the_lbfgs_optimum_or_nearer(rows) -> None:
     )
 
 
+def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
+    """The same L-BFGS on float32 rows stops where the float64 run does: the same scores and objective to within
+    rounding (unlike Newton's steps, it is not meant to go further)."""
+    float32 = fit_scorer(rows.features, rows.labels, 0.05, 0, "lbfgs-float32")
+    float64 = fit_scorer(rows.features, rows.labels, 0.05, 0, "lbfgs")
+    a = float32.score(rows.features).astype(np.float64)
+    b = float64.score(rows.features).astype(np.float64)
+    assert np.corrcoef(a, b)[0, 1] > 0.9999
+    assert np.abs(a - b).mean() < 1e-3 * b.std()  # Newton's steps, which go further, differ by ~7e-3 here
+    loss32 = _penalised_log_loss(float32, rows.features, rows.labels, 0.05)
+    assert abs(loss32 - _penalised_log_loss(float64, rows.features, rows.labels, 0.05)) <= 1e-5 * loss32
+
+
 @pytest.mark.parametrize(
     ("values", "message"),
     [
