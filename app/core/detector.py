@@ -170,10 +170,16 @@ class GraspDetector:
         params = candidates.params if view.identity else view.to_frame(candidates.params)
         return Candidates(params, candidates.scores, candidates.evaluated), self.model.probability(features)
 
-    def candidates(self, frame: RGBDFrame, *, mask: NDArray[np.bool_] | None = None) -> Candidates:
+    def candidates(
+        self, frame: RGBDFrame, *, mask: NDArray[np.bool_] | None = None, foreground: Foreground | None = None
+    ) -> Candidates:
         """The first step's candidates alone (what the forest would rank) for the primary object, best first, in
-        frame pixels."""
-        foreground = find_foreground(frame, mask=mask, config=self.foreground_config)
+        frame pixels; ``foreground``: the frame's automatic foreground under this detector's cues, when the caller
+        has found it already (training finds each frame's once), instead of finding it here."""
+        if foreground is not None and mask is not None:
+            raise ValueError("give a mask or a foreground found already, not both")
+        if foreground is None:
+            foreground = find_foreground(frame, mask=mask, config=self.foreground_config)
         _, view, viewed, plan = self._view(frame, foreground, None)
         candidates = self._first_step(view, viewed, plan, self.config.search)[1]
         if view.identity:

@@ -27,13 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.foreground import Foreground
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import iou_matrix, normalise_angle, rectangles_to_array
 from app.datasets.sample import GraspSample
 
 KINDS: tuple[str, ...] = ("labelled", "random", "rotated", "shifted", "scaled", "search")
-#: A source of extra candidate rectangles (n, 5) for a sample, e.g. the detector's first step.
-CandidateSource = Callable[[GraspSample], NDArray[np.float64]]
+#: A source of extra candidate rectangles (n, 5) for a sample, e.g. the detector's first step; it is handed the
+#: sample's automatic foreground when the caller has found it already (``None``: not found yet).
+CandidateSource = Callable[[GraspSample, Foreground | None], NDArray[np.float64]]
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,10 @@ from app.core.features.extract import extract
 from app.core.features.registry import DEFAULT_FEATURE_SET
 from app.core.foreground import ForegroundConfig
 from app.datasets.sample import GraspSample
+from app.errors import NoObjectFound
 from app.training.augment import mirror_sample
 from app.training.examples import CandidateSource, ExampleConfig, image_examples
+from app.training.foreground_memo import ForegroundMemo
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,10 +67,12 @@ def _rows(
     feature_set_name: str,
     rescaled: bool = False,
     foreground: ForegroundConfig | None = None,
+    objects: NDArray[np.bool_] | None = None,
 ):
     n = len(labels)
+    features = extract(sample.frame, params, feature_set_name=feature_set_name, foreground=foreground, objects=objects)
     return {
-        "features": extract(sample.frame, params, feature_set_name=feature_set_name, foreground=foreground),
+        "features": features,
         "labels": labels.astype(np.int8),
         "sample_ids": np.full(n, sample.sample_id),
         "object_ids": np.full(n, sample.object_id or ""),
@@ -106,10 +110,14 @@ def training_rows(
     rescaled: Sequence[bool] | None = None,
     foreground: ForegroundConfig | None = None,
     workers: int | None = None,
+    foregrounds: ForegroundMemo | None = None,
 ) -> LabelledFeatures:
     """Labelled and mined rectangles of every sample and, with ``mirror``, of its mirror image (only for samples
     whose labels are not a robot's trials when ``mirror_trials`` is off), with features; ``rescaled`` marks the
-    samples that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask.
+    samples that are rescaled copies of others; ``foreground`` sets the cues of the context features' mask;
+    ``foregrounds`` (with the same cues) keeps each frame's foreground from one call to the next, keyed by the
+    sample's index and whether it is the mirrored copy, so ``samples`` must be the same list in every call that
+    shares it. The candidate source is handed the foreground found (``None`` without ``foregrounds``).
 
     Deterministic for a ``seed``: each image's draws come from its own generator seeded by (seed, image index),
     so the images are worked on ``workers`` at a time (default: one per core, or the Dask cluster's; the maps,
@@ -129,11 +137,26 @@ def training_rows(
         index, copy_index, mirrored = job
         copy = mirror_sample(samples[index]) if mirrored else samples[index]
         rng = np.random.default_rng([seed, index, copy_index])
-        candidates = candidate_source(copy) if candidate_source is not None else None
+        found, objects = None, None
+        if foregrounds is not None:
+            try:
+                found = foregrounds.find((index, mirrored), copy.frame)
+                objects = found.objects
+            except NoObjectFound:
+                objects = np.zeros(copy.frame.shape, dtype=bool)  # what the context features read without a memo
+        candidates = candidate_source(copy, found) if candidate_source is not None else None
         examples = image_examples(copy, rng, config, candidates)
         is_copy = bool(rescaled[index]) if rescaled is not None else False
         return _rows(
-            copy, examples.params, examples.labels, examples.kinds, mirrored, feature_set_name, is_copy, foreground
+            copy,
+            examples.params,
+            examples.labels,
+            examples.kinds,
+            mirrored,
+            feature_set_name,
+            is_copy,
+            foreground,
+            objects,
         )
 
     # joblib, so that a Dask backend (app.training.backend) spreads the images over a cluster; here, threads.

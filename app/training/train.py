@@ -26,7 +26,7 @@ from sklearn.preprocessing import StandardScaler
 from app.core.calibration import CalibrationMethod
 from app.core.detector import GraspDetector
 from app.core.features.registry import feature_groups, feature_set
-from app.core.foreground import ForegroundConfig
+from app.core.foreground import Foreground, ForegroundConfig
 from app.core.forest import WeightedRandomForestClassifier
 from app.core.grasp_model import GraspModel
 from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
@@ -35,6 +35,7 @@ from app.datasets.sample import GraspSample
 from app.errors import NoObjectFound
 from app.training.canonical_samples import canonical_sample, rescaled_sample
 from app.training.examples import ExampleConfig
+from app.training.foreground_memo import ForegroundMemo
 from app.training.labelled_features import LabelledFeatures, training_rows
 from app.training.ranking_oof import choose_ranking
 
@@ -337,6 +338,8 @@ def train_model(
     report = on_stage or (lambda _stage: None)
     report("features")
     samples, rescaled = training_frames(samples, config)
+    # Each frame's foreground once for every round (the context features' mask and the search's object).
+    foregrounds = ForegroundMemo(config.foreground)
     rows = training_rows(
         samples,
         seed=config.seed,
@@ -347,15 +350,18 @@ def train_model(
         progress=progress,
         rescaled=rescaled,
         foreground=config.foreground,
+        foregrounds=foregrounds,
     )
     model = fit_model(rows, config, search_only=config.search_rounds > 0)
     for round_index in range(config.search_rounds):
         report(f"search round {round_index + 1}")
         detector = GraspDetector(model)
 
-        def search_candidates(sample: GraspSample, detector: GraspDetector = detector) -> NDArray[np.float64]:
+        def search_candidates(
+            sample: GraspSample, found: Foreground | None, detector: GraspDetector = detector
+        ) -> NDArray[np.float64]:
             try:
-                return detector.candidates(sample.frame).params
+                return detector.candidates(sample.frame, foreground=found).params
             except NoObjectFound:
                 return np.zeros((0, 5))
 
@@ -370,6 +376,7 @@ def train_model(
             progress=progress,
             rescaled=rescaled,
             foreground=config.foreground,
+            foregrounds=foregrounds,
         )
         model = fit_model(rows, config, search_only=round_index < config.search_rounds - 1)
         logger.info(

@@ -37,7 +37,9 @@ def rows(samples) -> LabelledFeatures:
     """Their training rows, with the first step's candidates (kind search), and their mirror images."""
     first = fit_model(training_rows(samples, seed=0, mirror=False), SMALL)
     detector = GraspDetector(first)
-    return training_rows(samples, seed=0, mirror=True, candidate_source=lambda s: detector.candidates(s.frame).params)
+    return training_rows(
+        samples, seed=0, mirror=True, candidate_source=lambda s, _found: detector.candidates(s.frame).params
+    )
 
 
 def test_held_out_images_searched_side_by_side_give_what_one_at_a_time_gives(samples, rows) -> None:

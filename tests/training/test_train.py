@@ -211,7 +211,7 @@ def test_search_rounds_before_the_last_need_no_forest() -> None:
             frames,
             seed=config.seed,
             feature_set_name=config.feature_set,
-            candidate_source=lambda s, d=detector: d.candidates(s.frame).params,
+            candidate_source=lambda s, _found, d=detector: d.candidates(s.frame).params,
             rescaled=rescaled,
         )
         every_round = fit_model(rows_k, config)

@@ -74,13 +74,15 @@ def extract(
     feature_set_name: str = DEFAULT_FEATURE_SET,
     maps: FrameMaps | None = None,
     foreground: ForegroundConfig | None = None,
+    objects: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float32]:
     """Feature vectors (n, D) float32 of rectangles in ``frame``, D = the feature set's size (2110 for thesis-v1).
 
     ``maps`` may be passed when the caller already has them (the search does); otherwise they are computed over
-    the rectangles' bounding region. Feature sets with context features use ``maps.foreground``, or find the
-    foreground themselves (with the cues of ``foreground``, the default ones when ``None``) when the maps lack it.
-    Deterministic: the same inputs give the same bits.
+    the rectangles' bounding region. Feature sets with context features use ``maps.foreground``; when the maps lack
+    it, ``objects`` (the frame's object mask, :attr:`Foreground.objects`, when the caller has it: training finds each
+    frame's once), or else the foreground found here with the cues of ``foreground`` (the default ones when
+    ``None``). Deterministic: the same inputs give the same bits.
     """
     layout = feature_set(feature_set_name)
     params = rectangle_params(rectangles)
@@ -88,8 +90,10 @@ def extract(
     if n == 0:
         return np.zeros((0, layout.size), dtype=np.float32)
     maps = maps_for(frame, params) if maps is None else maps
+    if objects is not None and objects.shape != frame.shape:
+        raise ValueError(f"objects mask shape {objects.shape} != frame shape {frame.shape}")
     if layout.context and maps.foreground is None:
-        whole = _foreground_or_nothing(frame, foreground)
+        whole = _foreground_or_nothing(frame, foreground) if objects is None else objects
         maps = dataclasses.replace(maps, foreground=maps.region.cut(whole), frame_foreground=whole)
     samples = strip_samples(params, maps.region)
 
