@@ -82,6 +82,9 @@ class TrainingConfig:
     mirror_trials: bool = False
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
+    # The share of the rows the feature-selection forest grows on: a random subset drawn once with the seed, the same
+    # for every tree (1: every row, as before v0006).
+    selection_rows: float = 1.0
     # Two rounds of the search's own candidates (hard negatives, and the positives it finds) rather than the one of
     # earlier versions: in three seeds of the object-wise CV on Cornell and Jacquard (reports/studies/README.md,
     # runs base_* and r2_*) more of Jacquard's left-out views came out right in every seed, Cornell's the same.
@@ -141,6 +144,9 @@ class TrainingConfig:
                 raise ValueError(f"{key} must be one or more percentiles in [0, 100], got {values!r}")
         if not all(isinstance(f, int | float) and 0.1 <= f <= 10 for f in self.scale_augment):
             raise ValueError(f"scale_augment factors must lie in [0.1, 10], got {self.scale_augment!r}")
+        share = self.selection_rows
+        if isinstance(share, bool) or not (isinstance(share, int | float) and 0.0 < share <= 1.0):
+            raise ValueError(f"selection_rows must be a share of the rows in (0, 1], got {share!r}")
         weight = self.first_step_weight
         if weight is not None and not (isinstance(weight, int | float) and 0.0 <= weight <= 1.0):
             raise ValueError(f"first_step_weight must be null or in [0, 1], got {weight!r}")
@@ -207,9 +213,16 @@ def _forest(config: TrainingConfig, weighting: str | None = None) -> WeightedRan
 
 
 def select_columns(features: NDArray[np.float32], labels: NDArray[np.int8], config: TrainingConfig) -> NDArray[np.intp]:
-    """Columns whose forest importance is at least the mean importance (see the module docstring)."""
+    """Columns whose forest importance is at least the mean importance (see the module docstring), the forest
+    grown on ``config.selection_rows`` of the rows (a seeded random subset, in their order)."""
     if not config.select_features:
         return np.arange(features.shape[1])
+    n = features.shape[0]
+    kept = round(n * config.selection_rows)
+    if kept < n:
+        rows = np.sort(np.random.default_rng([config.seed, n]).choice(n, size=kept, replace=False))
+        if len(np.unique(labels[rows])) == 2:  # a subset of one class selects nothing: keep every row then
+            features, labels = features[rows], labels[rows]
     importances = _forest(config, weighting="none").fit(features, labels).feature_importances_
     return np.flatnonzero(importances >= importances.mean())
 
