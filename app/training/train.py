@@ -83,17 +83,20 @@ class TrainingConfig:
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
     # The share of the rows the feature-selection forest grows on: a random subset drawn once with the seed, the same
-    # for every tree (1: every row, as before v0006).
-    selection_rows: float = 1.0
+    # for every tree. Half since v0006 (1: every row, as before): with the float32 scorer below it trained the
+    # shipped data in about 80 s, and over three seeds of the object-wise CV it got 147 of 171 Cornell images and 52
+    # of 60 Jacquard views right against v0005's recipe's 142 and 49 (runs f32half_sim_* of reports/studies).
+    selection_rows: float = 0.5
     # Two rounds of the search's own candidates (hard negatives, and the positives it finds) rather than the one of
     # earlier versions: in three seeds of the object-wise CV on Cornell and Jacquard (reports/studies/README.md,
     # runs base_* and r2_*) more of Jacquard's left-out views came out right in every seed, Cornell's the same.
     search_rounds: int = 2
     scorer_c: float = 0.05
-    # The scorer's solver: scikit-learn's default L-BFGS on float64 rows, or Newton steps with a Cholesky solve on
-    # float32 rows ("newton-cholesky": a few passes over the rows, to nearer the optimum than L-BFGS stops;
-    # app/training/configs/fast.json).
-    scorer_solver: Literal["lbfgs", "lbfgs-float32", "newton-cholesky"] = "lbfgs"
+    # The scorer's solver: scikit-learn's L-BFGS on float32 rows (the default since v0006: half the memory each pass
+    # reads, stopping where the float64 run stops to within rounding), on float64 rows ("lbfgs", v0005 and before),
+    # or Newton steps with a Cholesky solve on float32 rows ("newton-cholesky": to nearer the optimum than L-BFGS
+    # stops; app/training/configs/fast.json).
+    scorer_solver: Literal["lbfgs", "lbfgs-float32", "newton-cholesky"] = "lbfgs-float32"
     cv_folds: int = 5
     n_jobs: int = -1
     # The canonical scale frames are brought to before anything is learnt (app.core.scale); {"mode": "none"} uses

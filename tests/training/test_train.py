@@ -21,6 +21,7 @@ from app.training.train import (
     TrainingConfig,
     fit_model,
     fit_scorer,
+    select_columns,
     selected_per_group,
     train_model,
     training_frames,
@@ -252,6 +253,31 @@ def test_the_newton_scorer_reaches_the_lbfgs_optimum_or_nearer(rows) -> None:
     )
 
 
+def test_the_selection_forest_grows_on_the_configured_share_of_the_rows(rows, monkeypatch) -> None:
+    """``selection_rows`` below 1 fits the selection forest on a seeded random subset of that size (the same for the
+    same seed, another for another seed); 1 fits it on every row."""
+    import app.training.train as train_module
+
+    seen: list[int] = []
+    real_forest = train_module._forest
+
+    def recording(config, weighting=None):
+        forest = real_forest(config, weighting)
+        fit = forest.fit
+        forest.fit = lambda X, y: (seen.append(len(y)), fit(X, y))[1]
+        return forest
+
+    monkeypatch.setattr(train_module, "_forest", recording)
+    n = len(rows.labels)
+    half = dataclasses.replace(SMALL, selection_rows=0.5)
+    first = select_columns(rows.features, rows.labels, half)
+    assert seen == [round(n * 0.5)]
+    assert np.array_equal(first, select_columns(rows.features, rows.labels, half))
+    assert not np.array_equal(first, select_columns(rows.features, rows.labels, dataclasses.replace(half, seed=1)))
+    select_columns(rows.features, rows.labels, SMALL)
+    assert seen[-1] == n
+
+
 def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
     """The same L-BFGS on float32 rows stops where the float64 run does: the same scores and objective to within
     rounding (unlike Newton's steps, it is not meant to go further)."""
@@ -271,6 +297,10 @@ def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
         ({"scorer_solver": "sgd"}, "scorer_solver must be one of"),
         ({"mirror_trials": "yes"}, "mirror_trials must be true or false"),
         ({"mirror": 1}, "mirror must be true or false"),
+        ({"selection_rows": 0}, "selection_rows must be a share"),
+        ({"selection_rows": 1.5}, "selection_rows must be a share"),
+        ({"selection_rows": True}, "selection_rows must be a share"),
+        ({"selection_rows": "half"}, "selection_rows must be a share"),
     ],
 )
 def test_config_refuses_bad_solver_and_switches(values: dict, message: str) -> None:
