@@ -41,11 +41,19 @@ class ForegroundMemo:
     """The automatic foreground (no mask, no ROI) of the frames of one training run, under one set of cues.
 
     Keys name frames: a key must stand for the same frame for the memo's life (training uses the frame's index and
-    whether it is the mirrored copy). Threads may ask for different keys at once."""
+    whether it is the mirrored copy). Threads may ask for different keys at once. A memo pickled (sent to a Dask
+    worker with the rows' tasks, :mod:`app.training.backend`) arrives empty: a copy there could not be shared back,
+    and every task would carry all the masks found so far."""
 
     def __init__(self, config: ForegroundConfig | None = None) -> None:
         self.config = config
         self._kept: dict[Hashable, _Kept | None] = {}
+
+    def __getstate__(self) -> dict:
+        return {"config": self.config}
+
+    def __setstate__(self, state: dict) -> None:
+        self.config, self._kept = state["config"], {}
 
     def find(self, key: Hashable, frame: RGBDFrame) -> Foreground:
         """``frame``'s foreground, found the first time ``key`` is asked for; raises :class:`NoObjectFound` (every

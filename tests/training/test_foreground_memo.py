@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -112,3 +113,12 @@ def test_the_detectors_candidates_take_a_found_foreground_or_a_mask_not_both() -
     assert np.array_equal(detector.candidates(frame).params, detector.candidates(frame, foreground=found).params)
     with pytest.raises(ValueError, match="not both"):
         detector.candidates(frame, mask=found.mask, foreground=found)
+
+
+def test_a_pickled_memo_arrives_empty_and_still_finds() -> None:
+    frame = make_scene(seed=3).sample.frame
+    memo = ForegroundMemo(ForegroundConfig())
+    memo.find("a", frame)
+    copy = pickle.loads(pickle.dumps(memo))
+    assert len(copy) == 0 and copy.config == memo.config
+    assert np.array_equal(copy.find("a", frame).mask, memo.find("a", frame).mask) and len(copy) == 1
