@@ -274,7 +274,7 @@ def test_the_selection_forest_grows_on_the_configured_share_of_the_rows(rows, mo
     assert seen == [round(n * 0.5)]
     assert np.array_equal(first, select_columns(rows.features, rows.labels, half))
     assert not np.array_equal(first, select_columns(rows.features, rows.labels, dataclasses.replace(half, seed=1)))
-    select_columns(rows.features, rows.labels, SMALL)
+    select_columns(rows.features, rows.labels, dataclasses.replace(SMALL, selection_rows=1.0))
     assert seen[-1] == n
 
 
