@@ -83,9 +83,8 @@ class TrainingConfig:
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
     # The share of the rows the feature-selection forest grows on: a random subset drawn once with the seed, the same
-    # for every tree. Half since v0006 (1: every row, as before): with the float32 scorer below it trained the
-    # shipped data in about 80 s, and over three seeds of the object-wise CV it got 147 of 171 Cornell images and 52
-    # of 60 Jacquard views right against v0005's recipe's 142 and 49 (runs f32half_sim_* of reports/studies).
+    # for every tree. Half since v0006 (1: every row, as before), for the training's time: the selection only ranks
+    # features, and three seeds of the object-wise CV showed no loss (runs f32half_sim_* of reports/studies).
     selection_rows: float = 0.5
     # Two rounds of the search's own candidates (hard negatives, and the positives it finds) rather than the one of
     # earlier versions: in three seeds of the object-wise CV on Cornell and Jacquard (reports/studies/README.md,

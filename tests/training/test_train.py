@@ -286,7 +286,7 @@ def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
     a = float32.score(rows.features).astype(np.float64)
     b = float64.score(rows.features).astype(np.float64)
     assert np.corrcoef(a, b)[0, 1] > 0.9999
-    assert np.abs(a - b).mean() < 1e-3 * b.std()  # Newton's steps, which go further, differ by ~7e-3 here
+    assert np.abs(a - b).mean() < 1e-3 * b.std()  # tight enough that Newton's steps, which go further, fail it
     loss32 = _penalised_log_loss(float32, rows.features, rows.labels, 0.05)
     assert abs(loss32 - _penalised_log_loss(float64, rows.features, rows.labels, 0.05)) <= 1e-5 * loss32
 
