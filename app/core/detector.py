@@ -30,10 +30,11 @@ from numpy.typing import NDArray
 
 from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
+from app.core.depth_cues import DepthCues, depth_cues
 from app.core.detection import DetectedObject, Detection, Grasp, ranking_probability, thin
 from app.core.features.extract import extract
 from app.core.features.maps import FrameMaps, Region, frame_maps
-from app.core.foreground import Foreground, ForegroundConfig, find_foreground
+from app.core.foreground import Foreground, ForegroundConfig, find_foreground, is_legacy
 from app.core.grasp_model import GraspModel
 from app.core.gripper import Gripper
 from app.core.rectangles import GraspRectangle
@@ -106,6 +107,13 @@ class GraspDetector:
         frame = RGBDFrame(rgb=rgb, depth_m=depth, intrinsics=CameraIntrinsics(fx=250.0, fy=250.0, cx=w / 2, cy=h / 2))
         self.detect(frame, top_k=1)  # the whole path, second step included
         return time.perf_counter() - start
+
+    def depth_cues(self, depth_m: NDArray[np.float32], intrinsics: CameraIntrinsics | None) -> DepthCues:
+        """The depth-only cues of this detector's automatic foreground (:mod:`app.core.depth_cues`) for a frame
+        whose depth will be ``depth_m`` (:func:`app.core.rgbd.clean_depth`'s result) and camera ``intrinsics``: for
+        :meth:`detect` to take, found before the frame is whole (the service finds them while the colour image
+        decodes)."""
+        return depth_cues(depth_m, intrinsics, legacy=is_legacy(self.foreground_config))
 
     def size_plan(self, view: CanonicalView, depth_m: float | None, gripper: Gripper | None) -> SizePlan:
         """The sizes to search in ``view`` for an object at camera z ``depth_m``: the gripper's when it can be
@@ -197,13 +205,14 @@ class GraspDetector:
         gripper: Gripper | None = None,
         max_objects: int | None = None,
         deadline: Deadline = NO_DEADLINE,
+        depth_cues: DepthCues | None = None,
     ) -> Detection:
         """The ranked grasps of ``frame``; ``mask`` / ``roi`` restrict the search to where the object is known to
         be; ``gripper`` sets the searched sizes (:mod:`app.core.sizes`); at most ``max_objects`` objects are searched
-        (default: the config's). Raises :class:`app.errors.NoObjectFound` when there is no foreground or no
-        candidate fits the primary object, and :class:`app.errors.TimeBudgetExceeded` when ``deadline`` passes
-        before the primary object's grasps are ranked; once they are, a spent budget only leaves the secondary
-        objects out."""
+        (default: the config's); ``depth_cues``: the frame's, from :meth:`depth_cues`, when found already. Raises
+        :class:`app.errors.NoObjectFound` when there is no foreground or no candidate fits the primary object, and
+        :class:`app.errors.TimeBudgetExceeded` when ``deadline`` passes before the primary object's grasps are
+        ranked; once they are, a spent budget only leaves the secondary objects out."""
         return self.detect_with_candidates(
             frame,
             mask=mask,
@@ -213,6 +222,7 @@ class GraspDetector:
             gripper=gripper,
             max_objects=max_objects,
             deadline=deadline,
+            depth_cues=depth_cues,
         )[0]
 
     def detect_with_candidates(
@@ -226,6 +236,7 @@ class GraspDetector:
         gripper: Gripper | None = None,
         max_objects: int | None = None,
         deadline: Deadline = NO_DEADLINE,
+        depth_cues: DepthCues | None = None,
     ) -> tuple[Detection, Candidates]:
         """:meth:`detect`, and the first step's candidates it ranked for the chosen object (frame pixels; for
         recall@K, without a second search)."""
@@ -235,7 +246,7 @@ class GraspDetector:
         if limit < 1:
             raise ValueError(f"max_objects must be at least 1, got {limit}")
         start = time.perf_counter()
-        foreground = find_foreground(frame, mask=mask, roi=roi, config=self.foreground_config)
+        foreground = find_foreground(frame, mask=mask, roi=roi, config=self.foreground_config, depth_cues=depth_cues)
         timings = {"foreground": time.perf_counter() - start}
         results: list[tuple[DetectedObject, Candidates]] = []
         for label in range(1, min(foreground.n_objects, limit) + 1):

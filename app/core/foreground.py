@@ -34,15 +34,20 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.features.cloud_cues import relief_map
+from app.core.depth_cues import (
+    FOREGROUND_WINDOW_PX,
+    SCALE,
+    DepthCues,
+    depth_cues,
+    every,
+    local_mean,
+    working_step,
+)
 from app.core.features.maps import Region
-from app.core.rgbd import CameraIntrinsics, RGBDFrame
-from app.core.support import support_surface
+from app.core.rgbd import RGBDFrame
 from app.errors import NoObjectFound
 
 ForegroundSource = Literal["mask", "roi", "background", "depth+colour", "colour"]
-FOREGROUND_WINDOW_PX = 101
-RELIEF_THRESHOLD_M = 0.008
 COLOUR_THRESHOLD = 40.0
 COLOUR_WINDOW_PX = 61
 MIN_AREA_PX = 150
@@ -50,21 +55,9 @@ MIN_OBJECT_SHARE = 0.2
 NEAR_GAP = 0.03
 RING_PX = 3
 CONTRAST_PASSES = 2
-COARSE = 4
 #: Every how many table pixels enter the median and spread of the colour difference (they need no more).
 STATISTICS_STEP = 7
 MIN_RING_TABLE = 0.8
-#: Frame pixels per working pixel at Cornell's 640 × 480, in which the windows and areas above are given.
-SCALE = 2
-#: The masks are found every ``step`` pixels, ``step`` = the frame's longer side over this (at least 1; 2 for a
-#: 640 × 480 frame, 3 for Jacquard's 1024 × 1024), with every window in those pixels: a finer camera's frame costs
-#: what a coarser one's does, and its windows span the same share of the view.
-WORKING_SIDE_PX = 320
-
-
-def working_step(shape: tuple[int, int]) -> int:
-    """Every how many frame pixels the automatic foreground samples a frame of ``shape`` (see above)."""
-    return max(1, round(max(shape) / WORKING_SIDE_PX))
 
 
 @dataclass(frozen=True)
@@ -173,39 +166,6 @@ def from_background(frame: RGBDFrame) -> NDArray[np.bool_]:
     return model.apply(frame.rgb, learningRate=0.0) > 0
 
 
-def from_depth(depth_m: NDArray[np.floating], window_px: int = FOREGROUND_WINDOW_PX) -> NDArray[np.bool_]:
-    """Raw foreground from depth: relief above ``RELIEF_THRESHOLD_M`` over a ``window_px`` window."""
-    return np.nan_to_num(relief_map(depth_m, window_px | 1), nan=0.0) > RELIEF_THRESHOLD_M
-
-
-def local_mean(
-    values: NDArray[np.float32], weight: NDArray[np.float32], window_px: int
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """The ``weight``-weighted mean of ``values`` (H, W) or (H, W, C) over a ``window_px`` box around each pixel,
-    and the mean weight there. Box means of a wide window are smooth, so they are taken on a grid ``COARSE`` times
-    coarser and interpolated back (a sixteenth of the work; written here because OpenCV's box filter has no
-    weights and no coarse mode)."""
-    h, w = weight.shape
-    small = (max(1, w // COARSE), max(1, h // COARSE))
-    size = (max(1, window_px // COARSE) | 1,) * 2
-    # cv2.multiply: the same float32 products as numpy's broadcast, without its slow strided inner loop.
-    weighted = cv2.multiply(values, cv2.merge([weight] * values.shape[2]) if values.ndim == 3 else weight)
-    total = cv2.blur(cv2.resize(weight, small, interpolation=cv2.INTER_AREA), size)
-    sums = cv2.blur(cv2.resize(weighted, small, interpolation=cv2.INTER_AREA), size)
-    ratio = sums / (np.maximum(total, 1e-3)[..., None] if sums.ndim == 3 else np.maximum(total, 1e-3))
-    mean = cv2.resize(ratio, (w, h), interpolation=cv2.INTER_LINEAR)
-    return mean, cv2.resize(total, (w, h), interpolation=cv2.INTER_LINEAR)
-
-
-def raised_pixels(depth_m: NDArray[np.float32], window_px: int) -> NDArray[np.bool_]:
-    """Pixels more than ``RELIEF_THRESHOLD_M`` closer than the mean depth of a ``window_px`` window around them
-    (:func:`from_depth`'s cue, with the window's mean from :func:`local_mean`)."""
-    valid = np.isfinite(depth_m)
-    z = np.where(valid, depth_m, np.float32(0.0)).astype(np.float32)
-    mean, _ = local_mean(z, valid.astype(np.float32), window_px)
-    return valid & (mean - z > RELIEF_THRESHOLD_M)
-
-
 def _colour_distance(rgb: NDArray[np.uint8], background: NDArray[np.floating]) -> NDArray[np.float32]:
     """Squared RGB distance (H, W) float32 of each pixel from a background colour image."""
     difference = rgb.astype(np.float32) - background
@@ -295,21 +255,9 @@ def _flat_objects(candidates: NDArray[np.bool_], table: NDArray[np.bool_], min_a
     return flat
 
 
-def _depth_and_colour(
-    rgb: NDArray[np.uint8],
-    depth_m: NDArray[np.float32],
-    config: ForegroundConfig,
-    intrinsics: CameraIntrinsics | None = None,
-) -> NDArray[np.bool_]:
-    """Raw depth + colour foreground at the resolution given (half of the frame's; ``intrinsics`` of that
-    resolution)."""
-    # Windows in working pixels (at Cornell's step). The legacy cues keep the exact box means they were tuned with.
-    legacy = not (config.support_outline or config.table_contrast)
-    window = FOREGROUND_WINDOW_PX // SCALE
-    if legacy:
-        raised, support = from_depth(depth_m, window), None
-    else:  # (side by side on two threads they took longer, the GIL shared between them)
-        raised, support = raised_pixels(depth_m, window), support_surface(depth_m, intrinsics)
+def _depth_and_colour(rgb: NDArray[np.uint8], cues: DepthCues, config: ForegroundConfig) -> NDArray[np.bool_]:
+    """Raw depth + colour foreground at the working step (``rgb`` and ``cues`` both at it)."""
+    raised, support = cues.raised, cues.support
     contrast = None
     if support is not None and config.table_contrast:
         # Specks of depth noise above the threshold are not objects (and would cut a flat object into pieces).
@@ -335,36 +283,40 @@ def _depth_and_colour(
     return raw
 
 
-def _every(image: NDArray, step: int) -> NDArray:
-    """Every ``step``-th pixel of ``image`` in both axes, contiguous (``image[::step, ::step]``). Where ``step``
-    divides both sides, OpenCV's nearest-neighbour resize picks exactly those pixels, several times faster than
-    numpy's strided copy of a colour image."""
-    h, w = image.shape[:2]
-    if step == 1:
-        return np.ascontiguousarray(image)
-    if h % step or w % step:
-        return np.ascontiguousarray(image[::step, ::step])
-    return cv2.resize(image, (w // step, h // step), interpolation=cv2.INTER_NEAREST)
+def is_legacy(config: ForegroundConfig) -> bool:
+    """Whether ``config`` is the legacy foreground's (no support surface, no table contrast): its depth cue keeps
+    the exact box means it was tuned with."""
+    return not (config.support_outline or config.table_contrast)
+
+
+def frame_depth_cues(frame: RGBDFrame, config: ForegroundConfig) -> DepthCues | None:
+    """The depth-only cues (:mod:`app.core.depth_cues`) the automatic foreground of ``frame`` under ``config``
+    reads; ``None`` for a frame without depth."""
+    if frame.depth_m is None:
+        return None
+    return depth_cues(frame.depth_m, frame.intrinsics, legacy=is_legacy(config))
 
 
 def _automatic(
-    frame: RGBDFrame, config: ForegroundConfig
+    frame: RGBDFrame, config: ForegroundConfig, cues: DepthCues | None = None
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int32], ForegroundSource]:
     """Background, depth + colour or colour foreground every ``working_step`` pixels, scaled back nearest-neighbour
-    (windows and areas in working pixels, as at Cornell's step of 2)."""
+    (windows and areas in working pixels, as at Cornell's step of 2); ``cues``: the frame's depth cues when the
+    caller found them already."""
     h, w = frame.shape
     step = working_step(frame.shape)
-    small_rgb = _every(frame.rgb, step)
+    small_rgb = every(frame.rgb, step)
     source: ForegroundSource
     if frame.background_rgb is not None:
         raw = from_background(frame)[::step, ::step]
         source = "background"
     elif frame.depth_m is not None:
-        small_depth = _every(frame.depth_m, step)
-        camera = frame.intrinsics
-        if camera is not None:  # the same camera seen every step-th pixel
-            camera = CameraIntrinsics(camera.fx / step, camera.fy / step, camera.cx / step, camera.cy / step)
-        raw, source = _depth_and_colour(small_rgb, small_depth, config, camera), "depth+colour"
+        if cues is None:
+            cues = frame_depth_cues(frame, config)
+        elif not cues.matches(frame.depth_m, is_legacy(config)):
+            raise ValueError("the depth cues given are not those of this frame's depth under this foreground config")
+        assert cues is not None  # the frame has depth
+        raw, source = _depth_and_colour(small_rgb, cues, config), "depth+colour"
     else:
         raw, source = from_colour(small_rgb, COLOUR_WINDOW_PX // SCALE), "colour"
     small, small_all, small_labels = _clean(raw, min_area_px=MIN_AREA_PX / SCALE**2)
@@ -382,9 +334,12 @@ def find_foreground(
     roi: Region | None = None,
     margin_px: int = 0,
     config: ForegroundConfig | None = None,
+    depth_cues: DepthCues | None = None,
 ) -> Foreground:
     """The objects' pixels by the first source available (see the module docstring); ``margin_px`` grows the
-    primary object's bounding region. Raises :class:`NoObjectFound` when nothing is left."""
+    primary object's bounding region; ``depth_cues``: the frame's depth cues (:func:`frame_depth_cues`) when the
+    caller found them already (``ValueError`` when they are another depth's). Raises :class:`NoObjectFound` when
+    nothing is left."""
     source: ForegroundSource
     objects = labels = None
     if mask is not None:
@@ -396,7 +351,7 @@ def find_foreground(
         found[roi.y0 : roi.y1, roi.x0 : roi.x1] = True
         source = "roi"
     else:
-        found, objects, labels, source = _automatic(frame, config or ForegroundConfig())
+        found, objects, labels, source = _automatic(frame, config or ForegroundConfig(), depth_cues)
     x, y, width, height = cv2.boundingRect(found.view(np.uint8))  # of the non-zero pixels; 0 × 0 when none
     if width == 0:
         raise NoObjectFound(f"no object found in the frame (foreground from {source} is empty)")

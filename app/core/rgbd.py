@@ -148,6 +148,19 @@ def _check_size(shape: tuple[int, ...], what: str) -> None:
         raise FrameSizeError(f"{what} is {h}x{w} px; each side must be in [{MIN_SIDE_PX}, {MAX_SIDE_PX}]")
 
 
+def clean_depth(depth_m: NDArray[np.floating]) -> NDArray[np.float32]:
+    """``depth_m`` as :class:`RGBDFrame` holds it: a float32 copy with NaN wherever the value is not a positive
+    number (what a frame built from ``depth_m`` will hold, bit for bit)."""
+    return _cleaned(depth_m)[0]
+
+
+def _cleaned(depth_m: NDArray[np.floating]) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    depth = depth_m.astype(np.float32, copy=True)
+    valid = np.isfinite(depth) & (depth > 0)
+    depth[~valid] = np.nan
+    return depth, valid
+
+
 def _check_rgb(rgb: NDArray, what: str) -> None:
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise FrameShapeError(f"{what} must be H x W x 3, got shape {rgb.shape}")
@@ -195,11 +208,9 @@ class RGBDFrame:
             raise FrameShapeError(f"depth shape {depth.shape} != rgb shape {self.rgb.shape[:2]}")
         if not np.issubdtype(depth.dtype, np.floating):
             raise FrameDtypeError(f"depth must be floating-point metres, got {depth.dtype}")
-        depth = depth.astype(np.float32, copy=True)
-        valid = np.isfinite(depth) & (depth > 0)
+        depth, valid = _cleaned(depth)
         if not valid.any():
             raise EmptyDepthError("depth has no valid pixel (all missing, zero or negative)")
-        depth[~valid] = np.nan
         depth.setflags(write=False)
         valid.setflags(write=False)
         object.__setattr__(self, "depth_m", depth)

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import base64
 import io
+import threading
 from pathlib import Path
 
 import cv2
@@ -11,6 +12,7 @@ import tifffile
 from fastapi.testclient import TestClient
 
 from app.config import Settings
+from app.core.detector import GraspDetector
 from app.core.rgbd import RGBDFrame, depth_to_range
 from app.main import create_app
 from app.store import ModelStore
@@ -127,6 +129,28 @@ def test_mask_and_roi_restrict_the_search(client: TestClient, scene) -> None:
     roi = f"{xs.min()},{ys.min()},{xs.max() + 1},{ys.max() + 1}"
     body = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "roi": roi}).json()
     assert body["inputs_used"]["roi"] and xs.min() - 1 <= body["best"]["x"] <= xs.max() + 1
+
+
+def test_the_depth_cues_are_found_on_the_depth_thread_when_the_foreground_is_automatic(
+    client: TestClient, scene, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    threads: list[str] = []
+    original = GraspDetector.depth_cues
+
+    def recorded(self: GraspDetector, depth_m: np.ndarray, intrinsics):
+        threads.append(threading.current_thread().name)
+        return original(self, depth_m, intrinsics)
+
+    monkeypatch.setattr(GraspDetector, "depth_cues", recorded)
+    response = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS})
+    assert response.status_code == 200, response.text
+    assert response.json()["inputs_used"]["foreground_source"] == "depth+colour"
+    assert len(threads) == 1 and threads[0].startswith("decode-depth")
+    threads.clear()
+    ys, xs = np.nonzero(scene.sample.mask)
+    roi = f"{xs.min()},{ys.min()},{xs.max() + 1},{ys.max() + 1}"
+    assert client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "roi": roi}).status_code == 200
+    assert threads == []  # a request that says where the object is needs no cues
 
 
 @pytest.mark.parametrize(

@@ -10,6 +10,7 @@ from app.core.features.search_maps import angle_score_maps, score_components
 from app.core.foreground import find_foreground
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import GraspRectangle, rectangles_to_array
+from app.core.rgbd import RGBDFrame, clean_depth
 from app.core.search import SearchConfig, cell_nms, first_step
 from app.core.sizes import search_sizes
 from app.training.train import ForestConfig, TrainingConfig, train_model
@@ -141,6 +142,19 @@ def test_grasps_are_ranked_by_the_blended_probability(model, held_out, weight: f
     assert scores == sorted(scores, reverse=True)
     if used == 0.0:
         assert all(g.ranking_score == g.forest_probability for g in detection.grasps)
+
+
+def test_depth_cues_found_beforehand_change_nothing(model, held_out) -> None:
+    detector = GraspDetector(model)
+    for sample in held_out[:3]:
+        source = sample.frame
+        frame = RGBDFrame(rgb=source.rgb, depth_m=source.depth_m, intrinsics=source.intrinsics)
+        cues = detector.depth_cues(clean_depth(source.depth_m), source.intrinsics)
+        given = detector.detect(frame, top_k=3, depth_cues=cues)
+        found = detector.detect(frame, top_k=3)
+        assert given.foreground_source == "depth+colour"
+        assert [g.rectangle for g in given.grasps] == [g.rectangle for g in found.grasps]
+        assert [g.probability for g in given.grasps] == [g.probability for g in found.grasps]
 
 
 def test_roi_restricts_the_search(model, held_out) -> None:

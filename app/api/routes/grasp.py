@@ -18,9 +18,11 @@ from app.api.fields import parse_gripper, parse_intrinsics, parse_roi, parse_tra
 from app.api.schemas import ErrorResponse, GraspOut, GraspResponse, InputsUsed, ObjectOut, PoseOut, ScaleOut, SizesOut
 from app.core.budget import Deadline
 from app.core.decode import MAX_DEPTH_SCALE_M, DepthKind, decode_depth, decode_mask, decode_rgb
+from app.core.depth_cues import DepthCues
 from app.core.detection import DetectedObject, Detection, Grasp
+from app.core.detector import GraspDetector
 from app.core.pose import GraspPose, grasp_pose
-from app.core.rgbd import RGBDFrame
+from app.core.rgbd import CameraIntrinsics, RGBDFrame, clean_depth
 from app.core.search import SearchConfig
 from app.datasets.render import draw_rectangles
 from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, TimeBudgetExceeded, UploadTooLargeError
@@ -28,7 +30,8 @@ from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, TimeB
 MIN_ANGLE_STEP_DEG = 1.0
 
 router = APIRouter(tags=["grasp"])
-#: Decodes a request's depth while its colour image decodes: a Cornell RGB PNG takes ~3.5 ms, its range TIFF ~1.2 ms.
+#: Decodes a request's depth, and finds the foreground's depth cues in it, while its colour image decodes: a Cornell
+#: RGB PNG takes longer to decode than its range TIFF and those cues together.
 _DECODE_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="decode-depth")
 
 _ERRORS = {
@@ -54,6 +57,24 @@ def _read(upload: UploadFile | None, limit: int, what: str) -> bytes | None:
     if not data:
         raise RequestFieldError(f"{what} is empty")
     return data
+
+
+def _depth_and_cues(
+    data: bytes,
+    *,
+    depth_scale: float,
+    kind: DepthKind,
+    intrinsics: CameraIntrinsics | None,
+    max_pixels: int,
+    detector: GraspDetector | None,
+) -> tuple[np.ndarray, DepthCues | None]:
+    """The request's depth, as the frame will hold it, and — when ``detector`` is given (the frame's foreground
+    will be found automatically) — its depth cues (:mod:`app.core.depth_cues`), found on this thread while the
+    request's own decodes the colour image."""
+    depth_m = clean_depth(
+        decode_depth(data, depth_scale=depth_scale, kind=kind, intrinsics=intrinsics, max_pixels=max_pixels)
+    )
+    return depth_m, None if detector is None else detector.depth_cues(depth_m, intrinsics)
 
 
 def _grasp_out(grasp: Grasp) -> GraspOut:
@@ -195,16 +216,19 @@ def grasp(
     rgb_bytes = _read(rgb, limit, "rgb")
     camera = parse_intrinsics(intrinsics)
     depth_bytes = _read(depth, limit, "depth")
-    # The depth decodes on another thread while this one decodes the colour image (both decoders release the GIL).
+    # The depth decodes on another thread while this one decodes the colour image (both decoders release the GIL),
+    # and there the foreground's depth cues are found too, unless the request says where the object is.
+    automatic = mask is None and roi is None and background is None
     pending = None
     if depth_bytes is not None:
         pending = _DECODE_POOL.submit(
-            decode_depth,
+            _depth_and_cues,
             depth_bytes,
             depth_scale=depth_scale,
             kind=depth_kind,
             intrinsics=camera,
             max_pixels=settings.max_pixels,
+            detector=state.detector if automatic else None,
         )
     try:
         rgb_image = decode_rgb(rgb_bytes, max_pixels=settings.max_pixels)  # type: ignore[arg-type]
@@ -212,7 +236,7 @@ def grasp(
         if pending is not None:
             wait([pending])  # the colour image's error is the one reported, as when they decoded in turn
         raise
-    depth_m = None if pending is None else pending.result()
+    depth_m, cues = (None, None) if pending is None else pending.result()
     background_bytes = _read(background, limit, "background")
     mask_bytes = _read(mask, limit, "mask")
     frame = RGBDFrame(
@@ -242,6 +266,7 @@ def grasp(
             gripper=chosen_gripper,
             max_objects=max_objects,
             deadline=deadline,
+            depth_cues=cues,
         )
     except TimeBudgetExceeded:
         metrics.rejected.labels(reason="time_budget").inc()
