@@ -106,7 +106,7 @@ class ObjectOut(BaseModel):
     label: int = Field(description="1 for the primary object (largest and most central), 2, 3 … for the others.")
     bbox: list[int] = Field(description="x0, y0, x1, y1 (x1, y1 exclusive), pixels.", examples=[[280, 210, 352, 300]])
     area_px: int = Field(examples=[4120])
-    mask_png_base64: str = Field(description="The object's mask as a PNG (non-zero = object), base64.")
+    mask_png_base64: str = Field(description="The object's mask as a 1-bit PNG (non-zero = object), base64.")
     best: GraspOut
     pose: PoseOut | None = Field(description="Its best grasp's pose in the camera optical frame, when available.")
 

@@ -236,7 +236,9 @@ def test_objects_carry_a_mask_and_a_best_grasp_each(client: TestClient, scene) -
     objects = body["objects"]
     assert objects and objects[0]["label"] == 1
     for found in objects:
-        mask = cv2.imdecode(np.frombuffer(base64.b64decode(found["mask_png_base64"]), np.uint8), cv2.IMREAD_GRAYSCALE)
+        png = base64.b64decode(found["mask_png_base64"])
+        assert png[24] == 1  # IHDR's bit depth: one bit per pixel
+        mask = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE)
         assert mask.shape == scene.sample.frame.shape and int((mask > 0).sum()) == found["area_px"]
         x0, y0, x1, y1 = found["bbox"]
         assert x0 <= found["best"]["x"] <= x1 and y0 - 1 <= found["best"]["y"] <= y1
