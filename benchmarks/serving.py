@@ -86,14 +86,21 @@ class Served:
 
 @contextmanager
 def serve(
-    store: Path, *, workers: int = 1, env: dict[str, str] | None = None, timeout_s: float = 60.0
+    store: Path,
+    *,
+    workers: int = 1,
+    env: dict[str, str] | None = None,
+    timeout_s: float = 60.0,
+    cwd: Path | None = None,
 ) -> Iterator[Served]:
-    """uvicorn on ``store``'s default model, until the block ends; waits for ``/ready``."""
+    """uvicorn on ``store``'s default model, until the block ends; waits for ``/ready``. ``cwd``: a checkout whose
+    ``app`` to serve (another commit's, in a git worktree), instead of this one's."""
     port = free_port()
-    environment = {**os.environ, "GRASP_MODEL_STORE_DIR": str(store), "GRASP_LOG_LEVEL": "WARNING", **(env or {})}
+    served_store = str(Path(store).resolve())  # absolute: the server may run in another checkout
+    environment = {**os.environ, "GRASP_MODEL_STORE_DIR": served_store, "GRASP_LOG_LEVEL": "WARNING", **(env or {})}
     command = [sys.executable, "-m", "uvicorn", "--factory", "app.main:create_app", "--port", str(port)]
     command += ["--log-level", "warning", "--workers", str(workers)]
-    server = subprocess.Popen(command, env=environment)
+    server = subprocess.Popen(command, env=environment, cwd=cwd)
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + timeout_s
