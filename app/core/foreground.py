@@ -69,12 +69,15 @@ class ForegroundConfig:
         table_contrast: add the pixels that differ from the table's local colour by more than ``contrast_mads``
             times the table's own median absolute deviation of that difference, and at least ``min_contrast``
             (RGB units, 0–441).
+        border_pieces: before the components touching the image border are dropped, free the pieces of them that
+            a depth edge parts from the border (:func:`_border_pieces`; needs the support surface).
     """
 
     support_outline: bool = True
     table_contrast: bool = True
     contrast_mads: float = 8.0
     min_contrast: float = 18.0
+    border_pieces: bool = True
 
 
 #: The foreground as it was before the support surface (for the thesis configuration and comparisons).
@@ -116,13 +119,73 @@ class Foreground:
         return Foreground(mask=mask, region=region, source=self.source, objects=self.objects, labels=self.labels)
 
 
+def _border_pieces(
+    raw: NDArray[np.bool_],
+    smooth: NDArray[np.bool_],
+    min_area_px: float,
+    components: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None,
+) -> NDArray[np.bool_]:
+    """``raw`` with the pieces of its border-touching components that a depth edge parts from the border set apart
+    (``raw`` itself when there are none).
+
+    A component touching the image border is dropped as clutter (:func:`_clean`), and with it anything it has run
+    into: a box standing in front of Cornell's white board merges with the board's raised rim, which reaches the top
+    of the image. Cut along the depth edges (the pixels that are not ``smooth``), such a component falls into pieces;
+    each piece of at least ``min_area_px`` that no longer touches the border is grown back over the cut (two pixels)
+    and kept a pixel apart from the rest, so that it is a component of its own. Components clear of the border are
+    untouched. ``components``: the labels and stats of ``raw`` after :func:`_clean`'s opening, when found already."""
+    if components is None:
+        opened = cv2.morphologyEx(raw.view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        components = cv2.connectedComponentsWithStats(opened, connectivity=8)[1:3]
+    labels, stats = components
+    h, w = raw.shape
+    at_border = _touches_border(stats, h, w)
+    at_border[0] = False
+    if not at_border.any():
+        return raw
+    # (Comparisons with the few border labels, and the pieces' border and areas from their labels: a gather over
+    # the image and OpenCV's statistics each cost several times as much, on every frame that has a border component.)
+    border_labels = np.flatnonzero(at_border)
+    clutter = labels == border_labels[0] if border_labels.size == 1 else np.isin(labels, border_labels)
+    pieces = cv2.morphologyEx((clutter & smooth).view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    count, piece_labels = cv2.connectedComponents(pieces, connectivity=8)
+    on_border = np.zeros(count, dtype=bool)
+    for edge in (piece_labels[0], piece_labels[-1], piece_labels[:, 0], piece_labels[:, -1]):
+        on_border[edge] = True
+    on_border[0] = True  # (the background)
+    if on_border.all():
+        return raw  # every piece still touches the border
+    freed = ~on_border & (np.bincount(piece_labels.ravel(), minlength=count) >= min_area_px)
+    if not freed.any():
+        return raw
+    kernel = np.ones((3, 3), np.uint8)
+    free = freed[piece_labels]
+    for _ in range(2):
+        free |= cv2.dilate(free.view(np.uint8), kernel).view(bool) & clutter
+    rest = clutter & ~cv2.dilate(free.view(np.uint8), kernel).view(bool)
+    return (raw & ~clutter) | free | rest
+
+
+def _touches_border(stats: NDArray[np.int32], h: int, w: int) -> NDArray[np.bool_]:
+    """Per component of ``cv2.connectedComponentsWithStats``'s ``stats``: whether its box touches the image border."""
+    x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    x1, y1 = x0 + stats[:, cv2.CC_STAT_WIDTH], y0 + stats[:, cv2.CC_STAT_HEIGHT]
+    return (x0 == 0) | (y0 == 0) | (x1 == w) | (y1 == h)
+
+
 def _clean(
-    raw: NDArray[np.bool_], min_area_px: float = MIN_AREA_PX
+    raw: NDArray[np.bool_], min_area_px: float = MIN_AREA_PX, smooth: NDArray[np.bool_] | None = None
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int32]]:
     """Opening, then (the primary object's components, every candidate object's components, object labels) — see
-    the module docstring."""
+    the module docstring; with ``smooth`` (the depth's smooth pixels), border-touching components give up the
+    pieces a depth edge parts from the border first (:func:`_border_pieces`)."""
     opened = cv2.morphologyEx(raw.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, labels, stats, centroids = cv2.connectedComponentsWithStats(opened, connectivity=8)
+    if smooth is not None and n > 1:
+        freed = _border_pieces(raw, smooth, min_area_px, (labels, stats))
+        if freed is not raw:  # (rarely: what the pieces change is found again)
+            opened = cv2.morphologyEx(freed.view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+            n, labels, stats, centroids = cv2.connectedComponentsWithStats(opened, connectivity=8)
     empty = np.zeros(raw.shape, dtype=bool)
     if n <= 1:
         return empty, empty, np.zeros(raw.shape, np.int32)
@@ -130,7 +193,7 @@ def _clean(
     areas = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     x0, y0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
     x1, y1 = x0 + stats[1:, cv2.CC_STAT_WIDTH], y0 + stats[1:, cv2.CC_STAT_HEIGHT]
-    candidate = (areas >= min_area_px) & ~((x0 == 0) | (y0 == 0) | (x1 == w) | (y1 == h))
+    candidate = (areas >= min_area_px) & ~_touches_border(stats[1:], h, w)
     if not candidate.any():
         return empty, empty, np.zeros(raw.shape, np.int32)
     # The object: the component with the best area × centrality (objects are placed in view, clutter lies at
@@ -307,6 +370,7 @@ def _automatic(
     step = working_step(frame.shape)
     small_rgb = every(frame.rgb, step)
     source: ForegroundSource
+    smooth = None  # the depth's smooth pixels, where border pieces are freed
     if frame.background_rgb is not None:
         raw = from_background(frame)[::step, ::step]
         source = "background"
@@ -317,9 +381,11 @@ def _automatic(
             raise ValueError("the depth cues given are not those of this frame's depth under this foreground config")
         assert cues is not None  # the frame has depth
         raw, source = _depth_and_colour(small_rgb, cues, config), "depth+colour"
+        if cues.support is not None and config.border_pieces:
+            smooth = cues.support.smooth
     else:
         raw, source = from_colour(small_rgb, COLOUR_WINDOW_PX // SCALE), "colour"
-    small, small_all, small_labels = _clean(raw, min_area_px=MIN_AREA_PX / SCALE**2)
+    small, small_all, small_labels = _clean(raw, min_area_px=MIN_AREA_PX / SCALE**2, smooth=smooth)
     # 0/1 bytes scaled nearest-neighbour stay 0/1, so the result may be viewed as bool without a comparison.
     full = cv2.resize(small.view(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).view(bool)
     full_all = cv2.resize(small_all.view(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).view(bool)

@@ -38,10 +38,12 @@ MIN_SHARE = 0.05
 
 @dataclass(frozen=True, eq=False)
 class SupportSurface:
-    """``surface`` (H, W) bool: the smooth support region; ``outline``: the same with its holes filled."""
+    """``surface`` (H, W) bool: the smooth support region; ``outline``: the same with its holes filled; ``smooth``:
+    every pixel that steps to its neighbours by less than the bound (:func:`smooth_pixels`), on the surface or not."""
 
     surface: NDArray[np.bool_]
     outline: NDArray[np.bool_]
+    smooth: NDArray[np.bool_]
 
 
 def smooth_pixels(depth_m: NDArray[np.floating]) -> NDArray[np.bool_]:
@@ -99,8 +101,8 @@ def _level_part(
 def support_surface(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics | None = None) -> SupportSurface | None:
     """The support surface of a depth image (see the module docstring), ``None`` when no smooth region covers at
     least ``MIN_SHARE`` of it. ``intrinsics`` (of the image as given) split off a wall standing on the surface."""
-    smooth = smooth_pixels(depth_m).view(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(smooth, connectivity=4)
+    smooth = smooth_pixels(depth_m)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(smooth.view(np.uint8), connectivity=4)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -113,4 +115,4 @@ def support_surface(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics 
     cv2.drawContours(outline, contours, -1, 1, thickness=cv2.FILLED)
     if intrinsics is not None:
         surface = _level_part(surface, depth_m, intrinsics)
-    return SupportSurface(surface=surface, outline=outline.view(bool))
+    return SupportSurface(surface=surface, outline=outline.view(bool), smooth=smooth)

@@ -1,10 +1,11 @@
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from app.core.features.maps import Region
-from app.core.foreground import find_foreground
+from app.core.foreground import _border_pieces, find_foreground
 from app.core.rgbd import RGBDFrame
 from app.errors import NoObjectFound
 from tests.factories import make_scene
@@ -58,3 +59,22 @@ def test_an_empty_scene_has_no_object() -> None:
         find_foreground(RGBDFrame(rgb=rgb, depth_m=depth))
     with pytest.raises(NoObjectFound):
         find_foreground(RGBDFrame(rgb=rgb), mask=np.zeros((120, 160), dtype=bool))
+
+
+def test_border_pieces_frees_what_a_depth_edge_parts_from_the_border() -> None:
+    raw = np.zeros((60, 80), dtype=bool)
+    raw[0:10, :] = True  # a band along the top border (a wall's rim)
+    raw[10:40, 30:50] = True  # a blob that has run into it
+    raw[45:55, 5:15] = True  # a blob clear of the border
+    smooth = np.ones(raw.shape, dtype=bool)
+    smooth[10, 30:50] = False  # the depth edge between the band and the first blob
+    freed = _border_pieces(raw, smooth, min_area_px=20)
+    n, labels = cv2.connectedComponents(freed.view(np.uint8), connectivity=8)
+    blob, band, clear = labels[25, 40], labels[2, 40], labels[50, 10]
+    assert n == 4 and len({blob, band, clear}) == 3 and 0 not in {blob, band, clear}
+    assert freed[11:40, 30:50].all() and (freed[45:55, 5:15] == raw[45:55, 5:15]).all()
+    # Without a depth edge nothing is parted, and a mask clear of the border is returned as it is.
+    assert (_border_pieces(raw, np.ones(raw.shape, dtype=bool), min_area_px=20) == raw).all()
+    inside = np.zeros_like(raw)
+    inside[20:30, 20:30] = True
+    assert _border_pieces(inside, smooth, min_area_px=20) is inside

@@ -1,5 +1,6 @@
 """The foreground's failure classes (issue #11), staged on synthetic scenes and on real Cornell development frames:
-a distractor beyond the table's edge, a thin pale object, a low-contrast object, and several objects at once.
+a distractor beyond the table's edge, a thin pale object, a low-contrast object, several objects at once, and an
+object standing against a wall that reaches the image border.
 
 Each case also runs the foreground as it was before the support surface (``LEGACY_FOREGROUND``) and checks that it
 fails there, so the staging reproduces the failure rather than passing whatever the foreground does."""
@@ -13,12 +14,12 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from app.core.foreground import LEGACY_FOREGROUND, find_foreground
+from app.core.foreground import LEGACY_FOREGROUND, ForegroundConfig, find_foreground
 from app.core.rgbd import CameraIntrinsics, RGBDFrame
 from app.core.support import support_surface
 from app.datasets.cornell import CornellDataset
 from app.errors import NoObjectFound
-from tests.factories import make_scene
+from tests.factories import KINECT, make_scene
 from tests.scene_edits import beyond_the_edge, erase, paste, rectangle_mask
 
 DISTRACTOR_WH = (24, 70)
@@ -148,3 +149,66 @@ def test_several_objects_are_each_labelled(make) -> None:
     assert found.n_objects >= 2 and found.labels is not None
     labels_on = {int(np.bincount(found.labels[m].ravel()).argmax()) for m in (obj, second)}
     assert labels_on == {1, 2} or (len(labels_on) == 2 and 0 not in labels_on)
+
+
+def _box_against_a_wall(seed: int) -> tuple[RGBDFrame, NDArray[np.bool_], NDArray[np.bool_] | None]:
+    """A synthetic frame: a table receding up the image, a board standing on it across the whole width (closer
+    towards its top, the room 2.5 m away above it), and a red box standing on the table in front of the board,
+    its top seen against the board's upper part."""
+    rng = np.random.default_rng(seed)
+    h, w = 480, 640
+    y = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    foot = 170
+    depth = np.where(y < foot, 0.80 + 0.0006 * (h - foot) - 0.0004 * (foot - y), 0.80 + 0.0006 * (h - y))
+    rgb = np.full((h, w, 3), 205, np.uint8)
+    rgb[y < foot] = 215
+    depth[y < 30], rgb[y < 30] = 2.5, 90
+    box = np.zeros((h, w), dtype=bool)
+    box[60:300, 280:350] = True
+    depth[box] = depth[300, 315] - 0.20 + 0.0002 * (300 - y[box])
+    rgb[box] = (180, 30, 60)
+    noisy_depth = (depth + rng.normal(0, 0.0008, depth.shape)).astype(np.float32)
+    noisy_rgb = np.clip(rgb + rng.normal(0, 2, rgb.shape), 0, 255).astype(np.uint8)
+    return RGBDFrame(rgb=noisy_rgb, depth_m=noisy_depth, intrinsics=KINECT), box, box
+
+
+def _cornell_box_against_the_board() -> tuple[RGBDFrame, NDArray[np.bool_], NDArray[np.bool_] | None]:
+    """pcd0145: a cereal box standing in front of Cornell's white board, its top seen against the board: the
+    labelled grasps' centres, and no object mask (Cornell has none)."""
+    from tests.conftest import SHARED_DATA
+
+    root = SHARED_DATA / "cornell"
+    if not Path(root).is_dir():
+        pytest.skip(f"real data not present: {root}")
+    sample = CornellDataset(root).load("pcd0145")
+    centres = np.zeros(sample.frame.shape, dtype=bool)
+    for r in sample.positives:
+        centres[round(r.y), round(r.x)] = True
+    return sample.frame, centres, None
+
+
+def _grown(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``mask`` grown by 4 pixels: a grasp centred on the object's edge counts as on it."""
+    return cv2.dilate(mask.view(np.uint8), np.ones((9, 9), np.uint8)).view(bool)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        pytest.param(lambda: _box_against_a_wall(seed=4), id="synthetic"),
+        pytest.param(_cornell_box_against_the_board, id="cornell-pcd0145-cereal-box", marks=pytest.mark.real_data),
+    ],
+)
+def test_an_object_against_a_wall_that_reaches_the_border_is_found(make) -> None:
+    frame, centres, obj = make()
+    found = find_foreground(frame).mask
+    assert _share(_grown(found), centres) > 0.8
+    if obj is not None:  # the object, and not the board with it
+        assert _share(found, obj) > 0.9 and _share(obj, found) > 0.8
+    # Without its pieces freed, the object and the board's raised rim are one component touching the border: dropped.
+    try:
+        old = find_foreground(frame, config=ForegroundConfig(border_pieces=False)).mask
+        missed = _share(_grown(old), centres) < 0.2
+    except NoObjectFound:
+        missed = True
+    assert missed, "the staging reproduces the failure"
