@@ -18,7 +18,10 @@ In order of preference:
 The automatic masks are found on every second pixel of a 640 × 480 frame, every third of a 1024 × 1024 one
 (``working_step``: a mask needs no more, and the window filters cost a quarter or a ninth), and cleaned the same
 way: an opening removes specks; components touching the image border are dropped (on Cornell those are the wall, the
-floor and the table's edge, never the object) and so are those under ``MIN_AREA_PX``. The **primary object** is the
+floor and the table's edge, never the object) and so are those under ``MIN_AREA_PX`` — but first, on the depth +
+colour path, such a component gives up the pieces a depth edge parts from the border (an object that has run into
+the wall's rim, :func:`_border_pieces`). The depth-only cues (what stands out of the depth, the support surface)
+are :mod:`app.core.depth_cues`'s. The **primary object** is the
 component with the best area × centrality, with the components of at least a fifth of its area next to it (their
 boxes within ``NEAR_GAP`` of the image diagonal); every other component of at least ``MIN_OBJECT_SHARE`` of the
 primary's area is another object (``Foreground.labels``: 1 for the primary, 2, 3 … for the others, largest first).

@@ -30,8 +30,8 @@ from app.errors import ModelNotLoaded, PoseUnavailable, RequestFieldError, TimeB
 MIN_ANGLE_STEP_DEG = 1.0
 
 router = APIRouter(tags=["grasp"])
-#: Decodes a request's depth, and finds the foreground's depth cues in it, while its colour image decodes: a Cornell
-#: RGB PNG takes longer to decode than its range TIFF and those cues together.
+#: Decodes a request's depth, and finds the foreground's depth cues in it, while the request's own thread decodes its
+#: colour image (the decoders and most of the cues' work release the GIL).
 _DECODE_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="decode-depth")
 
 _ERRORS = {
@@ -118,7 +118,7 @@ def _object_out(
 ) -> ObjectOut:
     """The object's answer; ``known`` is a grasp whose camera-frame pose is already computed (the overall best)."""
     x, y, w, h = cv2.boundingRect(found.mask.view(np.uint8))
-    # One bit per pixel: a third less time to encode than 8-bit grey (0.3 against 0.5–0.8 ms for a Cornell frame's).
+    # One bit per pixel: quicker to encode than 8-bit grey, and smaller.
     ok, mask_png = cv2.imencode(".png", found.mask.view(np.uint8) * np.uint8(255), [cv2.IMWRITE_PNG_BILEVEL, 1])
     assert ok  # a uint8 mask always encodes
     if known is not None and known[0] is found.best:
