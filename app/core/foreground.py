@@ -17,11 +17,11 @@ In order of preference:
 
 The automatic masks are found on every second pixel of a 640 × 480 frame, every third of a 1024 × 1024 one
 (``working_step``: a mask needs no more, and the window filters cost a quarter or a ninth), and cleaned the same
-way: an opening removes specks; components touching the image border are dropped (on Cornell those are the wall, the
-floor and the table's edge, never the object) and so are those under ``MIN_AREA_PX`` — but first, on the depth +
-colour path, such a component gives up the pieces a depth edge parts from the border (an object that has run into
-the wall's rim, :func:`_border_pieces`). The depth-only cues (what stands out of the depth, the support surface)
-are :mod:`app.core.depth_cues`'s. The **primary object** is the
+way: an opening removes specks; components touching the image border are dropped (on Cornell those are the wall,
+the floor and the table's edge, never the object) and so are those under ``MIN_AREA_PX`` — but first, with
+``border_pieces`` (off by default), such a component on the depth + colour path gives up the pieces a depth edge
+parts from the border (an object that has run into the wall's rim, :func:`_border_pieces`). The depth-only cues
+(what stands out of the depth, the support surface) are :mod:`app.core.depth_cues`'s. The **primary object** is the
 component with the best area × centrality, with the components of at least a fifth of its area next to it (their
 boxes within ``NEAR_GAP`` of the image diagonal); every other component of at least ``MIN_OBJECT_SHARE`` of the
 primary's area is another object (``Foreground.labels``: 1 for the primary, 2, 3 … for the others, largest first).
@@ -73,15 +73,26 @@ class ForegroundConfig:
             times the table's own median absolute deviation of that difference, and at least ``min_contrast``
             (RGB units, 0–441).
         border_pieces: before the components touching the image border are dropped, free the pieces of them that
-            a depth edge parts from the border (:func:`_border_pieces`; needs the support surface).
+            a depth edge parts from the border (:func:`_border_pieces`; needs the support surface). Off by default:
+            it finds the box of Cornell's pcd0145, but the recipe trained with it got fewer development images right
+            in the object-wise CV (``reports/studies/README.md``, runs ``bp_*``).
     """
 
     support_outline: bool = True
     table_contrast: bool = True
     contrast_mads: float = 8.0
     min_contrast: float = 18.0
-    border_pieces: bool = True
+    border_pieces: bool = False
 
+    def fingerprint_text(self) -> str:
+        """Its ``repr`` without the options added since models recorded their cues, where they are off: a model
+        trained as before they existed keeps its fingerprint (:meth:`GraspModel.fingerprint`)."""
+        shown = {k: v for k, v in vars(self).items() if not (k in _ADDED_OFF and v == _ADDED_OFF[k])}
+        return f"ForegroundConfig({', '.join(f'{k}={v!r}' for k, v in shown.items())})"
+
+
+#: Options added after models began to record their cues, with the value that does what the code did before them.
+_ADDED_OFF: dict[str, object] = {"border_pieces": False}
 
 #: The foreground as it was before the support surface (for the thesis configuration and comparisons).
 LEGACY_FOREGROUND = ForegroundConfig(support_outline=False, table_contrast=False)

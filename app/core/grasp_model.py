@@ -127,7 +127,9 @@ class GraspModel:
         if self.calibration is not None:
             add(np.asarray(self.calibration.scores))
             add(np.asarray(self.calibration.probabilities))
-        add((self.scale_config, self.foreground_config, self.size_percentiles))
+        # As repr((scale, foreground, percentiles)) read, with the foreground's text leaving out options added off.
+        foreground = "None" if self.foreground_config is None else self.foreground_config.fingerprint_text()
+        digest.update(f"({self.scale_config!r}, {foreground}, {self.size_percentiles!r})".encode())
         return digest.hexdigest()
 
     def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:

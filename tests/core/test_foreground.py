@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from app.core.features.maps import Region
-from app.core.foreground import _border_pieces, find_foreground
+from app.core.foreground import ForegroundConfig, _border_pieces, find_foreground
 from app.core.rgbd import RGBDFrame
 from app.errors import NoObjectFound
-from tests.factories import make_scene
+from tests.factories import make_grasp_model, make_scene
 
 
 @pytest.fixture(scope="module")
@@ -78,3 +78,16 @@ def test_border_pieces_frees_what_a_depth_edge_parts_from_the_border() -> None:
     inside = np.zeros_like(raw)
     inside[20:30, 20:30] = True
     assert _border_pieces(inside, smooth, min_area_px=20) is inside
+
+
+def test_a_model_records_border_pieces_in_its_fingerprint_only_when_on() -> None:
+    # Off, the text is the one models recorded before the option existed, so their fingerprints still match.
+    before = "ForegroundConfig(support_outline=True, table_contrast=True, contrast_mads=8.0, min_contrast=18.0)"
+    assert ForegroundConfig().fingerprint_text() == before
+    assert ForegroundConfig(border_pieces=True).fingerprint_text() == before[:-1] + ", border_pieces=True)"
+    model = make_grasp_model(seed=5)
+    fingerprints = set()
+    for config in (None, ForegroundConfig(), ForegroundConfig(border_pieces=True)):
+        model.foreground_config = config
+        fingerprints.add(model.fingerprint())
+    assert len(fingerprints) == 3

@@ -199,15 +199,16 @@ def _grown(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
         pytest.param(_cornell_box_against_the_board, id="cornell-pcd0145-cereal-box", marks=pytest.mark.real_data),
     ],
 )
-def test_an_object_against_a_wall_that_reaches_the_border_is_found(make) -> None:
+def test_border_pieces_find_an_object_against_a_wall_that_reaches_the_border(make) -> None:
     frame, centres, obj = make()
-    found = find_foreground(frame).mask
+    found = find_foreground(frame, config=ForegroundConfig(border_pieces=True)).mask
     assert _share(_grown(found), centres) > 0.8
     if obj is not None:  # the object, and not the board with it
         assert _share(found, obj) > 0.9 and _share(obj, found) > 0.8
-    # Without its pieces freed, the object and the board's raised rim are one component touching the border: dropped.
+    # Without its pieces freed (the default), the object and the board's raised rim are one component touching the
+    # border: dropped.
     try:
-        old = find_foreground(frame, config=ForegroundConfig(border_pieces=False)).mask
+        old = find_foreground(frame).mask
         missed = _share(_grown(old), centres) < 0.2
     except NoObjectFound:
         missed = True
