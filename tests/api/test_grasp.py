@@ -158,6 +158,8 @@ def test_the_depth_cues_are_found_on_the_depth_thread_when_the_foreground_is_aut
     [
         (lambda f, d: f.update(rgb=("x.png", b"not an image", "image/png")), 422, "image_decode"),
         (lambda f, d: f.update(depth=("d.png", _depth_png_mm(np.ones((10, 20))), "image/png")), 422, "frame_shape"),
+        # (the depth's cues are found on the decode thread before the frame refuses a depth without a valid pixel)
+        (lambda f, d: f.update(depth=("d.png", _depth_png_mm(np.zeros((480, 640))), "image/png")), 422, "empty_depth"),
         (lambda f, d: d.update(intrinsics="1,2,3"), 422, "invalid_intrinsics"),
         (lambda f, d: d.update(intrinsics="no_such_camera"), 422, "invalid_intrinsics"),
         (lambda f, d: (d.pop("intrinsics"), d.update(depth_kind="range")), 422, "invalid_intrinsics"),
