@@ -47,6 +47,7 @@ def test_cues_found_beforehand_give_the_same_foreground(frame: RGBDFrame, config
     assert found.region == given.region
 
 
+@pytest.mark.real_data
 def test_cues_on_real_cornell_frames_give_the_same_foreground(cornell_dir) -> None:
     dataset = CornellDataset(cornell_dir)
     for sample_id in ("pcd0100", "pcd0145", "pcd0150"):

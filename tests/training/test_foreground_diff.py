@@ -42,6 +42,7 @@ def test_the_command_refuses_a_missing_folder_and_unknown_fields(tmp_path: Path,
     assert capsys.readouterr().err.count("error:") == 2
 
 
+@pytest.mark.real_data
 def test_the_command_runs_on_a_cornell_folder(cornell_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "diff.json"
     assert main(["--dataset", str(cornell_dir), "--after", '{"border_pieces": true}', "--out", str(out)]) == 0
