@@ -51,6 +51,8 @@ class ForestConfig:
     max_features: str | int | float | None = "log2"
     max_depth: int | None = None
     min_samples_split: int = 2
+    # The fewest training rows a leaf may hold (1: grown out fully, the thesis's forest).
+    min_samples_leaf: int = 1
     bootstrap: bool = False
     weighting: Literal["none", "accuracy", "thesis"] = "thesis"
     validation_fraction: float = 0.2
@@ -58,6 +60,7 @@ class ForestConfig:
     def __post_init__(self) -> None:
         _check_int("forest.n_estimators", self.n_estimators, 1, 4096)
         _check_int("forest.min_samples_split", self.min_samples_split, 2, 10**6)
+        _check_int("forest.min_samples_leaf", self.min_samples_leaf, 1, 10**6)
         if self.max_depth is not None:
             _check_int("forest.max_depth", self.max_depth, 1, 1000)
         _check_choice("forest.criterion", self.criterion, ("gini", "entropy", "log_loss"))
@@ -82,6 +85,9 @@ class TrainingConfig:
     mirror_trials: bool = False
     forest: ForestConfig = field(default_factory=ForestConfig)
     select_features: bool = True
+    # Feature groups (app.core.features.registry.feature_groups, e.g. "vfh") the forest never reads: left out before
+    # the selection, so its threshold is the mean importance of the rest. Empty: every group, as the thesis.
+    excluded_feature_groups: tuple[str, ...] = ()
     # The share of the rows the feature-selection forest grows on: a random subset drawn once with the seed, the same
     # for every tree. Half since v0006 (1: every row, as before), for the training's time: the selection only ranks
     # features, and three seeds of the object-wise CV showed no loss (runs f32half_sim_* of reports/studies).
@@ -131,9 +137,16 @@ class TrainingConfig:
         if not isinstance(self.n_jobs, int) or isinstance(self.n_jobs, bool) or self.n_jobs == 0:
             raise ValueError(f"n_jobs must be a non-zero integer (-1: every core), got {self.n_jobs!r}")
         try:
-            feature_set(self.feature_set)
+            names = feature_set(self.feature_set).names
         except KeyError as error:
             raise ValueError(error.args[0]) from None
+        groups = feature_groups(names)
+        excluded = self.excluded_feature_groups
+        if not isinstance(excluded, tuple) or not all(isinstance(g, str) and g in groups for g in excluded):
+            known = f"{self.feature_set}: {', '.join(groups)}"
+            raise ValueError(f"excluded_feature_groups must name groups of the feature set ({known}), got {excluded!r}")
+        if set(excluded) >= set(groups):
+            raise ValueError("excluded_feature_groups leaves the forest no feature")
         _check_choice("calibration", self.calibration, ("platt", "isotonic"))
         _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "lbfgs-float32", "newton-cholesky"))
         for key in ("mirror", "mirror_trials", "select_features"):
@@ -168,6 +181,8 @@ class TrainingConfig:
         for key in ("opening_percentiles", "jaw_percentiles"):
             if key in values:
                 values[key] = tuple(float(v) for v in values[key])
+        if "excluded_feature_groups" in values:
+            values["excluded_feature_groups"] = tuple(values["excluded_feature_groups"])
         if "scale_augment" in values:
             values["scale_augment"] = tuple(float(f) for f in values["scale_augment"])
         return cls(**values)
@@ -206,6 +221,7 @@ def _forest(config: TrainingConfig, weighting: str | None = None) -> WeightedRan
         max_features=f.max_features,
         max_depth=f.max_depth,
         min_samples_split=f.min_samples_split,
+        min_samples_leaf=f.min_samples_leaf,
         bootstrap=f.bootstrap,
         weighting=weighting or f.weighting,  # type: ignore[arg-type]
         validation_fraction=f.validation_fraction,
@@ -214,19 +230,32 @@ def _forest(config: TrainingConfig, weighting: str | None = None) -> WeightedRan
     )
 
 
+def readable_columns(config: TrainingConfig) -> NDArray[np.intp]:
+    """The columns of the feature set the forest may read: all but those of ``config.excluded_feature_groups``."""
+    names = feature_set(config.feature_set).names
+    if not config.excluded_feature_groups:
+        return np.arange(len(names))
+    groups = feature_groups(names)
+    return np.setdiff1d(np.arange(len(names)), np.concatenate([groups[g] for g in config.excluded_feature_groups]))
+
+
 def select_columns(features: NDArray[np.float32], labels: NDArray[np.int8], config: TrainingConfig) -> NDArray[np.intp]:
     """Columns whose forest importance is at least the mean importance (see the module docstring), the forest
-    grown on ``config.selection_rows`` of the rows (a seeded random subset, in their order)."""
+    grown on ``config.selection_rows`` of the rows (a seeded random subset, in their order), among the
+    :func:`readable_columns`."""
+    readable = readable_columns(config)
     if not config.select_features:
-        return np.arange(features.shape[1])
+        return readable
     n = features.shape[0]
     kept = round(n * config.selection_rows)
     if kept < n:
         rows = np.sort(np.random.default_rng([config.seed, n]).choice(n, size=kept, replace=False))
         if len(np.unique(labels[rows])) == 2:  # a subset of one class selects nothing: keep every row then
             features, labels = features[rows], labels[rows]
+    if readable.size < features.shape[1]:
+        features = features[:, readable]
     importances = _forest(config, weighting="none").fit(features, labels).feature_importances_
-    return np.flatnonzero(importances >= importances.mean())
+    return readable[importances >= importances.mean()]
 
 
 def fit_scorer(

@@ -301,8 +301,46 @@ def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
         ({"selection_rows": 1.5}, "selection_rows must be a share"),
         ({"selection_rows": True}, "selection_rows must be a share"),
         ({"selection_rows": "half"}, "selection_rows must be a share"),
+        ({"excluded_feature_groups": ["vfh", "colour"]}, "excluded_feature_groups must name groups"),
+        ({"excluded_feature_groups": "vfh"}, "excluded_feature_groups must name groups"),
+        ({"feature_set": "thesis-v1", "excluded_feature_groups": ["ctx"]}, "excluded_feature_groups must name"),
+        ({"forest": {"min_samples_leaf": 0}}, "forest.min_samples_leaf must be an integer"),
+        ({"forest": {"min_samples_leaf": 2.5}}, "forest.min_samples_leaf must be an integer"),
     ],
 )
 def test_config_refuses_bad_solver_and_switches(values: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         TrainingConfig.from_dict(values)
+
+
+def test_excluded_feature_groups_are_never_read_and_the_rest_selected_as_before(rows) -> None:
+    """Excluding a group leaves its columns out of the selection and the forest; with nothing excluded the
+    selection is what it always was (the columns of a forest on every feature)."""
+    from app.core.features.registry import feature_groups, feature_set
+
+    groups = feature_groups(feature_set("thesis-v1").names)
+    every = select_columns(rows.features, rows.labels, SMALL)
+    config = TrainingConfig.from_dict({**SMALL.as_dict(), "excluded_feature_groups": ["vfh", "img.colour"]})
+    assert config.excluded_feature_groups == ("vfh", "img.colour")
+    kept = select_columns(rows.features, rows.labels, config)
+    assert kept.size > 0
+    assert not np.isin(kept, np.concatenate([groups["vfh"], groups["img.colour"]])).any()
+    assert not np.array_equal(kept, every)
+    model = fit_model(rows, config)
+    np.testing.assert_array_equal(model.selected_columns, kept)
+    assert model.forest.n_features_in_ == kept.size
+    unselected = dataclasses.replace(config, select_features=False)
+    assert select_columns(rows.features, rows.labels, unselected).size == 2110 - 308 - 90
+    with pytest.raises(ValueError, match="leaves the forest no feature"):
+        TrainingConfig(feature_set="thesis-v1", excluded_feature_groups=tuple(groups))
+
+
+def test_a_leaf_size_bounds_every_leaf_of_the_forest(rows) -> None:
+    """``forest.min_samples_leaf`` reaches the trees: no leaf holds fewer training rows."""
+    config = dataclasses.replace(SMALL, forest=ForestConfig(n_estimators=4, min_samples_leaf=10))
+    model = fit_model(rows, config)
+    for tree in model.forest.estimators_:
+        leaves = tree.tree_.children_left == -1
+        assert tree.tree_.n_node_samples[leaves].min() >= 10
+    grown_out = fit_model(rows, dataclasses.replace(SMALL, forest=ForestConfig(n_estimators=4)))
+    assert min(t.tree_.n_node_samples[t.tree_.children_left == -1].min() for t in grown_out.forest.estimators_) < 10
