@@ -181,7 +181,7 @@ class TrainingConfig:
         for key in ("opening_percentiles", "jaw_percentiles"):
             if key in values:
                 values[key] = tuple(float(v) for v in values[key])
-        if "excluded_feature_groups" in values:
+        if isinstance(values.get("excluded_feature_groups"), list):  # anything else is refused by the check
             values["excluded_feature_groups"] = tuple(values["excluded_feature_groups"])
         if "scale_augment" in values:
             values["scale_augment"] = tuple(float(f) for f in values["scale_augment"])
