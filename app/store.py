@@ -14,10 +14,10 @@ A crash at any point leaves either the previous state or the new one: a half-wri
 
 **Loading** checks, in order: the version exists; the artefact's sha256 equals the one in its metadata (a tampered
 or truncated file is refused); the recorded environment is compatible — same Python and numpy major versions,
-scikit-learn and OpenCV minor versions, a known feature set — since tree internals and filter rounding may change
-between them (``pyproject.toml`` pins those two to the minor version the shipped model was made with); and skops
-finds no types beyond :data:`TRUSTED_TYPES` in the file (skops builds objects only from types it is told to trust,
-unlike pickle or joblib, which run arbitrary code).
+scikit-learn and OpenCV minor versions (LightGBM's major one where recorded), a known feature set — since tree
+internals and filter rounding may change between them (``pyproject.toml`` pins those two to the minor version the
+shipped model was made with); and skops finds no types beyond :data:`TRUSTED_TYPES` in the file (skops builds
+objects only from types it is told to trust, unlike pickle or joblib, which run arbitrary code).
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import lightgbm
 import numpy as np
 import sklearn
 import skops
@@ -52,6 +53,7 @@ LATEST = "latest"
 _VERSION_RE = re.compile(r"^v(\d{4,})$")
 #: The only non-builtin types a model file may contain.
 TRUSTED_TYPES: tuple[str, ...] = (
+    "app.core.boosting.BoostedTrees",
     "app.core.calibration.ProbabilityCalibration",
     "app.core.forest.WeightedRandomForestClassifier",
     "app.core.foreground.ForegroundConfig",
@@ -71,6 +73,7 @@ def environment() -> dict[str, str]:
         "scikit-learn": sklearn.__version__,
         "opencv": cv2.__version__,
         "skops": skops.__version__,
+        "lightgbm": lightgbm.__version__,
     }
 
 
@@ -86,6 +89,8 @@ def check_compatible(recorded: dict[str, str], feature_set_name: str) -> None:
     """Raise :class:`ModelIncompatibleError` unless a model made in ``recorded`` can run here."""
     here = environment()
     rules = {"python": _major, "numpy": _major, "scikit-learn": _minor, "opencv": _minor}
+    if "lightgbm" in recorded:  # recorded since the boosted trees; their model text is read by the same major
+        rules["lightgbm"] = _major
     problems = [
         f"{lib} {recorded.get(lib, '?')} (here {here[lib]})"
         for lib, level in rules.items()

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.boosting import BoostedTrees
 from app.core.calibration import ProbabilityCalibration
 from app.core.features.registry import feature_set
 from app.core.foreground import ForegroundConfig
@@ -44,6 +45,8 @@ class GraspModel:
             tries without a gripper (:func:`app.core.sizes.search_sizes`); ``None``: the thesis configuration's.
         positive_weights: (m,) weight of each training positive in those percentiles (one over its image's count,
             so every image counts alike); ``None``: unweighted.
+        booster: boosted trees on the same selected features (:mod:`app.core.boosting`), whose probability is
+            averaged with the forest's; ``None`` (the default, and every model before it): the forest alone.
     """
 
     feature_set_name: str
@@ -58,12 +61,15 @@ class GraspModel:
     foreground_config: ForegroundConfig | None = None
     size_percentiles: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     positive_weights: NDArray[np.float64] | None = None
+    booster: BoostedTrees | None = None
 
     def __post_init__(self) -> None:
         size = feature_set(self.feature_set_name).size
         if self.forest is None:
             if np.asarray(self.selected_columns).size:
                 raise ValueError("a search-only model (no forest) selects no columns")
+            if self.booster is not None:
+                raise ValueError("a search-only model (no forest) has no booster")
             return
         cols = np.asarray(self.selected_columns)
         if cols.ndim != 1 or cols.size == 0 or cols.min() < 0 or cols.max() >= size or (np.diff(cols) <= 0).any():
@@ -72,6 +78,8 @@ class GraspModel:
             raise ValueError(f"forest reads {self.forest.n_features_in_} features, {cols.size} are selected")
         if 1 not in self.forest.classes_:
             raise ValueError(f"forest classes {self.forest.classes_.tolist()} lack the graspable class 1")
+        if self.booster is not None and self.booster.n_features_in_ != cols.size:
+            raise ValueError(f"booster reads {self.booster.n_features_in_} features, {cols.size} are selected")
 
     @property
     def scale(self) -> ScaleConfig:
@@ -130,11 +138,13 @@ class GraspModel:
         # As repr((scale, foreground, percentiles)) read, with the foreground's text leaving out options added off.
         foreground = "None" if self.foreground_config is None else self.foreground_config.fingerprint_text()
         digest.update(f"({self.scale_config!r}, {foreground}, {self.size_percentiles!r})".encode())
+        if self.booster is not None:  # after everything else, so a model without one keeps its fingerprint
+            digest.update(self.booster.digest())
         return digest.hexdigest()
 
     def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:
-        """P(graspable) (n,) for full feature vectors (n, D) of the model's feature set; ``ValueError`` for a
-        search-only model."""
+        """P(graspable) (n,) for full feature vectors (n, D) of the model's feature set: the forest's, or its mean
+        with the booster's when the model has one; ``ValueError`` for a search-only model."""
         if self.forest is None:
             raise ValueError("a search-only model (no forest) cannot rank candidates")
         size = feature_set(self.feature_set_name).size
@@ -142,6 +152,10 @@ class GraspModel:
             raise ValueError(f"expected (n, {size}) {self.feature_set_name} vectors, got shape {features.shape}")
         if features.shape[0] == 0:
             return np.zeros(0)
-        proba = self.forest.predict_proba(features[:, self.selected_columns])
-        graspable = proba[:, int(np.flatnonzero(self.forest.classes_ == 1)[0])]
-        return np.clip(graspable, 0.0, 1.0)  # the weighted vote sum can overshoot 1 by a rounding error
+        selected = features[:, self.selected_columns]
+        proba = self.forest.predict_proba(selected)
+        graspable = np.clip(proba[:, int(np.flatnonzero(self.forest.classes_ == 1)[0])], 0.0, 1.0)
+        # (the clip: the weighted vote sum can overshoot 1 by a rounding error)
+        if self.booster is not None:
+            graspable = 0.5 * (graspable + self.booster.probability(selected))
+        return graspable

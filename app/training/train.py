@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from sklearn.linear_model import LogisticRegression
 from sklearn.preprocessing import StandardScaler
 
+from app.core.boosting import BoostedTrees, BoosterSettings
 from app.core.calibration import CalibrationMethod
 from app.core.detector import GraspDetector
 from app.core.features.registry import feature_groups, feature_set
@@ -84,6 +85,9 @@ class TrainingConfig:
     # that three seeds of the object-wise CV could show; runs nomirror_sim_* of reports/studies).
     mirror_trials: bool = False
     forest: ForestConfig = field(default_factory=ForestConfig)
+    # Boosted trees beside the forest, on the same selected features, their probability averaged with the forest's
+    # (app.core.boosting; beyond the thesis). None: the forest alone.
+    booster: BoosterSettings | None = None
     select_features: bool = True
     # Feature groups (app.core.features.registry.feature_groups, e.g. "vfh") the forest never reads: left out before
     # the selection, so its threshold is the mean importance of the rest. Empty: every group, as the thesis.
@@ -147,6 +151,8 @@ class TrainingConfig:
             raise ValueError(f"excluded_feature_groups must name groups of the feature set ({known}), got {excluded!r}")
         if set(excluded) >= set(groups):
             raise ValueError("excluded_feature_groups leaves the forest no feature")
+        if self.booster is not None and not isinstance(self.booster, BoosterSettings):
+            raise ValueError(f"booster must be null or the booster's settings, got {self.booster!r}")
         _check_choice("calibration", self.calibration, ("platt", "isotonic"))
         _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "lbfgs-float32", "newton-cholesky"))
         for key in ("mirror", "mirror_trials", "select_features"):
@@ -174,6 +180,8 @@ class TrainingConfig:
             values["examples"] = ExampleConfig(**values["examples"])
         if "forest" in values:
             values["forest"] = ForestConfig(**values["forest"])
+        if isinstance(values.get("booster"), dict):  # anything else but null is refused by the check
+            values["booster"] = BoosterSettings(**values["booster"])
         if "scale" in values:
             values["scale"] = ScaleConfig(**values["scale"])
         if "foreground" in values:
@@ -314,8 +322,9 @@ def fit_model(
     *,
     search_only: bool = False,
 ) -> GraspModel:
-    """Select features (unless ``columns`` are given), fit the forest on them and the scorer on the additive
-    histograms; with ``search_only``, the scorer alone (a model that proposes candidates, :class:`GraspModel`)."""
+    """Select features (unless ``columns`` are given), fit the forest (and the booster, when configured) on them and
+    the scorer on the additive histograms; with ``search_only``, the scorer alone (a model that proposes candidates,
+    :class:`GraspModel`)."""
     if len(np.unique(rows.labels)) < 2:
         raise ValueError("training needs both graspable and non-graspable rectangles")
     expected = feature_set(config.feature_set).size
@@ -324,6 +333,7 @@ def fit_model(
             f"rows have {rows.features.shape[1]} features, feature set {config.feature_set} has {expected}"
         )
     forest: WeightedRandomForestClassifier | None = None
+    booster: BoostedTrees | None = None
     if search_only:
         columns = np.zeros(0, dtype=np.intp)
         scorer = fit_scorer(rows.features, rows.labels, config.scorer_c, config.seed, config.scorer_solver)
@@ -338,6 +348,10 @@ def fit_model(
                 columns = select_columns(rows.features, rows.labels, config)
                 logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
             forest = _forest(config).fit(rows.features[:, columns], rows.labels)
+            if config.booster is not None:
+                booster = BoostedTrees.fit(
+                    rows.features[:, columns], rows.labels, config.booster, seed=config.seed, n_jobs=config.n_jobs
+                )
             scorer = scorer_fit.result()
     positives = rows.labels == 1
     labelled = positives & (rows.kinds == "labelled") & ~rows.rescaled & ~rows.trial_labels
@@ -351,6 +365,7 @@ def fit_model(
         feature_set_name=config.feature_set,
         selected_columns=columns,
         forest=forest,
+        booster=booster,
         scorer=scorer,
         positive_sizes_px=rows.params[labelled][:, 3:5].copy(),
         positive_weights=weights,

@@ -306,6 +306,11 @@ def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
         ({"feature_set": "thesis-v1", "excluded_feature_groups": ["ctx"]}, "excluded_feature_groups must name"),
         ({"forest": {"min_samples_leaf": 0}}, "forest.min_samples_leaf must be an integer"),
         ({"forest": {"min_samples_leaf": 2.5}}, "forest.min_samples_leaf must be an integer"),
+        ({"booster": {"n_estimators": 0}}, "booster.n_estimators must be an integer"),
+        ({"booster": {"learning_rate": 0}}, r"booster.learning_rate must be in \(0, 1\]"),
+        ({"booster": {"feature_fraction": 1.5}}, r"booster.feature_fraction must be in \(0, 1\]"),
+        ({"booster": True}, "booster must be null or the booster's settings"),
+        ({"booster": "lightgbm"}, "booster must be null or the booster's settings"),
     ],
 )
 def test_config_refuses_bad_solver_and_switches(values: dict, message: str) -> None:
@@ -344,3 +349,32 @@ def test_a_leaf_size_bounds_every_leaf_of_the_forest(rows) -> None:
         assert tree.tree_.n_node_samples[leaves].min() >= 10
     grown_out = fit_model(rows, dataclasses.replace(SMALL, forest=ForestConfig(n_estimators=4)))
     assert min(t.tree_.n_node_samples[t.tree_.children_left == -1].min() for t in grown_out.forest.estimators_) < 10
+
+
+def test_a_booster_is_fitted_on_the_selected_columns_and_averaged_with_the_forest(rows, tmp_path: Path) -> None:
+    """With ``booster`` set, the model's probability is the mean of the forest's and the booster's, both on the
+    selected columns; the store saves and loads it with the same answers and fingerprint. Without it, the forest
+    alone, as before."""
+    config = TrainingConfig.from_dict({**SMALL.as_dict(), "booster": {"n_estimators": 20, "num_leaves": 7}})
+    assert config.booster is not None and config.booster.n_estimators == 20
+    assert TrainingConfig.from_dict(config.as_dict()) == config
+    model = fit_model(rows, config)
+    plain = fit_model(rows, SMALL)
+    assert plain.booster is None
+    np.testing.assert_array_equal(model.selected_columns, plain.selected_columns)
+    selected = rows.features[:, model.selected_columns]
+    forest = np.clip(model.forest.predict_proba(selected)[:, 1], 0.0, 1.0)
+    boosted = model.booster.probability(selected)
+    assert not np.allclose(forest, boosted)
+    np.testing.assert_allclose(model.probability(rows.features), 0.5 * (forest + boosted))
+    np.testing.assert_array_equal(
+        plain.probability(rows.features), np.clip(plain.forest.predict_proba(selected)[:, 1], 0.0, 1.0)
+    )
+    assert boosted[rows.labels == 1].mean() > boosted[rows.labels == 0].mean() + 0.3
+    # Fitted again with the same seed: the same trees.
+    assert fit_model(rows, config).booster.digest() == model.booster.digest()
+    store = ModelStore(tmp_path / "store")
+    store.publish("grasp-forest", model, {})
+    loaded = store.load("grasp-forest").model
+    np.testing.assert_array_equal(loaded.probability(rows.features), model.probability(rows.features))
+    assert loaded.fingerprint() == model.fingerprint() != plain.fingerprint()
