@@ -8,7 +8,10 @@ held-out images right in each of three pipeline seeds (``reports/studies/listwis
 what the trees before it got wrong; the forest averages trees grown independently, so the two err differently.
 
 The fitted trees are kept as LightGBM's own model text: plain data, which the model store saves and loads without
-trusting any LightGBM type. The booster that predicts is rebuilt from the text when first needed.
+trusting any LightGBM type. Detection walks them packed as the forest's trees are (:mod:`app.core.forest_walk`, one
+compiled walk without the GIL), not through LightGBM's ``predict``, a call with its own checks and threads; the
+packed walk gives LightGBM's raw scores (the same sums of the same leaf values in tree order, the thresholds
+compared as LightGBM compares a float32 feature) and the sigmoid LightGBM applies.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ from typing import Any
 import lightgbm
 import numpy as np
 from numpy.typing import NDArray
+
+from app.core.forest_walk import MISSING_LEFT, PackedForest, float32_at_most
 
 
 @dataclass(frozen=True)
@@ -75,9 +80,11 @@ class BoostedTrees:
     def __init__(self, model_text: str) -> None:
         self.model_text = model_text
         self._booster: lightgbm.Booster | None = None
+        self._packed: tuple[PackedForest, float] | None = None
         self.n_features_in_ = self.booster.num_feature()
         if self.booster.params.get("objective", "binary").split()[0] != "binary":
             raise ValueError(f"a grasp booster is binary, this one is {self.booster.params['objective']!r}")
+        self._packed_trees()  # refuses trees the walk cannot take now, not at the first detection
 
     @classmethod
     def fit(
@@ -109,12 +116,26 @@ class BoostedTrees:
         return self._booster
 
     def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:
-        """P(graspable) (n,) for rows of the ``n_features_in_`` features, on the calling thread alone."""
+        """P(graspable) (n,) for rows of the ``n_features_in_`` features (compared as float32): LightGBM's sigmoid
+        of :meth:`raw_score` (to a rounding of the exponential: LightGBM's C++ ``exp`` and numpy's may differ in
+        the last bit)."""
+        raw = self.raw_score(features)
+        return 1.0 / (1.0 + np.exp(-self._packed_trees()[1] * raw))
+
+    def raw_score(self, features: NDArray[np.floating]) -> NDArray[np.float64]:
+        """The sum of every tree's leaf value (n,), LightGBM's raw score to the bit."""
         if features.ndim != 2 or features.shape[1] != self.n_features_in_:
             raise ValueError(f"expected (n, {self.n_features_in_}) features, got shape {features.shape}")
         if features.shape[0] == 0:
             return np.zeros(0)
-        return np.asarray(self.booster.predict(features, num_threads=1), dtype=np.float64)
+        packed, _ = self._packed_trees()
+        return packed.predict_proba(np.ascontiguousarray(features, dtype=np.float32))[:, 0]
+
+    def _packed_trees(self) -> tuple[PackedForest, float]:
+        """The packed trees and the sigmoid's slope, made from the booster when first needed."""
+        if self._packed is None:
+            self._packed = _pack_dumped_trees(self.booster.dump_model())
+        return self._packed
 
     def digest(self) -> bytes:
         """sha256 of the trees (the model text's tree section, without LightGBM's record of its parameters)."""
@@ -129,3 +150,42 @@ class BoostedTrees:
         self.model_text = state["model_text"]
         self.n_features_in_ = state["n_features_in_"]
         self._booster = None
+        self._packed = None
+
+
+def _pack_dumped_trees(model: dict[str, Any]) -> tuple[PackedForest, float]:
+    """LightGBM's dumped trees as a :class:`PackedForest` whose one "class" value sums to the raw score, and the
+    sigmoid's slope. A split sends a NaN where LightGBM does: its default side when NaNs were seen in training
+    (``missing_type`` NaN), else where 0 goes (``None``: LightGBM reads a NaN as 0). Anything else (categorical
+    splits, zero as missing) is refused."""
+    objective = str(model.get("objective", "binary")).split()
+    slope = float(next((p.split(":")[1] for p in objective[1:] if p.startswith("sigmoid:")), 1.0))
+    records: list[tuple[int, int, int, int]] = []
+    leaf_values: list[float] = []
+    roots: list[int] = []
+
+    def add(node: dict[str, Any]) -> int:
+        index = len(records)
+        records.append((-1, 0, 0, 0))
+        if "leaf_value" in node:
+            records[index] = (-1, 0, len(leaf_values), 0)
+            leaf_values.append(float(node["leaf_value"]))
+            return index
+        if node["decision_type"] != "<=" or node["missing_type"] not in ("None", "NaN"):
+            raise ValueError(f"a {node['decision_type']} split with missing type {node['missing_type']} is not packed")
+        threshold = float(node["threshold"])
+        nan_left = bool(node["default_left"]) if node["missing_type"] == "NaN" else threshold >= 0.0
+        bits = int(float32_at_most(np.array([threshold])).view(np.int32)[0])
+        left = add(node["left_child"])
+        right = add(node["right_child"])
+        records[index] = (int(node["split_feature"]) | (MISSING_LEFT if nan_left else 0), bits, left, right)
+        return index
+
+    for tree in model["tree_info"]:
+        roots.append(add(tree["tree_structure"]))
+    packed = PackedForest(
+        nodes=np.array(records, dtype=np.int32).reshape(-1, 4),
+        leaf_value=np.array(leaf_values, dtype=np.float64).reshape(-1, 1),
+        roots=np.array(roots, dtype=np.int32),
+    )
+    return packed, slope

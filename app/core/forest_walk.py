@@ -31,7 +31,7 @@ from app.core.compiled import jit
 _BLOCK_ROWS = 50
 
 
-def _float32_at_most(values: NDArray[np.float64]) -> NDArray[np.float32]:
+def float32_at_most(values: NDArray[np.float64]) -> NDArray[np.float32]:
     """The largest float32 not above each value."""
     nearest = values.astype(np.float32)
     above = nearest.astype(np.float64) > values
@@ -40,8 +40,8 @@ def _float32_at_most(values: NDArray[np.float64]) -> NDArray[np.float32]:
 
 
 #: Set in a node's feature word when a missing (NaN) value goes left.
-_MISSING_LEFT = 1 << 30
-_FEATURE_BITS = _MISSING_LEFT - 1
+MISSING_LEFT = 1 << 30
+_FEATURE_BITS = MISSING_LEFT - 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,7 +49,7 @@ class PackedForest:
     """Every tree's nodes in one (N, 4) int32 array — one 16-byte record per node, so a step of the walk touches
     one cache line — with the trees' roots in ``roots``.
 
-    A split node holds (feature | ``_MISSING_LEFT`` when a NaN goes left, the threshold's float32 bits, left child,
+    A split node holds (feature | ``MISSING_LEFT`` when a NaN goes left, the threshold's float32 bits, left child,
     right child); a leaf holds (−1, 0, its row of ``leaf_value``, 0).
 
     Attributes:
@@ -69,15 +69,15 @@ class PackedForest:
         """Pack fitted classification trees with their vote weights (trees of weight 0 are left out)."""
         used = [(float(w), tree.tree_) for w, tree in zip(weights, trees, strict=True) if w > 0]
         offsets = np.cumsum([0] + [t.node_count for _, t in used])
-        if offsets[-1] >= _MISSING_LEFT:
+        if offsets[-1] >= MISSING_LEFT:
             raise ValueError(f"{offsets[-1]} nodes are more than a packed forest holds")
         records, values = [], []
         leaves_before = 0
         for (weight, tree), offset in zip(used, offsets, strict=False):
             leaf = tree.children_left < 0
             record = np.zeros((tree.node_count, 4), dtype=np.int32)
-            record[:, 0] = np.where(leaf, -1, tree.feature | np.where(tree.missing_go_to_left, _MISSING_LEFT, 0))
-            record[:, 1] = np.where(leaf, 0, _float32_at_most(tree.threshold)).astype(np.float32).view(np.int32)
+            record[:, 0] = np.where(leaf, -1, tree.feature | np.where(tree.missing_go_to_left, MISSING_LEFT, 0))
+            record[:, 1] = np.where(leaf, 0, float32_at_most(tree.threshold)).astype(np.float32).view(np.int32)
             record[:, 2] = np.where(leaf, leaves_before + np.cumsum(leaf) - 1, tree.children_left + offset)
             record[:, 3] = np.where(leaf, 0, tree.children_right + offset)
             records.append(record)
@@ -147,7 +147,7 @@ def _walk(
                     walking += 1
                     x = rows[first + k, word & _FEATURE_BITS]
                     if math.isnan(x):
-                        lane_node[k] = nodes[node, 2] if word & _MISSING_LEFT else nodes[node, 3]
+                        lane_node[k] = nodes[node, 2] if word & MISSING_LEFT else nodes[node, 3]
                     elif x <= thresholds[node, 1]:
                         lane_node[k] = nodes[node, 2]
                     else:

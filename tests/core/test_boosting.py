@@ -36,6 +36,25 @@ def test_boosted_trees_learn_the_rule_and_survive_pickling_as_their_text() -> No
     assert trees.probability(held_out[:0]).shape == (0,)
 
 
+@pytest.mark.parametrize("nan_in_training", [False, True])
+def test_the_packed_walk_gives_lightgbms_own_probabilities(nan_in_training: bool) -> None:
+    """The compiled walk of the packed trees gives LightGBM's raw scores to the bit, NaNs included (sent to the
+    side LightGBM chose when training saw them, else where 0 goes), and its probabilities to the last bit of the
+    exponential."""
+    features, labels = _rows(0, n=2000)
+    if nan_in_training:
+        features[::7, 1] = np.nan
+    trees = BoostedTrees.fit(features, labels, BoosterSettings(n_estimators=40, num_leaves=15), seed=1, n_jobs=1)
+    held_out, _ = _rows(2, n=500)
+    held_out[::5, 1] = np.nan
+    held_out[::11, 0] = 0.0
+    lightgbms = trees.booster.predict(held_out, raw_score=True, num_threads=1)
+    np.testing.assert_array_equal(trees.raw_score(held_out), lightgbms)
+    assert np.isnan(held_out).any() and np.unique(lightgbms).size > 50
+    expected = trees.booster.predict(held_out, num_threads=1)
+    np.testing.assert_allclose(trees.probability(held_out), expected, rtol=1e-15, atol=0)
+
+
 @pytest.mark.parametrize(
     ("features", "labels", "expectation"),
     [

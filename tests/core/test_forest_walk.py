@@ -9,7 +9,7 @@ from sklearn.tree import DecisionTreeClassifier
 
 from app.core import parallel
 from app.core.forest import WeightedRandomForestClassifier
-from app.core.forest_walk import PackedForest, _float32_at_most
+from app.core.forest_walk import PackedForest, float32_at_most
 
 
 def _reference(trees, weights, rows: np.ndarray, n_classes: int) -> np.ndarray:
@@ -23,7 +23,7 @@ def _reference(trees, weights, rows: np.ndarray, n_classes: int) -> np.ndarray:
 
 @pytest.mark.parametrize("value", [0.1, 1 / 3, -2.5e-8, 1e30, 0.5, 3.0])
 def test_thresholds_round_down_to_float32(value: float) -> None:
-    rounded = _float32_at_most(np.array([value]))[0]
+    rounded = float32_at_most(np.array([value]))[0]
     assert rounded.dtype == np.float32 and float(rounded) <= value
     assert float(np.nextafter(rounded, np.float32(np.inf))) > value  # the largest such float32
 
