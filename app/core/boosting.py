@@ -142,7 +142,8 @@ class BoostedTrees:
         trees = self.model_text.split("\nparameters:", 1)[0]
         return hashlib.sha256(trees.encode()).digest()
 
-    # The booster is derived data: left out of the saved state and rebuilt from the text.
+    # The booster and the packed trees are derived data: left out of the saved state and rebuilt from the text on
+    # loading (as the forest repacks its trees), so the first detection does not pay for it.
     def __getstate__(self) -> dict:
         return {"model_text": self.model_text, "n_features_in_": self.n_features_in_}
 
@@ -151,6 +152,7 @@ class BoostedTrees:
         self.n_features_in_ = state["n_features_in_"]
         self._booster = None
         self._packed = None
+        self._packed_trees()
 
 
 def _pack_dumped_trees(model: dict[str, Any]) -> tuple[PackedForest, float]:
