@@ -5,7 +5,9 @@ Why: the misses are ranking errors (a right grasp in the top 5, another first). 
 held fixed, the forest's own settings moved the ranking by no more than seed noise
 (``reports/studies/forest_variants/``), while boosted trees, alone or averaged with the forest, ranked more of the
 held-out images right in each of three pipeline seeds (``reports/studies/listwise/``). Boosting fits each tree to
-what the trees before it got wrong; the forest averages trees grown independently, so the two err differently.
+what the trees before it got wrong; the forest averages trees grown independently, so the two err differently. In
+the whole recipe the gain held without the simulated trials and vanished with them, so the training option that
+adds them (``booster``) is off by default (``reports/studies/README.md``, *Boosted trees beside the forest*).
 
 The fitted trees are kept as LightGBM's own model text: plain data, which the model store saves and loads without
 trusting any LightGBM type. Detection walks them packed as the forest's trees are (:mod:`app.core.forest_walk`, one

@@ -86,7 +86,9 @@ class TrainingConfig:
     mirror_trials: bool = False
     forest: ForestConfig = field(default_factory=ForestConfig)
     # Boosted trees beside the forest, on the same selected features, their probability averaged with the forest's
-    # (app.core.boosting; beyond the thesis). None: the forest alone.
+    # (app.core.boosting; beyond the thesis). None, the default: the forest alone. Off: in three seeds of the
+    # object-wise CV they gained without the simulated trials but not with them, the shipped data, and they lengthen
+    # the training (runs booster_* of reports/studies and its README).
     booster: BoosterSettings | None = None
     select_features: bool = True
     # Feature groups (app.core.features.registry.feature_groups, e.g. "vfh") the forest never reads: left out before
