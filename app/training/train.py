@@ -349,11 +349,13 @@ def fit_model(
             if columns is None:
                 columns = select_columns(rows.features, rows.labels, config)
                 logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
-            forest = _forest(config).fit(rows.features[:, columns], rows.labels)
+            selected = rows.features[:, columns]  # one copy of the selected columns for both learners
+            forest = _forest(config).fit(selected, rows.labels)
             if config.booster is not None:
                 booster = BoostedTrees.fit(
-                    rows.features[:, columns], rows.labels, config.booster, seed=config.seed, n_jobs=config.n_jobs
+                    selected, rows.labels, config.booster, seed=config.seed, n_jobs=config.n_jobs
                 )
+            del selected
             scorer = scorer_fit.result()
     positives = rows.labels == 1
     labelled = positives & (rows.kinds == "labelled") & ~rows.rescaled & ~rows.trial_labels
