@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from app.errors import GraspError
+from app.training.allocator import keep_freed_memory
 from app.training.backend import parallel_backend
 from app.training.pipeline import train_and_publish
 from app.training.train import TrainingConfig
@@ -80,4 +81,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    keep_freed_memory()  # a training process, not a caller of main() (app.training.allocator)
     raise SystemExit(main())

@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 from app.errors import GraspError
+from app.training.allocator import keep_freed_memory
 from app.training.detection_cv import cross_validated_rows, train_and_test
 from app.training.outcomes import write_reports
 from app.training.reliability import plot_reliability
@@ -137,4 +138,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    keep_freed_memory()  # it trains models: as the training job does (app.training.allocator)
     raise SystemExit(main())

@@ -24,6 +24,7 @@ from app.core.detector import DetectorConfig, GraspDetector
 from app.core.search import SearchConfig
 from app.errors import GraspError
 from app.store import ModelStore
+from app.training.allocator import keep_freed_memory
 from app.training.detection_cv import cross_validated_rows, rescaled, train_and_test
 from app.training.outcomes import evaluate_image, markdown, write_reports
 from app.training.reliability import plot_reliability
@@ -131,4 +132,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    keep_freed_memory()  # it trains models: as the training job does (app.training.allocator)
     raise SystemExit(main())

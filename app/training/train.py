@@ -349,7 +349,9 @@ def fit_model(
             if columns is None:
                 columns = select_columns(rows.features, rows.labels, config)
                 logger.info("kept %d of %d features", columns.size, rows.features.shape[1])
-            selected = rows.features[:, columns]  # one copy of the selected columns for both learners
+            # One copy of the selected columns for both learners, row-major: fancy indexing on the second axis
+            # would give a column-major copy, which the forest would copy once more into row-major order.
+            selected = np.take(rows.features, columns, axis=1)
             forest = _forest(config).fit(selected, rows.labels)
             if config.booster is not None:
                 booster = BoostedTrees.fit(
@@ -419,6 +421,7 @@ def train_model(
     for round_index in range(config.search_rounds):
         report(f"search round {round_index + 1}")
         detector = GraspDetector(model)
+        del rows  # the model is fitted: the new round's rows may reuse the old ones' memory
 
         def search_candidates(
             sample: GraspSample, found: Foreground | None, detector: GraspDetector = detector

@@ -18,6 +18,7 @@ import threading
 import traceback
 from pathlib import Path
 
+from app.training.allocator import keep_freed_memory
 from app.training.backend import parallel_backend
 from app.training.jobs import CANCEL, CONFIG, HEARTBEAT_S, JobState, JobStore, now
 from app.training.pipeline import job_stages, train_and_publish
@@ -111,4 +112,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    keep_freed_memory()  # a training process, not a caller of main() (app.training.allocator)
     raise SystemExit(main())
