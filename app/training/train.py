@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -22,6 +24,7 @@ from joblib import Parallel, delayed
 from numpy.typing import NDArray
 from sklearn.linear_model import LogisticRegression
 from sklearn.preprocessing import StandardScaler
+from threadpoolctl import threadpool_limits
 
 from app.core.boosting import BoostedTrees, BoosterSettings
 from app.core.calibration import CalibrationMethod
@@ -108,6 +111,11 @@ class TrainingConfig:
     # or Newton steps with a Cholesky solve on float32 rows ("newton-cholesky": to nearer the optimum than L-BFGS
     # stops; app/training/configs/fast.json).
     scorer_solver: Literal["lbfgs", "lbfgs-float32", "newton-cholesky"] = "lbfgs-float32"
+    # BLAS threads of the scorer's fit (None: the BLAS library's own count, one per core). Its sums are split
+    # between the threads, so the count changes the coefficients in their last bits, and with them the search's
+    # candidates and the model: with a fixed count the model no longer depends on the machine's cores. Beside
+    # the forest's threads, more BLAS threads than cores also wait on each other (reports/bench_runs/train_blas_*).
+    scorer_blas_threads: int | None = None
     cv_folds: int = 5
     n_jobs: int = -1
     # The canonical scale frames are brought to before anything is learnt (app.core.scale); {"mode": "none"} uses
@@ -157,6 +165,8 @@ class TrainingConfig:
             raise ValueError(f"booster must be null or the booster's settings, got {self.booster!r}")
         _check_choice("calibration", self.calibration, ("platt", "isotonic"))
         _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "lbfgs-float32", "newton-cholesky"))
+        if self.scorer_blas_threads is not None:
+            _check_int("scorer_blas_threads", self.scorer_blas_threads, 1, 1024)
         for key in ("mirror", "mirror_trials", "select_features"):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"{key} must be true or false, got {getattr(self, key)!r}")
@@ -274,6 +284,7 @@ def fit_scorer(
     c: float,
     seed: int,
     solver: Literal["lbfgs", "lbfgs-float32", "newton-cholesky"] = "lbfgs",
+    blas_threads: int | None = None,
 ) -> StripLinearScorer:
     """The first-step linear scorer: L2 logistic regression on the standardised additive histograms.
 
@@ -281,7 +292,34 @@ def fit_scorer(
     ``lbfgs-float32`` and ``newton-cholesky`` standardise in float32 (half the memory each pass reads; the means and
     spreads are accumulated in float64). ``lbfgs-float32`` runs the same L-BFGS on those rows and stops at the same
     tolerance, near where the float64 run stops; ``newton-cholesky`` takes a few Newton steps to the same optimum,
-    closer to it than L-BFGS stops."""
+    closer to it than L-BFGS stops. ``blas_threads`` caps the BLAS threads of the fit (None: the library's own
+    count), see :func:`_blas_threads`."""
+    with _blas_threads(blas_threads):
+        return _fit_scorer(features, labels, c, seed, solver)
+
+
+#: One capped fit at a time: the cap is the BLAS library's, for the whole process, so two fits overlapping would
+#: restore each other's count in the middle of a fit.
+_BLAS_CAP = threading.Lock()
+
+
+@contextmanager
+def _blas_threads(threads: int | None) -> Iterator[None]:
+    """The BLAS libraries' thread count capped at ``threads`` inside the block (None: left as it is)."""
+    if threads is None:
+        yield
+        return
+    with _BLAS_CAP, threadpool_limits(limits=threads, user_api="blas"):
+        yield
+
+
+def _fit_scorer(
+    features: NDArray[np.float32],
+    labels: NDArray[np.int8],
+    c: float,
+    seed: int,
+    solver: Literal["lbfgs", "lbfgs-float32", "newton-cholesky"],
+) -> StripLinearScorer:
     if solver in ("lbfgs-float32", "newton-cholesky"):
         additive32 = features[:, ADDITIVE_COLUMNS]
         mean = additive32.mean(axis=0, dtype=np.float64)
@@ -338,13 +376,21 @@ def fit_model(
     booster: BoostedTrees | None = None
     if search_only:
         columns = np.zeros(0, dtype=np.intp)
-        scorer = fit_scorer(rows.features, rows.labels, config.scorer_c, config.seed, config.scorer_solver)
+        scorer = fit_scorer(
+            rows.features, rows.labels, config.scorer_c, config.seed, config.scorer_solver, config.scorer_blas_threads
+        )
     else:
         # The scorer is fitted in a thread beside the forest, whose trees grow with the GIL released: each fit is
         # deterministic on its own, and the model is the same as fitting them one after the other.
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="scorer-fit") as pool:
             scorer_fit = pool.submit(
-                fit_scorer, rows.features, rows.labels, config.scorer_c, config.seed, config.scorer_solver
+                fit_scorer,
+                rows.features,
+                rows.labels,
+                config.scorer_c,
+                config.seed,
+                config.scorer_solver,
+                config.scorer_blas_threads,
             )
             if columns is None:
                 columns = select_columns(rows.features, rows.labels, config)

@@ -94,6 +94,8 @@ def _wait(client: TestClient, job_id: str, until: tuple[str, ...], timeout_s: fl
                      "invalid_field", id="unknown-booster-key"),
         pytest.param({"dataset_path": "{data}/cornell", "config": {"booster": 1}}, 422,
                      "invalid_field", id="booster-not-an-object"),
+        pytest.param({"dataset_path": "{data}/cornell", "config": {"scorer_blas_threads": 0}}, 422,
+                     "invalid_field", id="bad-scorer-blas-threads"),
         pytest.param({"dataset_path": "{data}/cornell", "name": "../x"}, 422, "invalid_request", id="bad-name"),
         pytest.param({}, 422, "invalid_request", id="no-dataset"),
         pytest.param({"dataset_path": "{data}/cornell", "dataset_paths": ["{data}/cornell"]}, 422,

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from app.core.detector import GraspDetector
 from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
@@ -311,6 +312,9 @@ def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
         ({"booster": {"feature_fraction": 1.5}}, r"booster.feature_fraction must be in \(0, 1\]"),
         ({"booster": True}, "booster must be null or the booster's settings"),
         ({"booster": "lightgbm"}, "booster must be null or the booster's settings"),
+        ({"scorer_blas_threads": 0}, "scorer_blas_threads must be an integer"),
+        ({"scorer_blas_threads": 1.5}, "scorer_blas_threads must be an integer"),
+        ({"scorer_blas_threads": True}, "scorer_blas_threads must be an integer"),
     ],
 )
 def test_config_refuses_bad_solver_and_switches(values: dict, message: str) -> None:
@@ -378,3 +382,36 @@ def test_a_booster_is_fitted_on_the_selected_columns_and_averaged_with_the_fores
     loaded = store.load("grasp-forest").model
     np.testing.assert_array_equal(loaded.probability(rows.features), model.probability(rows.features))
     assert loaded.fingerprint() == model.fingerprint() != plain.fingerprint()
+
+
+def test_the_scorer_fit_runs_under_its_blas_cap_and_restores_the_count(rows, monkeypatch) -> None:
+    """With ``blas_threads`` the fit sees that many BLAS threads and the process's count is back after it; two
+    capped fits give the same scorer bit for bit, and None leaves the count alone during the fit."""
+    import app.training.train as train_module
+
+    seen: list[int] = []
+    fit = train_module.LogisticRegression.fit
+
+    def recording(self, X, y, *args, **kwargs):
+        seen.append(max(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"))
+        return fit(self, X, y, *args, **kwargs)
+
+    monkeypatch.setattr(train_module.LogisticRegression, "fit", recording)
+    before = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    with threadpool_limits(limits=2, user_api="blas"):  # a count the cap must change, on any machine
+        first = fit_scorer(rows.features, rows.labels, 0.05, 0, "lbfgs-float32", blas_threads=1)
+        inside = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+        uncapped = fit_scorer(rows.features, rows.labels, 0.05, 0, "lbfgs-float32")
+    second = fit_scorer(rows.features, rows.labels, 0.05, 0, "lbfgs-float32", blas_threads=1)
+    assert seen[0] == 1 and seen[2] == 1
+    assert seen[1] == min(2, max(before))  # the uncapped fit ran at the count set around it
+    assert all(n == min(2, b) for n, b in zip(inside, before, strict=True))  # restored after the capped fit
+    assert [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"] == before
+    assert np.array_equal(first.weights, second.weights)
+    assert np.allclose(first.weights, uncapped.weights, rtol=1e-3, atol=1e-6)
+
+
+def test_the_blas_cap_is_part_of_the_config() -> None:
+    config = TrainingConfig.from_dict({"scorer_blas_threads": 1})
+    assert config.scorer_blas_threads == 1 and config.as_dict()["scorer_blas_threads"] == 1
+    assert TrainingConfig().scorer_blas_threads is None
