@@ -17,25 +17,10 @@ arrays stay in the heap for the next request; the idle trim still returns them w
 from __future__ import annotations
 
 import asyncio
-import ctypes
-import ctypes.util
 import gc
 from collections.abc import Callable
-from functools import cache
 
-
-@cache
-def _libc() -> ctypes.CDLL | None:
-    name = ctypes.util.find_library("c")
-    try:
-        return ctypes.CDLL(name) if name else None
-    except OSError:
-        return None
-
-
-# glibc's <malloc.h> parameter numbers for mallopt.
-_M_TRIM_THRESHOLD = -1
-_M_MMAP_THRESHOLD = -3
+from app.heap import M_MMAP_THRESHOLD, M_TRIM_THRESHOLD, MALLOPT_MAX, malloc_trim, mallopt
 
 
 def keep_freed_heap(mmap_threshold_bytes: int) -> bool:
@@ -44,29 +29,15 @@ def keep_freed_heap(mmap_threshold_bytes: int) -> bool:
     glibc's own dynamic threshold alone."""
     if mmap_threshold_bytes <= 0:
         return False
-    libc = _libc()
-    mallopt = None if libc is None else getattr(libc, "mallopt", None)
-    if mallopt is None:
-        return False
     # The automatic trim at free() would otherwise undo it: keep up to 4 thresholds' worth at the heap's top.
-    trimmed = mallopt(_M_TRIM_THRESHOLD, ctypes.c_int(min(4 * mmap_threshold_bytes, 2**31 - 1)))
-    return bool(mallopt(_M_MMAP_THRESHOLD, ctypes.c_int(mmap_threshold_bytes))) and bool(trimmed)
-
-
-@cache
-def _malloc_trim() -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]
-    libc = _libc()
-    return None if libc is None else getattr(libc, "malloc_trim", None)
+    trimmed = mallopt(M_TRIM_THRESHOLD, min(4 * mmap_threshold_bytes, MALLOPT_MAX))
+    return mallopt(M_MMAP_THRESHOLD, mmap_threshold_bytes) and trimmed
 
 
 def release_unused_heap() -> bool:
     """Collect garbage, then return free heap pages to the OS; whether the C library could."""
     gc.collect()
-    trim = _malloc_trim()
-    if trim is None:
-        return False
-    trim(0)
-    return True
+    return malloc_trim()
 
 
 async def trim_when_idle(detections: Callable[[], tuple[int, int]], interval_s: float) -> None:

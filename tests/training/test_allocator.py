@@ -1,6 +1,5 @@
 from __future__ import annotations
 
-import ctypes
 import json
 import platform
 import subprocess
@@ -8,6 +7,7 @@ import sys
 
 import pytest
 
+import app.heap as heap
 import app.training.allocator as allocator
 
 ON_GLIBC = sys.platform == "linux" and platform.libc_ver()[0] == "glibc"
@@ -50,8 +50,6 @@ def test_freed_memory_stays_with_the_process_only_when_kept() -> None:
 
 
 def test_without_mallopt_it_does_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
-    def no_library(name: str | None) -> ctypes.CDLL:
-        raise OSError(f"{name}: cannot open shared object file")
-
-    monkeypatch.setattr(allocator.ctypes, "CDLL", no_library)
+    monkeypatch.setattr(heap, "_libc", lambda: None)  # a C library without glibc's allocator calls
     assert allocator.keep_freed_memory() is False
+    assert heap.malloc_trim() is False
