@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import resource
 import subprocess
@@ -21,6 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from app.training import OPENBLAS_THREAD_TIMEOUT
 from benchmarks.timing import SHARED_DATA, machine
 
 DATASETS = ("cornell", "jacquard", "jacquard-more")
@@ -43,6 +45,7 @@ def run(config: Path | None, out: Path, extra: list[Path] | None = None) -> dict
         command_s = time.perf_counter() - start
         published = sorted(Path(store).glob("*/v*/metadata.json"))
         fingerprint = json.loads(published[-1].read_text()).get("model_fingerprint") if published else None
+    child = resource.getrusage(resource.RUSAGE_CHILDREN)  # the one training child this process waited for
     printed = re.search(r"([0-9.]+) s from reading the files to the published version", done.stdout)
     report = {
         "datasets": [str(f) for f in folders],
@@ -51,7 +54,13 @@ def run(config: Path | None, out: Path, extra: list[Path] | None = None) -> dict
         "machine": machine(),
         "train_to_published_s": float(printed.group(1)) if printed else None,
         "command_s": round(command_s, 1),
-        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
+        "peak_rss_mb": round(child.ru_maxrss / 1024, 1),
+        # Where the hour's speed goes: the kernel's share of the child's time, most of it first touches of pages.
+        "system_s": round(child.ru_stime, 1),
+        "user_s": round(child.ru_utime, 1),
+        "minor_page_faults": child.ru_minflt,
+        # What the child's OpenBLAS threads spin for (2^n cycles): the environment's, else app.training's.
+        "openblas_thread_timeout": os.environ.get("OPENBLAS_THREAD_TIMEOUT", OPENBLAS_THREAD_TIMEOUT),
         "job_output": done.stdout.strip().splitlines()[-1],
         "model_fingerprint": fingerprint,  # equal for equal models (GraspModel.fingerprint)
     }
