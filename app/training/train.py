@@ -114,8 +114,8 @@ class TrainingConfig:
     # BLAS threads of the scorer's fit (None, the default: the BLAS library's own count, one per core). Its sums are
     # split between the threads, so the count changes the coefficients in their last bits, and with them the
     # search's candidates and the model: with a fixed count the model no longer depends on the machine's cores.
-    # One thread trained faster but, over three seeds of the object-wise CV, got 185 of the 231 Cornell and Jacquard
-    # images right against v0006's 199 (runs blas1_sim_* of reports/studies), so it is not the default.
+    # One thread trained faster but got fewer development images right over three seeds of the object-wise CV
+    # (runs blas1_sim_* of reports/studies and its README), so it is not the default.
     scorer_blas_threads: int | None = None
     cv_folds: int = 5
     n_jobs: int = -1
