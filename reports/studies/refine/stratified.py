@@ -1,0 +1,77 @@
+"""Exploration (not a CV run): the first step's 100 candidates shared out among the searched openings.
+
+    .venv/bin/python reports/studies/refine/stratified.py CACHE_DIR [CACHE_DIR ...]
+
+The first step keeps the best rectangle per (centre cell, angle) whatever its size, then the top 100 by its linear
+score, which favours small openings: on large objects (Cornell's cereal boxes, Jacquard's wide views) no candidate
+with a labelled opening may reach the forest (``diagnose.py``). Here, with each cached fold model unchanged, the
+candidates are chosen as the detector does (``base``) or with a quota per opening: the search runs once per opening
+(its jaws together) with ``top_k`` = quota, and the best ``share`` × 100 overall are kept beside them; the forest then
+ranks the union as usual. Detection-time only: the models, their blend weights and calibrations are the fold
+models' own, trained on the unstratified search. Prints top-1 (rectangle metric) per cache and variant.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+import app.core.detector as detector_module
+from app.core.detector import GraspDetector
+from app.core.metrics import CORNELL_METRIC
+from app.core.rectangles import rectangles_to_array
+from app.core.search import Candidates, first_step
+from app.training.samples import load_samples
+
+DATA = Path("../shared/data")
+SHARES = {"base": None, "stratified": 0.0, "half": 0.5}
+
+
+def stratified_first_step(share: float):
+    """``first_step`` with the candidates shared out among the openings (see the module docstring)."""
+
+    def search(maps, scorer, sizes_px, foreground, config, *, dilate=True) -> Candidates:
+        openings = np.unique(sizes_px[:, 0])
+        overall = round(share * config.top_k)
+        quota = int(np.ceil((config.top_k - overall) / openings.size))
+        parts = [first_step(maps, scorer, sizes_px, foreground, config, dilate=dilate)] if overall else []
+        parts[:] = [Candidates(p.params[:overall], p.scores[:overall], p.evaluated) for p in parts]
+        for opening in openings:
+            sizes = sizes_px[sizes_px[:, 0] == opening]
+            parts.append(first_step(maps, scorer, sizes, foreground, replace(config, top_k=quota), dilate=dilate))
+        params = np.concatenate([p.params for p in parts])
+        scores = np.concatenate([p.scores for p in parts])
+        _, unique = np.unique(np.round(params, 6), axis=0, return_index=True)
+        unique = unique[np.argsort(-scores[unique], kind="stable")][: config.top_k]
+        return Candidates(params[unique], scores[unique], parts[0].evaluated)
+
+    return search
+
+
+def main(caches: list[Path]) -> None:
+    samples = {s.sample_id: s for s in load_samples([DATA / "cornell", DATA / "jacquard", DATA / "jacquard-more"])}
+    totals: dict[str, dict[str, int]] = {}
+    for name, share in SHARES.items():
+        detector_module.first_step = first_step if share is None else stratified_first_step(share)
+        for cache in caches:
+            counts = totals.setdefault(f"{name} {cache.name}", {"cornell": 0, "jacquard": 0})
+            for model_path in sorted(cache.glob("model*.pkl")):
+                fold = model_path.stem.removeprefix("model")
+                with open(model_path, "rb") as handle:
+                    detector = GraspDetector(pickle.load(handle))
+                for sample_id in json.loads((cache / f"fold{fold}.json").read_text()):
+                    sample = samples[sample_id]
+                    best = detector.detect(sample.frame).best.rectangle.as_array()
+                    right = bool(CORNELL_METRIC.match_matrix(best, rectangles_to_array(sample.positives)).any())
+                    counts[sample.dataset] += right
+            print(name, cache.name, counts, flush=True)
+    print(json.dumps(totals))
+
+
+if __name__ == "__main__":
+    main([Path(p) for p in sys.argv[1:]])
