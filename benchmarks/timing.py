@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_info
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -99,6 +100,17 @@ def two_threads_ratio() -> float:
     return round(both / alone, 2)
 
 
+def cpu_model() -> str:
+    """The processor's name as Linux reports it (``/proc/cpuinfo``), or the platform's where there is none."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
 def machine() -> dict[str, Any]:
     """Where the numbers were measured, with :func:`speed_reference` timings taken now."""
     import os
@@ -106,6 +118,14 @@ def machine() -> dict[str, Any]:
     return {
         "python": platform.python_version(),
         "machine": platform.machine(),
+        "cpu_model": cpu_model(),
+        # The BLAS kernels chosen for this CPU: another family sums in another order, and the trained models (the
+        # scorer's last bits, then the search's candidates) differ with it.
+        "blas": [
+            {key: pool.get(key) for key in ("internal_api", "version", "architecture", "num_threads")}
+            for pool in threadpool_info()
+            if pool.get("user_api") == "blas"
+        ],
         "cpus": os.cpu_count() or 0,
         # Other work on the machine while this ran (1, 5, 15 minutes): numbers taken beside it are slower.
         "load_average": [round(x, 2) for x in os.getloadavg()],

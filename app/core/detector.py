@@ -73,7 +73,11 @@ class DetectorConfig:
         """One line for reports."""
         weight = "the model's" if self.first_step_weight is None else f"{self.first_step_weight:g}"
         scale = "the model's" if self.scale is None else self.scale.mode
-        return f"search every {self.search.angle_step_deg:g}°, first-step weight in the ranking {weight}, scale {scale}"
+        quota = ", candidates shared out among the openings" if self.search.per_opening else ""
+        return (
+            f"search every {self.search.angle_step_deg:g}°{quota}, first-step weight in the ranking {weight}, "
+            f"scale {scale}"
+        )
 
 
 class GraspDetector:

@@ -9,7 +9,10 @@ For each angle the per-pixel strip scores of the region are turned into the rect
 the linear scorer's log-odds (:mod:`app.core.linear_scorer`) of its strip histograms, up to sampling. Rectangles
 must lie inside the region (≥ ``MIN_INSIDE`` of their pixels) and have their centre on the (dilated) foreground.
 Candidates are thinned by cell non-maximum suppression — the best per (``cell_px`` cell of the centre, angle) —
-and the top ``top_k`` are kept.
+and the top ``top_k`` are kept. With ``per_opening``, ``top_k`` is shared out equally among the searched openings
+instead (each opening's boxes thinned and cut to its share on their own, then merged best first): the linear score
+favours small openings, so on a large object the plain top ``top_k`` can hold no rectangle as wide as its labels
+(Cornell's cereal boxes, Jacquard's wide views: ``reports/studies/refine/``).
 
 Angles sweep [0°, 180°) (a rectangle is symmetric under a half turn, so the thesis's 360° sweep is redundant),
 every 20° by default as in the thesis. Measured (image-wise 5-fold CV on the 70 dev images, each fold's model mined
@@ -29,7 +32,7 @@ from numpy.typing import NDArray
 
 from app.core import parallel
 from app.core.compiled import jit
-from app.core.features.maps import FrameMaps
+from app.core.features.maps import FrameMaps, Region
 from app.core.features.search_maps import rotated_integrals, rotation_to_map, score_components
 from app.core.linear_scorer import StripLinearScorer
 from app.core.rectangles import normalise_angle
@@ -41,7 +44,8 @@ PREFILTER = 50
 @dataclass(frozen=True)
 class SearchConfig:
     """First-step search parameters (pixels, degrees); ``map_step_px`` is the score maps' grid (1 = every pixel,
-    2 = means of 2 × 2 blocks), and ``stride_px`` must be a multiple of it."""
+    2 = means of 2 × 2 blocks), and ``stride_px`` must be a multiple of it; ``per_opening``: ``top_k`` shared out
+    equally among the searched openings (see the module docstring)."""
 
     angle_step_deg: float = 20.0
     stride_px: int = 4
@@ -49,6 +53,10 @@ class SearchConfig:
     cell_px: int = 6
     foreground_dilation_px: int = 7
     map_step_px: int = 1
+    # Since the stop after v0006 was shipped: over the fold models of three seeds of the Cornell + Jacquard
+    # object-wise CV (trained with the plain search, as v0006 was), more held-out images came out right with the
+    # quota (reports/studies/refine/). False: the plain top ``top_k``, as the thesis searched.
+    per_opening: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.angle_step_deg <= 90:
@@ -217,27 +225,72 @@ def first_step(
     # The written boxes in angle order, as if one angle had followed the other in one buffer.
     chosen = np.concatenate([np.arange(starts[a], starts[a] + written[a]) for a in range(len(angles))])
     angle_index = np.repeat(np.arange(len(angles)), written)
-    if evaluated > PREFILTER * config.top_k:  # only the best few thousand can win a cell that matters
-        best = np.argpartition(-scores[chosen], PREFILTER * config.top_k)[: PREFILTER * config.top_k]
-        chosen, angle_index = chosen[best], angle_index[best]
-    # The chosen boxes' centres into the image, each by its angle's affine map.
-    affine = to_image[angle_index]
-    x, y = centres[chosen, 0], centres[chosen, 1]
-    image_x = affine[:, 0, 0] * x + affine[:, 0, 1] * y + affine[:, 0, 2]
-    image_y = affine[:, 1, 0] * x + affine[:, 1, 1] * y + affine[:, 1, 2]
-    if on_object is not None:  # the exact centre test, on image pixels
-        region = maps.region
-        col = np.clip(np.rint(image_x).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
-        row = np.clip(np.rint(image_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
-        keep = on_object[row, col] > 0
-        chosen, angle_index, image_x, image_y = chosen[keep], angle_index[keep], image_x[keep], image_y[keep]
-    if chosen.size == 0:
+    box = _BoxSelection(scores, centres, sizes, to_image, angles, sizes_px, maps.region, on_object, config)
+    if not config.per_opening:
+        params, kept_scores = box.best(chosen, angle_index, config.top_k)
+    else:
+        # Each opening's boxes on their own (in their order), then merged best first (ties in opening order).
+        _, opening_of_size = np.unique(sizes_px[:, 0], return_inverse=True)
+        opening_of_box = opening_of_size[sizes[chosen]]
+        openings = int(opening_of_size.max()) + 1
+        share = -(-config.top_k // openings)  # rounded up: every opening its full share
+        parts = [
+            box.best(chosen[opening_of_box == k], angle_index[opening_of_box == k], share) for k in range(openings)
+        ]
+        params = np.concatenate([np.zeros((0, 5)), *(part[0] for part in parts)])
+        merged = np.concatenate([np.zeros(0), *(part[1] for part in parts)])
+        order = np.argsort(-merged, kind="stable")[: config.top_k]
+        params, kept_scores = params[order], merged[order]
+    if kept_scores.size == 0:
         return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
-    # Candidates carry the sizes a full-resolution box has, whole pixels with thirds of whole pixels, whatever the
-    # map grid (the fractional percentiles themselves gave 88.6 % rather than 92.9 % at 15° on full-resolution
-    # maps in one image-wise CV; with the differences within a few images, kept as the earlier code had it).
-    whole = np.column_stack([3.0 * np.maximum(1, np.rint(sizes_px[:, 0] / 3)), np.maximum(1, np.rint(sizes_px[:, 1]))])
-    params = np.column_stack([image_x, image_y, angles[angle_index], whole[sizes[chosen]]])
-    scores = scores[chosen]
-    kept = cell_nms(params, scores, config.cell_px, np.radians(config.angle_step_deg))[: config.top_k]
-    return Candidates(params=params[kept], scores=scores[kept], evaluated=evaluated)
+    return Candidates(params=params, scores=kept_scores, evaluated=evaluated)
+
+
+@dataclass(frozen=True, eq=False)
+class _BoxSelection:
+    """The scored boxes of one first step (buffers filled by :func:`_score_grid`, one slice per angle) and what turns
+    a set of them into thinned candidates in image pixels."""
+
+    scores: NDArray[np.float64]
+    centres: NDArray[np.float64]
+    sizes: NDArray[np.int64]
+    to_image: NDArray[np.float64]
+    angles: NDArray[np.float64]
+    sizes_px: NDArray[np.float64]
+    region: Region
+    on_object: NDArray[np.uint8] | None
+    config: SearchConfig
+
+    def best(
+        self, chosen: NDArray[np.intp], angle_index: NDArray[np.intp], top_k: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The best ``top_k`` after cell non-maximum suppression of the boxes ``chosen`` (buffer indices, each with
+        its angle's index): their rectangles (n, 5) in image pixels and their scores, best first."""
+        if chosen.size > PREFILTER * top_k:  # only the best few thousand can win a cell that matters
+            best = np.argpartition(-self.scores[chosen], PREFILTER * top_k)[: PREFILTER * top_k]
+            chosen, angle_index = chosen[best], angle_index[best]
+        # The chosen boxes' centres into the image, each by its angle's affine map.
+        affine = self.to_image[angle_index]
+        x, y = self.centres[chosen, 0], self.centres[chosen, 1]
+        image_x = affine[:, 0, 0] * x + affine[:, 0, 1] * y + affine[:, 0, 2]
+        image_y = affine[:, 1, 0] * x + affine[:, 1, 1] * y + affine[:, 1, 2]
+        if self.on_object is not None:  # the exact centre test, on image pixels
+            region = self.region
+            col = np.clip(np.rint(image_x).astype(np.intp) - region.x0, 0, region.shape[1] - 1)
+            row = np.clip(np.rint(image_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
+            keep = self.on_object[row, col] > 0
+            chosen, angle_index, image_x, image_y = chosen[keep], angle_index[keep], image_x[keep], image_y[keep]
+        if chosen.size == 0:
+            return np.zeros((0, 5)), np.zeros(0)
+        # Candidates carry the sizes a full-resolution box has, whole pixels with thirds of whole pixels, whatever
+        # the map grid (the fractional percentiles themselves gave 88.6 % rather than 92.9 % at 15° on
+        # full-resolution maps in one image-wise CV; with the differences within a few images, kept as the earlier
+        # code had it).
+        sizes_px = self.sizes_px
+        whole = np.column_stack(
+            [3.0 * np.maximum(1, np.rint(sizes_px[:, 0] / 3)), np.maximum(1, np.rint(sizes_px[:, 1]))]
+        )
+        params = np.column_stack([image_x, image_y, self.angles[angle_index], whole[self.sizes[chosen]]])
+        scores = self.scores[chosen]
+        kept = cell_nms(params, scores, self.config.cell_px, np.radians(self.config.angle_step_deg))[:top_k]
+        return params[kept], scores[kept]

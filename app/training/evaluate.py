@@ -48,6 +48,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", type=Path, help="training config (JSON or TOML) for the modes that train")
     parser.add_argument("--angle-step", type=float, default=SearchConfig().angle_step_deg, help="search step, degrees")
     parser.add_argument(
+        "--plain-search",
+        action="store_true",
+        help="the first step's plain top candidates, without the per-opening quota (the thesis's search)",
+    )
+    parser.add_argument(
         "--first-step-weight",
         type=float,
         help="weight of the first step's probability in the ranking (0: the forest alone, as the thesis ranks); "
@@ -68,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     detector_config = DetectorConfig(
-        search=SearchConfig(angle_step_deg=args.angle_step), first_step_weight=args.first_step_weight
+        search=SearchConfig(angle_step_deg=args.angle_step, per_opening=not args.plain_search),
+        first_step_weight=args.first_step_weight,
     )
 
     def detector(model) -> GraspDetector:

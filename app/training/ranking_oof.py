@@ -120,7 +120,7 @@ def out_of_fold(
     the folds used and how images were grouped. ``rows`` are the training rows of ``samples`` (and of their
     augmented copies, which share their sample ids); ``columns``, when given, are the features every fold's forest
     reads (the full model's selection), instead of a selection per fold."""
-    from app.training.train import fit_model  # train imports this module
+    from app.training.train import fit_model, training_detector_config  # train imports this module
 
     by_object = all(s.object_id for s in samples)
     group_of = {s.sample_id: (s.object_id if by_object else s.sample_id) for s in samples}
@@ -134,7 +134,7 @@ def out_of_fold(
         if len(np.unique(rows.labels[train_rows])) < 2:
             continue
         model = fit_model(rows.subset(train_rows), config, columns)
-        detector = GraspDetector(model, DetectorConfig(first_step_weight=0.0))
+        detector = GraspDetector(model, training_detector_config(config, "ranking study"))
         # The held-out images side by side on this machine's threads, each on its own: the same as one at a time.
         found = Parallel(n_jobs=config.n_jobs, require="sharedmem")(
             delayed(_held_out_candidates)(detector, samples[index], fold) for index in test

@@ -28,13 +28,14 @@ from threadpoolctl import threadpool_limits
 
 from app.core.boosting import BoostedTrees, BoosterSettings
 from app.core.calibration import CalibrationMethod
-from app.core.detector import GraspDetector
+from app.core.detector import DetectorConfig, GraspDetector
 from app.core.features.registry import feature_groups, feature_set
 from app.core.foreground import Foreground, ForegroundConfig
 from app.core.forest import WeightedRandomForestClassifier
 from app.core.grasp_model import GraspModel
 from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
 from app.core.scale import ScaleConfig
+from app.core.search import SearchConfig
 from app.datasets.sample import GraspSample
 from app.errors import NoObjectFound
 from app.training.canonical_samples import canonical_sample, rescaled_sample
@@ -105,6 +106,13 @@ class TrainingConfig:
     # earlier versions: in three seeds of the object-wise CV on Cornell and Jacquard (reports/studies/README.md,
     # runs base_* and r2_*) more of Jacquard's left-out views came out right in every seed, Cornell's the same.
     search_rounds: int = 2
+    # The first step's candidates shared out among the openings (app.core.search, SearchConfig.per_opening), as
+    # detection has them since the stop after v0006 was shipped: in the search rounds (search_per_opening) and in
+    # the ranking study's held-out searches (ranking_per_opening). False (the defaults, v0006's recipe): the plain
+    # top 100, which favours small openings. The quota in the search rounds lost held-out images in three seeds of
+    # the Cornell + Jacquard object-wise CV (reports/studies/refine/), so they stay plain.
+    search_per_opening: bool = False
+    ranking_per_opening: bool = False
     scorer_c: float = 0.05
     # The scorer's solver: scikit-learn's L-BFGS on float32 rows (the default since v0006: half the memory each pass
     # reads, stopping where the float64 run stops to within rounding), on float64 rows ("lbfgs", v0005 and before),
@@ -168,7 +176,7 @@ class TrainingConfig:
         _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "lbfgs-float32", "newton-cholesky"))
         if self.scorer_blas_threads is not None:
             _check_int("scorer_blas_threads", self.scorer_blas_threads, 1, 1024)
-        for key in ("mirror", "mirror_trials", "select_features"):
+        for key in ("mirror", "mirror_trials", "select_features", "search_per_opening", "ranking_per_opening"):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"{key} must be true or false, got {getattr(self, key)!r}")
         _check_choice("size_weighting", self.size_weighting, ("image", "positive"))
@@ -467,7 +475,7 @@ def train_model(
     model = fit_model(rows, config, search_only=config.search_rounds > 0)
     for round_index in range(config.search_rounds):
         report(f"search round {round_index + 1}")
-        detector = GraspDetector(model)
+        detector = GraspDetector(model, training_detector_config(config, "search rounds"))
         del rows  # the model is fitted: the new round's rows may reuse the old ones' memory
 
         def search_candidates(
@@ -502,6 +510,17 @@ def train_model(
     if config.ranking_folds >= 2:
         report("ranking study")
     return choose_and_calibrate(model, rows, originals, config), rows
+
+
+def training_detector_config(
+    config: TrainingConfig, stage: Literal["search rounds", "ranking study"]
+) -> DetectorConfig:
+    """The detector settings training searches with at ``stage``: detection's, but for the first step's
+    per-opening quota, which follows ``config.search_per_opening`` (the search rounds) or
+    ``config.ranking_per_opening`` (the ranking study, which ranks by the forest alone: weight 0)."""
+    if stage == "search rounds":
+        return DetectorConfig(search=SearchConfig(per_opening=config.search_per_opening))
+    return DetectorConfig(search=SearchConfig(per_opening=config.ranking_per_opening), first_step_weight=0.0)
 
 
 def choose_and_calibrate(

@@ -82,6 +82,8 @@ def _wait(client: TestClient, job_id: str, until: tuple[str, ...], timeout_s: fl
                      id="bad-scorer-solver"),
         pytest.param({"dataset_path": "{data}/cornell", "config": {"mirror_trials": "yes"}}, 422, "invalid_field",
                      id="bad-mirror-trials"),
+        pytest.param({"dataset_path": "{data}/cornell", "config": {"search_per_opening": 1}}, 422,
+                     "invalid_field", id="bad-search-per-opening"),
         pytest.param({"dataset_path": "{data}/cornell", "config": {"forest": {"min_samples_leaf": 0}}}, 422,
                      "invalid_field", id="bad-leaf-size"),
         pytest.param({"dataset_path": "{data}/cornell", "config": {"excluded_feature_groups": ["vfh", "nose"]}}, 422,

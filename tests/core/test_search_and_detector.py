@@ -73,6 +73,36 @@ def test_first_step_candidates(model, held_out) -> None:
     assert np.abs(found.scores - exact).mean() < 0.5 * exact.std() + 0.2
 
 
+def test_per_opening_shares_the_candidates_out_among_the_openings(model, held_out) -> None:
+    sample = held_out[1]
+    sizes = search_sizes(model.positive_sizes_px)
+    foreground = find_foreground(sample.frame, margin_px=40)
+    maps = frame_maps(sample.frame, foreground.region)
+    plain = first_step(maps, model.scorer, sizes, foreground.mask, SearchConfig(top_k=30, per_opening=False))
+    shared = first_step(maps, model.scorer, sizes, foreground.mask, SearchConfig(top_k=30, per_opening=True))
+    openings = np.unique(sizes[:, 0])
+    share = -(-30 // openings.size)
+    whole_openings = 3.0 * np.maximum(1, np.rint(openings / 3))
+    # The plain search leans on some openings; the shared one gives each opening that fits its share.
+    counts = [int((shared.params[:, 3] == o).sum()) for o in whole_openings]
+    assert len(shared.scores) == 30 and shared.evaluated == plain.evaluated
+    assert (np.diff(shared.scores) <= 0).all()
+    assert max(counts) <= share and min(counts) >= 30 - share * (openings.size - 1)
+    assert counts != [int((plain.params[:, 3] == o).sum()) for o in whole_openings]
+    # It is each opening's own search, cut to its share, merged best first.
+    parts = [
+        first_step(
+            maps, model.scorer, sizes[sizes[:, 0] == o], foreground.mask, SearchConfig(top_k=share, per_opening=False)
+        )
+        for o in openings
+    ]
+    merged_params = np.concatenate([part.params for part in parts])
+    merged_scores = np.concatenate([part.scores for part in parts])
+    order = np.argsort(-merged_scores, kind="stable")[:30]
+    np.testing.assert_array_equal(shared.params, merged_params[order])
+    np.testing.assert_array_equal(shared.scores, merged_scores[order])
+
+
 def _exact_scores(maps, scorer, params: np.ndarray) -> np.ndarray:
     components = score_components(maps, scorer.weights)
     h, w = maps.region.shape

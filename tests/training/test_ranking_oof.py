@@ -52,6 +52,25 @@ def test_held_out_images_searched_side_by_side_give_what_one_at_a_time_gives(sam
         np.testing.assert_array_equal(a.correct, b.correct)
 
 
+def test_the_held_out_searches_share_their_candidates_out_when_configured(samples, rows, monkeypatch) -> None:
+    """``ranking_per_opening`` gives the study detection's per-opening quota; off (v0006's recipe) it searches
+    plainly, whatever detection's default; the candidates differ between the two."""
+    searched_with: list[bool] = []
+    real_detector = ranking_oof.GraspDetector
+
+    def recording_detector(model, config):
+        searched_with.append(config.search.per_opening)
+        return real_detector(model, config)
+
+    monkeypatch.setattr(ranking_oof, "GraspDetector", recording_detector)
+    plain, _, _ = out_of_fold(rows, samples, SMALL, 3)
+    shared, _, _ = out_of_fold(rows, samples, dataclasses.replace(SMALL, ranking_per_opening=True), 3)
+    assert searched_with == [False] * 3 + [True] * 3
+    assert [i.sample_id for i in shared] == [i.sample_id for i in plain]
+    pairs = zip(plain, shared, strict=True)
+    assert any(a.params.shape != b.params.shape or (a.params != b.params).any() for a, b in pairs)
+
+
 def test_every_image_is_scored_by_a_model_that_never_saw_its_object(samples, rows, monkeypatch) -> None:
     fitted_on: list[set[str]] = []
     real_fit = train_module.fit_model

@@ -10,6 +10,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from app.core.detector import GraspDetector
 from app.core.linear_scorer import ADDITIVE_COLUMNS, StripLinearScorer
+from app.core.search import SearchConfig
 from app.datasets.synthetic import write_cornell_folder, write_jacquard_folder
 from app.errors import ModelStoreError
 from app.store import ModelStore
@@ -25,6 +26,7 @@ from app.training.train import (
     select_columns,
     selected_per_group,
     train_model,
+    training_detector_config,
     training_frames,
 )
 from tests.factories import make_scene
@@ -208,7 +210,7 @@ def test_search_rounds_before_the_last_need_no_forest() -> None:
     frames, rescaled = training_frames(samples, config)
     every_round = fit_model(training_rows(frames, seed=config.seed, feature_set_name=config.feature_set), config)
     for _ in range(config.search_rounds):
-        detector = GraspDetector(every_round)
+        detector = GraspDetector(every_round, training_detector_config(config, "search rounds"))
         rows_k = training_rows(
             frames,
             seed=config.seed,
@@ -219,6 +221,30 @@ def test_search_rounds_before_the_last_need_no_forest() -> None:
         every_round = fit_model(rows_k, config)
     every_round.first_step_weight = model.first_step_weight  # set by the (here disabled) ranking study
     assert model.forest is not None and model.fingerprint() == every_round.fingerprint()
+
+
+def test_the_training_search_follows_its_config_not_detections_default() -> None:
+    """The search rounds and the ranking study search as ``search_per_opening`` and ``ranking_per_opening`` say
+    (v0006's recipe: the plain top candidates), whatever detection's default; the quota in the search rounds makes
+    other candidates and so another model."""
+    assert SearchConfig().per_opening
+    assert not TrainingConfig().search_per_opening and not TrainingConfig().ranking_per_opening
+    for rounds, ranking in ((False, True), (True, False)):
+        config = dataclasses.replace(SMALL, search_per_opening=rounds, ranking_per_opening=ranking)
+        assert training_detector_config(config, "search rounds").search.per_opening is rounds
+        study = training_detector_config(config, "ranking study")
+        assert study.search.per_opening is ranking and study.first_step_weight == 0.0
+    assert training_detector_config(SMALL, "search rounds").first_step_weight is None  # the model's own
+    samples = [make_scene(seed=90 + k, sample_id=f"pcd{200 + k:04d}").sample for k in range(4)]
+    config = dataclasses.replace(SMALL, search_rounds=1, ranking_folds=0)
+    plain, plain_rows = train_model(samples, config)
+    shared, shared_rows = train_model(samples, dataclasses.replace(config, search_per_opening=True))
+    assert plain.fingerprint() != shared.fingerprint()
+    plain_counts, shared_counts = (
+        np.unique(rows.params[rows.kinds == "search", 3], return_counts=True)[1] for rows in (plain_rows, shared_rows)
+    )
+    assert plain_counts.max() > 0.5 * plain_counts.sum()  # the plain search leans on the smallest opening
+    assert shared_counts.size == 6 and (np.abs(shared_counts / shared_counts.mean() - 1) < 0.25).all()
 
 
 def test_a_robots_trial_frames_are_mirrored_only_when_asked() -> None:
@@ -298,6 +324,8 @@ def test_the_float32_lbfgs_scorer_stops_near_the_float64_one(rows) -> None:
         ({"scorer_solver": "sgd"}, "scorer_solver must be one of"),
         ({"mirror_trials": "yes"}, "mirror_trials must be true or false"),
         ({"mirror": 1}, "mirror must be true or false"),
+        ({"search_per_opening": "yes"}, "search_per_opening must be true or false"),
+        ({"ranking_per_opening": 0}, "ranking_per_opening must be true or false"),
         ({"selection_rows": 0}, "selection_rows must be a share"),
         ({"selection_rows": 1.5}, "selection_rows must be a share"),
         ({"selection_rows": True}, "selection_rows must be a share"),

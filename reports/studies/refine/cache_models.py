@@ -1,10 +1,11 @@
 """Exploration (not a CV run): train and pickle each object-wise CV fold's model, for test-time probes.
 
-    .venv/bin/python reports/studies/refine/cache_models.py SEED CACHE_DIR
+    .venv/bin/python reports/studies/refine/cache_models.py SEED CACHE_DIR [CONFIG_JSON]
 
 The Cornell + Jacquard development images (locked objects out), 5 object-wise folds, the shipped recipe with
-``seed`` SEED (no simulated trials: their folder is not on this machine). Saves ``model{fold}.pkl`` (the fold's
-trained :class:`GraspModel`), ``fold{fold}.json`` (the fold's test sample ids) and ``oof{fold}.pkl`` (the inner
+``seed`` SEED and the training config's fields in CONFIG_JSON when given (a JSON object on the command line; no
+simulated trials: their folder is not on this machine). Saves ``model{fold}.pkl`` (the fold's trained
+:class:`GraspModel`), ``fold{fold}.json`` (the fold's test sample ids) and ``oof{fold}.pkl`` (the inner
 out-of-fold candidates its ranking study chose the blend weight and fitted the calibration on), so that
 detection-time and calibration variants can be compared on the same models without training again.
 """
@@ -36,7 +37,7 @@ def recording_out_of_fold(kept: list) -> object:
     return wrapped
 
 
-def main(seed: int, out: Path) -> None:
+def main(seed: int, out: Path, overrides: dict) -> None:
     kept: list = []
     ranking_oof.out_of_fold = recording_out_of_fold(kept)
     out.mkdir(parents=True, exist_ok=True)
@@ -49,7 +50,7 @@ def main(seed: int, out: Path) -> None:
         train = [s for s, f in zip(samples, assignment, strict=True) if f != fold]
         test = [s.sample_id for s, f in zip(samples, assignment, strict=True) if f == fold]
         kept.clear()
-        model, _ = train_model(train, TrainingConfig(seed=seed))
+        model, _ = train_model(train, TrainingConfig(**{**overrides, "seed": seed}))
         with open(out / f"oof{fold}.pkl", "wb") as handle:
             pickle.dump(kept[-1][0], handle)
         with open(out / f"model{fold}.pkl", "wb") as handle:
@@ -59,4 +60,4 @@ def main(seed: int, out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]), Path(sys.argv[2]))
+    main(int(sys.argv[1]), Path(sys.argv[2]), json.loads(sys.argv[3]) if len(sys.argv) > 3 else {})

@@ -1,11 +1,12 @@
 """Exploration (not a CV run): which out-of-fold grasps the calibration should be fitted on.
 
-    .venv/bin/python reports/studies/refine/calibrate.py CACHE_DIR [CACHE_DIR ...]
+    .venv/bin/python reports/studies/refine/calibrate.py [--plain] CACHE_DIR [CACHE_DIR ...]
 
 Each cached fold model (``cache_models.py``) fitted its calibration on its ranking study's inner out-of-fold
 candidates (``oof{fold}.pkl``): Platt on each image's top 5 after thinning. The ranking, and so every top-1, does not
 depend on the calibration, so variants are refitted here on the same inner candidates and applied to the outer
-held-out images' returned grasps (``held_out.json``, from ``diagnose.py``). Printed per variant, over the caches
+held-out images' returned grasps (``held_out.json`` from ``diagnose.py``; ``--plain``: ``held_out_plain.json``, the
+plain search's). Printed per variant, over the caches
 given: ECE of the best grasp, ECE of the 5 returned grasps, and the best grasp's Brier score and log loss (proper
 scores, less noisy than a binned ECE).
 """
@@ -56,11 +57,11 @@ def maps(images: list, weight: float, variant: tuple) -> tuple[Callable, Callabl
     return best, rest
 
 
-def main(caches: list[Path]) -> None:
+def main(caches: list[Path], held_out_name: str) -> None:
     for name, variant in VARIANTS.items():
         best_p, best_y, all_p, all_y, by_cache = [], [], [], [], []
         for cache in caches:
-            held = json.loads((cache / "held_out.json").read_text())
+            held = json.loads((cache / held_out_name).read_text())
             cache_p, cache_y = [], []
             for fold_file in sorted(cache.glob("oof*.pkl")):
                 fold = int(fold_file.stem.removeprefix("oof"))
@@ -93,4 +94,5 @@ def main(caches: list[Path]) -> None:
 
 
 if __name__ == "__main__":
-    main([Path(p) for p in sys.argv[1:]])
+    name = "held_out_plain.json" if "--plain" in sys.argv[1:] else "held_out.json"
+    main([Path(p) for p in sys.argv[1:] if p != "--plain"], name)

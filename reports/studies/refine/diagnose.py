@@ -1,6 +1,6 @@
 """Exploration (not a CV run): why the fold models' best grasps miss, and whether a local refinement could reach.
 
-    .venv/bin/python reports/studies/refine/diagnose.py CACHE_DIR [CACHE_DIR ...]
+    .venv/bin/python reports/studies/refine/diagnose.py [--plain] CACHE_DIR [CACHE_DIR ...]
 
 For each cached fold model (``cache_models.py``) and each of its held-out images: whether the best grasp is right
 (rectangle metric), and for each miss the nearest labelled positive (smallest angle difference among those it
@@ -8,7 +8,8 @@ overlaps most), the rank of the first right candidate in the model's own order, 
 grid around the best grasp (centre shifted by up to 0.3 opening along and across, angle by up to 15°, opening and
 jaw by ×0.8–1.25) would be right: an upper bound for a local refinement, which needs no model to compute.
 Writes each held-out image's returned grasps (ranking scores, probabilities, outcomes) to ``CACHE_DIR/held_out.json``
-for ``calibrate.py``.
+for ``calibrate.py``. The detector's default search (the per-opening quota, since this study), or with ``--plain``
+the plain top 100 (``held_out_plain.json``), as the fold models were trained and as v0006 was served before.
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from app.core.detector import GraspDetector
+from app.core.detector import DetectorConfig, GraspDetector
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import angle_difference, iou_pairs, rectangles_to_array
+from app.core.search import SearchConfig
 from app.training.samples import load_samples
 
 DATA = Path("../shared/data")
@@ -44,7 +46,8 @@ def neighbourhood(best: np.ndarray) -> np.ndarray:
     return np.array(grid)
 
 
-def main(caches: list[Path]) -> None:
+def main(caches: list[Path], plain: bool) -> None:
+    config = DetectorConfig(search=SearchConfig(per_opening=False)) if plain else None
     samples = {s.sample_id: s for s in load_samples([DATA / "cornell", DATA / "jacquard", DATA / "jacquard-more"])}
     totals: dict[str, int] = {}
     for cache in caches:
@@ -53,7 +56,7 @@ def main(caches: list[Path]) -> None:
             fold = model_path.stem.removeprefix("model")
             with open(model_path, "rb") as handle:
                 model = pickle.load(handle)
-            detector = GraspDetector(model)
+            detector = GraspDetector(model, config)
             for sample_id in json.loads((cache / f"fold{fold}.json").read_text()):
                 sample = samples[sample_id]
                 truths = rectangles_to_array(sample.positives)
@@ -93,9 +96,10 @@ def main(caches: list[Path]) -> None:
                     f"grid={grid_ok} cands_right={int(ok.sum())}/{ok.size} top5={top5} forest={np.round(forest, 2)}",
                     flush=True,
                 )
-        (cache / "held_out.json").write_text(json.dumps(held_out))
+        (cache / ("held_out_plain.json" if plain else "held_out.json")).write_text(json.dumps(held_out))
     print(json.dumps(totals))
 
 
 if __name__ == "__main__":
-    main([Path(p) for p in sys.argv[1:]])
+    plain = "--plain" in sys.argv[1:]
+    main([Path(p) for p in sys.argv[1:] if p != "--plain"], plain)

@@ -8,7 +8,8 @@ with a labelled opening may reach the forest (``diagnose.py``). Here, with each 
 candidates are chosen as the detector does (``base``) or with a quota per opening: the search runs once per opening
 (its jaws together) with ``top_k`` = quota, and the best ``share`` × 100 overall are kept beside them; the forest then
 ranks the union as usual. Detection-time only: the models, their blend weights and calibrations are the fold
-models' own, trained on the unstratified search. Prints top-1 (rectangle metric) per cache and variant.
+models' own, trained on the unstratified search. Prints top-1 (rectangle metric) and the best grasp's ECE per cache
+and variant, and writes each image's outcome to ``CACHE_DIR/stratified_<variant>.json``.
 """
 
 from __future__ import annotations
@@ -22,14 +23,16 @@ from pathlib import Path
 import numpy as np
 
 import app.core.detector as detector_module
-from app.core.detector import GraspDetector
+from app.core.detector import DetectorConfig, GraspDetector
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import rectangles_to_array
-from app.core.search import Candidates, first_step
+from app.core.search import Candidates, SearchConfig, first_step
+from app.training.reliability import reliability
 from app.training.samples import load_samples
 
 DATA = Path("../shared/data")
-SHARES = {"base": None, "stratified": 0.0, "half": 0.5}
+SHARES: dict[str, float | str | None] = {"base": None, "stratified": 0.0, "half": 0.5, "per_opening": "detector"}
+PLAIN = DetectorConfig(search=SearchConfig(per_opening=False))
 
 
 def stratified_first_step(share: float):
@@ -39,6 +42,7 @@ def stratified_first_step(share: float):
         openings = np.unique(sizes_px[:, 0])
         overall = round(share * config.top_k)
         quota = int(np.ceil((config.top_k - overall) / openings.size))
+        config = replace(config, per_opening=False)
         parts = [first_step(maps, scorer, sizes_px, foreground, config, dilate=dilate)] if overall else []
         parts[:] = [Candidates(p.params[:overall], p.scores[:overall], p.evaluated) for p in parts]
         for opening in openings:
@@ -57,19 +61,28 @@ def main(caches: list[Path]) -> None:
     samples = {s.sample_id: s for s in load_samples([DATA / "cornell", DATA / "jacquard", DATA / "jacquard-more"])}
     totals: dict[str, dict[str, int]] = {}
     for name, share in SHARES.items():
-        detector_module.first_step = first_step if share is None else stratified_first_step(share)
+        # "per_opening" is the detector's own quota (SearchConfig.per_opening, the default since this study), which
+        # should give what "stratified" gives; the others search plainly, as v0006 was trained.
+        plain = share is None or share == "detector"
+        detector_module.first_step = first_step if plain else stratified_first_step(share)
+        config = None if share == "detector" else PLAIN
         for cache in caches:
             counts = totals.setdefault(f"{name} {cache.name}", {"cornell": 0, "jacquard": 0})
+            outcomes = []
             for model_path in sorted(cache.glob("model*.pkl")):
                 fold = model_path.stem.removeprefix("model")
                 with open(model_path, "rb") as handle:
-                    detector = GraspDetector(pickle.load(handle))
+                    detector = GraspDetector(pickle.load(handle), config)
                 for sample_id in json.loads((cache / f"fold{fold}.json").read_text()):
                     sample = samples[sample_id]
-                    best = detector.detect(sample.frame).best.rectangle.as_array()
+                    grasp = detector.detect(sample.frame).best
+                    best = grasp.rectangle.as_array()
                     right = bool(CORNELL_METRIC.match_matrix(best, rectangles_to_array(sample.positives)).any())
                     counts[sample.dataset] += right
-            print(name, cache.name, counts, flush=True)
+                    outcomes.append({"sample_id": sample_id, "correct": right, "probability": grasp.probability})
+            (cache / f"stratified_{name}.json").write_text(json.dumps(outcomes))
+            ece = reliability([o["probability"] for o in outcomes], [o["correct"] for o in outcomes])["ece"]
+            print(name, cache.name, counts, f"ECE {ece:.4f}", flush=True)
     print(json.dumps(totals))
 
 
