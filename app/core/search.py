@@ -83,22 +83,32 @@ class Candidates:
 
 
 def cell_nms(
-    params: NDArray[np.float64], scores: NDArray[np.float64], cell_px: float, angle_step_rad: float
+    params: NDArray[np.float64],
+    scores: NDArray[np.float64],
+    cell_px: float,
+    angle_step_rad: float,
+    groups: NDArray[np.intp] | None = None,
 ) -> NDArray[np.intp]:
-    """Indices of the best-scoring rectangle per (centre cell, angle bin), best first."""
+    """Indices of the best-scoring rectangle per (centre cell, angle bin), best first (ties in cell order); with
+    ``groups`` (a non-negative label per rectangle), per (group, centre cell, angle bin), in group order and best
+    first within each group."""
     if len(scores) == 0:
         return np.zeros(0, dtype=np.intp)
     cells = np.floor(params[:, :2] / cell_px).astype(np.int64)
     angle_bin = np.round((params[:, 2] + np.pi / 2) / angle_step_rad).astype(np.int64)
     cells -= cells.min(axis=0)
     key = (cells[:, 0] * (cells[:, 1].max() + 1) + cells[:, 1]) * (angle_bin.max() + 1) + angle_bin
+    if groups is not None:
+        key = groups.astype(np.int64) * (key.max() + 1) + key
     # One lexsort: by key, best score first within a key; a key's first row is its winner. (np.unique over
     # rows was 0.2 s for 100k candidates.)
     order = np.lexsort((-scores, key))
     first = np.ones(order.size, dtype=bool)
     first[1:] = key[order[1:]] != key[order[:-1]]
     winners = order[first]
-    return winners[np.argsort(-scores[winners], kind="stable")]
+    if groups is None:
+        return winners[np.argsort(-scores[winners], kind="stable")]
+    return winners[np.lexsort((-scores[winners], groups[winners]))]
 
 
 @jit
@@ -229,18 +239,13 @@ def first_step(
     if not config.per_opening:
         params, kept_scores = box.best(chosen, angle_index, config.top_k)
     else:
-        # Each opening's boxes on their own (in their order), then merged best first (ties in opening order).
+        # Each opening's boxes on their own, then merged best first (ties in opening order).
         _, opening_of_size = np.unique(sizes_px[:, 0], return_inverse=True)
-        opening_of_box = opening_of_size[sizes[chosen]]
         openings = int(opening_of_size.max()) + 1
         share = -(-config.top_k // openings)  # rounded up: every opening its full share
-        parts = [
-            box.best(chosen[opening_of_box == k], angle_index[opening_of_box == k], share) for k in range(openings)
-        ]
-        params = np.concatenate([np.zeros((0, 5)), *(part[0] for part in parts)])
-        merged = np.concatenate([np.zeros(0), *(part[1] for part in parts)])
-        order = np.argsort(-merged, kind="stable")[: config.top_k]
-        params, kept_scores = params[order], merged[order]
+        params, kept_scores = box.best(chosen, angle_index, share, opening_of_size[sizes[chosen]], openings)
+        order = np.argsort(-kept_scores, kind="stable")[: config.top_k]
+        params, kept_scores = params[order], kept_scores[order]
     if kept_scores.size == 0:
         return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
     return Candidates(params=params, scores=kept_scores, evaluated=evaluated)
@@ -262,13 +267,35 @@ class _BoxSelection:
     config: SearchConfig
 
     def best(
-        self, chosen: NDArray[np.intp], angle_index: NDArray[np.intp], top_k: int
+        self,
+        chosen: NDArray[np.intp],
+        angle_index: NDArray[np.intp],
+        top_k: int,
+        groups: NDArray[np.intp] | None = None,
+        n_groups: int = 1,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The best ``top_k`` after cell non-maximum suppression of the boxes ``chosen`` (buffer indices, each with
-        its angle's index): their rectangles (n, 5) in image pixels and their scores, best first."""
-        if chosen.size > PREFILTER * top_k:  # only the best few thousand can win a cell that matters
-            best = np.argpartition(-self.scores[chosen], PREFILTER * top_k)[: PREFILTER * top_k]
-            chosen, angle_index = chosen[best], angle_index[best]
+        its angle's index): their rectangles (n, 5) in image pixels and their scores, best first. With ``groups``
+        (each box's group, of ``n_groups``), the best ``top_k`` of each group, each group thinned on its own, in
+        group order: what a call per group would give, concatenated, in one pass (a call per group cost about a
+        millisecond more per detection on Cornell frames, ``benchmarks.search_pair``)."""
+        if groups is None:
+            if chosen.size > PREFILTER * top_k:  # only the best few thousand can win a cell that matters
+                best = np.argpartition(-self.scores[chosen], PREFILTER * top_k)[: PREFILTER * top_k]
+                chosen, angle_index = chosen[best], angle_index[best]
+        else:
+            # The boxes group by group, each group's in their order: a stable sort of small labels is a radix sort.
+            by_group = np.argsort(groups.astype(np.uint16), kind="stable")
+            bounds = np.concatenate([[0], np.cumsum(np.bincount(groups, minlength=n_groups))])
+            negated = -self.scores[chosen]
+            picked = []
+            for group in range(n_groups):
+                members = by_group[bounds[group] : bounds[group + 1]]
+                if members.size > PREFILTER * top_k:
+                    members = members[np.argpartition(negated[members], PREFILTER * top_k)[: PREFILTER * top_k]]
+                picked.append(members)
+            members = np.concatenate([np.zeros(0, np.intp), *picked])
+            chosen, angle_index, groups = chosen[members], angle_index[members], groups[members]
         # The chosen boxes' centres into the image, each by its angle's affine map.
         affine = self.to_image[angle_index]
         x, y = self.centres[chosen, 0], self.centres[chosen, 1]
@@ -280,6 +307,7 @@ class _BoxSelection:
             row = np.clip(np.rint(image_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
             keep = self.on_object[row, col] > 0
             chosen, angle_index, image_x, image_y = chosen[keep], angle_index[keep], image_x[keep], image_y[keep]
+            groups = None if groups is None else groups[keep]
         if chosen.size == 0:
             return np.zeros((0, 5)), np.zeros(0)
         # Candidates carry the sizes a full-resolution box has, whole pixels with thirds of whole pixels, whatever
@@ -292,5 +320,13 @@ class _BoxSelection:
         )
         params = np.column_stack([image_x, image_y, self.angles[angle_index], whole[self.sizes[chosen]]])
         scores = self.scores[chosen]
-        kept = cell_nms(params, scores, self.config.cell_px, np.radians(self.config.angle_step_deg))[:top_k]
+        angle_step_rad = np.radians(self.config.angle_step_deg)
+        if groups is None:
+            kept = cell_nms(params, scores, self.config.cell_px, angle_step_rad)[:top_k]
+            return params[kept], scores[kept]
+        winners = cell_nms(params, scores, self.config.cell_px, angle_step_rad, groups)
+        # Each group's first top_k (the winners come group by group, best first within each).
+        group_of = groups[winners]
+        start_of_group = np.searchsorted(group_of, group_of, side="left")
+        kept = winners[np.arange(winners.size) - start_of_group < top_k]
         return params[kept], scores[kept]

@@ -42,6 +42,11 @@ def test_cell_nms_keeps_the_best_per_cell_and_angle() -> None:
     kept = cell_nms(params, scores, cell_px=6, angle_step_rad=np.radians(15))
     assert kept.tolist() == [1, 3, 2]
     assert cell_nms(np.zeros((0, 5)), np.zeros(0), 6, 0.2).size == 0
+    # In groups, each group is thinned on its own: the two rectangles of one cell and angle both win when their
+    # groups differ, and the groups come in order, best first within each.
+    groups = np.array([1, 0, 1, 1])
+    grouped = cell_nms(params, scores, cell_px=6, angle_step_rad=np.radians(15), groups=groups)
+    assert grouped.tolist() == [1, 0, 3, 2]
 
 
 @pytest.mark.parametrize("kwargs", [{"angle_step_deg": 0.0}, {"angle_step_deg": 120.0}, {"stride_px": 0}, {"top_k": 0}])
