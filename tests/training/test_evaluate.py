@@ -59,6 +59,23 @@ def test_evaluate_a_stored_model(dataset: Path, tmp_path: Path) -> None:
     assert (out / "reliability.png").read_bytes().startswith(b"\x89PNG")
 
 
+def test_the_plain_search_is_asked_for_by_a_flag(dataset: Path, tmp_path: Path) -> None:
+    """Detection shares the first step's candidates out among the openings by default; ``--plain-search`` measures
+    the plain top candidates instead (the thesis's search, and the figures of earlier stops), and the report says
+    which."""
+    samples = [make_scene(seed=800 + k, n_objects=1, sample_id=f"m{k}").sample for k in range(6)]
+    model, _ = train_model(samples, TrainingConfig(forest=ForestConfig(n_estimators=8), n_jobs=1, ranking_folds=0))
+    ModelStore(tmp_path / "store").publish("grasp-forest", model, {})
+    described = {}
+    for flags in ([], ["--plain-search"]):
+        out = tmp_path / ("plain" if flags else "quota")
+        argv = ["--dataset", str(dataset), "--model", "latest", "--store", str(tmp_path / "store"), "--out", str(out)]
+        assert main([*argv, "--overlays", "0", *flags]) == 0
+        described[bool(flags)] = json.loads((out / "summary.json").read_text())["meta"]["detector"]
+    assert "shared out among the openings" in described[False]
+    assert "shared out among the openings" not in described[True]
+
+
 def test_evaluate_by_object_wise_cross_validation_over_two_datasets(
     dataset: Path, jacquard: Path, config: Path, tmp_path: Path
 ) -> None:
