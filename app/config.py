@@ -73,6 +73,11 @@ class Settings(BaseSettings):
         le=600,
         description="A detection's time budget in seconds, checked between its stages (unset: no budget).",
     )
+    search_per_opening: bool = Field(
+        default=True,
+        description="Share the first step's candidates out among the searched openings (app/core/search.py); "
+        "false: its plain top candidates, as before (the thesis's search).",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 import tifffile
 from fastapi.testclient import TestClient
+from pydantic import ValidationError
 
 from app.config import Settings
-from app.core.detector import GraspDetector
+from app.core.detector import DetectorConfig, GraspDetector
 from app.core.rgbd import RGBDFrame, depth_to_range
+from app.core.search import SearchConfig
 from app.main import create_app
 from app.store import ModelStore
 from app.training.train import ForestConfig, TrainingConfig, train_model
@@ -85,6 +87,39 @@ def test_grasp_answers_what_the_detector_finds_with_its_pose(client: TestClient,
     assert body["inputs_used"]["depth"] and body["inputs_used"]["intrinsics"]
     assert set(body["timings_ms"]) >= {"decode", "foreground", "features", "step1", "step2", "pose", "total"}
     assert body["model"] == "grasp-forest" and body["model_version"] == "v0001"
+
+
+@pytest.mark.parametrize("per_opening", [True, False])
+def test_the_first_steps_quota_follows_the_setting(store: Path, scene, per_opening: bool) -> None:
+    """``GRASP_SEARCH_PER_OPENING`` (on by default) decides how the first step chooses its candidates: the answer
+    is the in-process detector's with that setting."""
+    settings = Settings(model_store_dir=store, search_per_opening=per_opening)
+    assert Settings(model_store_dir=store).search_per_opening
+    frame = RGBDFrame(
+        rgb=scene.sample.frame.rgb, depth_m=np.round(scene.sample.frame.depth_m * 1000) / 1000, intrinsics=KINECT
+    )
+    with TestClient(create_app(settings)) as service:
+        response = service.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "top_k": "5"})
+        model = service.app.state.service.detector.model
+    assert response.status_code == 200, response.text
+    answered = [[g["x"], g["y"], g["angle_rad"]] for g in response.json()["grasps"]]
+    expected = {
+        flag: GraspDetector(model, DetectorConfig(search=SearchConfig(per_opening=flag))).detect(frame, top_k=5)
+        for flag in (True, False)
+    }
+    rectangles = {
+        flag: [[g.rectangle.x, g.rectangle.y, g.rectangle.angle] for g in d.grasps] for flag, d in expected.items()
+    }
+    np.testing.assert_allclose(answered, rectangles[per_opening])
+    assert rectangles[True] != rectangles[False]  # the setting matters on this frame
+
+
+def test_a_bad_search_setting_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("GRASP_SEARCH_PER_OPENING", "sometimes")
+    with pytest.raises(ValidationError):
+        Settings()
+    monkeypatch.setenv("GRASP_SEARCH_PER_OPENING", "false")
+    assert not Settings().search_per_opening
 
 
 def test_range_tiff_with_a_preset_and_a_base_transform(client: TestClient, scene) -> None:

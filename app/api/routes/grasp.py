@@ -256,7 +256,7 @@ def grasp(
     chosen_gripper = parse_gripper(gripper)
     decode_ms = (time.perf_counter() - start) * 1e3
 
-    search = SearchConfig(angle_step_deg=angle_step_deg)
+    search = SearchConfig(angle_step_deg=angle_step_deg, per_opening=settings.search_per_opening)
     try:
         detection = state.detector.detect(
             frame,
