@@ -2,9 +2,9 @@
 
     .venv/bin/python reports/studies/refine/cache_models.py SEED CACHE_DIR [CONFIG_JSON]
 
-The Cornell + Jacquard development images (locked objects out), 5 object-wise folds, the shipped recipe with
-``seed`` SEED and the training config's fields in CONFIG_JSON when given (a JSON object on the command line; no
-simulated trials: their folder is not on this machine). Saves ``model{fold}.pkl`` (the fold's trained
+The Cornell + Jacquard development images (locked objects out; with ``REFINE_EXTRA_DATASETS``, those folders too:
+``folders.py``), 5 object-wise folds, the shipped recipe with ``seed`` SEED and the training config's fields in
+CONFIG_JSON when given (a JSON object on the command line). Saves ``model{fold}.pkl`` (the fold's trained
 :class:`GraspModel`), ``fold{fold}.json`` (the fold's test sample ids) and ``oof{fold}.pkl`` (the inner
 out-of-fold candidates its ranking study chose the blend weight and fitted the calibration on), so that
 detection-time and calibration variants can be compared on the same models without training again.
@@ -18,11 +18,11 @@ import sys
 import time
 from pathlib import Path
 
+from folders import dataset_folders  # this folder's, on sys.path as the script's own
+
 from app.training import ranking_oof
 from app.training.samples import fold_of_samples, load_samples
 from app.training.train import TrainingConfig, train_model
-
-DATA = Path("../shared/data")
 
 
 def recording_out_of_fold(kept: list) -> object:
@@ -41,7 +41,7 @@ def main(seed: int, out: Path, overrides: dict) -> None:
     kept: list = []
     ranking_oof.out_of_fold = recording_out_of_fold(kept)
     out.mkdir(parents=True, exist_ok=True)
-    samples = load_samples([DATA / "cornell", DATA / "jacquard", DATA / "jacquard-more"])
+    samples = load_samples(dataset_folders())
     assignment = fold_of_samples(samples, 5, "object")
     for fold in sorted(set(assignment)):
         if (out / f"model{fold}.pkl").exists():

@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from folders import dataset_folders  # this folder's, on sys.path as the script's own
 
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.metrics import CORNELL_METRIC
@@ -28,7 +29,6 @@ from app.core.rectangles import angle_difference, iou_pairs, rectangles_to_array
 from app.core.search import SearchConfig
 from app.training.samples import load_samples
 
-DATA = Path("../shared/data")
 SHIFTS = (-0.3, 0.0, 0.3)
 TURNS_DEG = (-15.0, -7.5, 0.0, 7.5, 15.0)
 SCALES = (0.8, 1.0, 1.25)
@@ -48,7 +48,7 @@ def neighbourhood(best: np.ndarray) -> np.ndarray:
 
 def main(caches: list[Path], plain: bool) -> None:
     config = DetectorConfig(search=SearchConfig(per_opening=False)) if plain else None
-    samples = {s.sample_id: s for s in load_samples([DATA / "cornell", DATA / "jacquard", DATA / "jacquard-more"])}
+    samples = {s.sample_id: s for s in load_samples(dataset_folders())}
     totals: dict[str, int] = {}
     for cache in caches:
         held_out: list[dict] = []

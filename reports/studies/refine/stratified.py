@@ -21,6 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from folders import dataset_folders  # this folder's, on sys.path as the script's own
 
 import app.core.detector as detector_module
 from app.core.detector import DetectorConfig, GraspDetector
@@ -30,7 +31,6 @@ from app.core.search import Candidates, SearchConfig, first_step
 from app.training.reliability import reliability
 from app.training.samples import load_samples
 
-DATA = Path("../shared/data")
 SHARES: dict[str, float | str | None] = {"base": None, "stratified": 0.0, "half": 0.5, "per_opening": "detector"}
 PLAIN = DetectorConfig(search=SearchConfig(per_opening=False))
 
@@ -58,7 +58,7 @@ def stratified_first_step(share: float):
 
 
 def main(caches: list[Path]) -> None:
-    samples = {s.sample_id: s for s in load_samples([DATA / "cornell", DATA / "jacquard", DATA / "jacquard-more"])}
+    samples = {s.sample_id: s for s in load_samples(dataset_folders())}
     totals: dict[str, dict[str, int]] = {}
     for name, share in SHARES.items():
         # "per_opening" is the detector's own quota (SearchConfig.per_opening, the default since this study), which
