@@ -277,8 +277,8 @@ class _BoxSelection:
         """The best ``top_k`` after cell non-maximum suppression of the boxes ``chosen`` (buffer indices, each with
         its angle's index): their rectangles (n, 5) in image pixels and their scores, best first. With ``groups``
         (each box's group, of ``n_groups``), the best ``top_k`` of each group, each group thinned on its own, in
-        group order: what a call per group would give, concatenated, in one pass (a call per group cost about a
-        millisecond more per detection on Cornell frames, ``benchmarks.search_pair``)."""
+        group order: what a call per group would give, concatenated, in one pass (one set of array calls for all
+        groups rather than one per group)."""
         if groups is None:
             if chosen.size > PREFILTER * top_k:  # only the best few thousand can win a cell that matters
                 best = np.argpartition(-self.scores[chosen], PREFILTER * top_k)[: PREFILTER * top_k]
