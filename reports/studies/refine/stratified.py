@@ -78,7 +78,7 @@ def main(caches: list[Path]) -> None:
                     grasp = detector.detect(sample.frame).best
                     best = grasp.rectangle.as_array()
                     right = bool(CORNELL_METRIC.match_matrix(best, rectangles_to_array(sample.positives)).any())
-                    counts[sample.dataset] += right
+                    counts[sample.dataset] = counts.get(sample.dataset, 0) + right
                     outcomes.append({"sample_id": sample_id, "correct": right, "probability": grasp.probability})
             (cache / f"stratified_{name}.json").write_text(json.dumps(outcomes))
             ece = reliability([o["probability"] for o in outcomes], [o["correct"] for o in outcomes])["ece"]
