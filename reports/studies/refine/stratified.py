@@ -9,12 +9,14 @@ candidates are chosen as the detector does (``base``) or with a quota per openin
 (its jaws together) with ``top_k`` = quota, and the best ``share`` × 100 overall are kept beside them; the forest then
 ranks the union as usual. Detection-time only: the models, their blend weights and calibrations are the fold
 models' own, trained on the unstratified search. Prints top-1 (rectangle metric) and the best grasp's ECE per cache
-and variant, and writes each image's outcome to ``CACHE_DIR/stratified_<variant>.json``.
+and variant, and writes each image's outcome to ``CACHE_DIR/stratified_<variant>.json``. ``REFINE_VARIANTS``
+(comma-separated names of ``SHARES``) runs only those.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import sys
 from dataclasses import replace
@@ -60,7 +62,8 @@ def stratified_first_step(share: float):
 def main(caches: list[Path]) -> None:
     samples = {s.sample_id: s for s in load_samples(dataset_folders())}
     totals: dict[str, dict[str, int]] = {}
-    for name, share in SHARES.items():
+    wanted = [v for v in os.environ.get("REFINE_VARIANTS", "").split(",") if v] or list(SHARES)
+    for name, share in ((v, SHARES[v]) for v in wanted):
         # "per_opening" is the detector's own quota (SearchConfig.per_opening, the default since this study), which
         # should give what "stratified" gives; the others search plainly, as v0006 was trained.
         plain = share is None or share == "detector"
