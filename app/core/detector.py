@@ -37,6 +37,7 @@ from app.core.features.maps import FrameMaps, Region, frame_maps
 from app.core.foreground import Foreground, ForegroundConfig, find_foreground, is_legacy
 from app.core.grasp_model import GraspModel
 from app.core.gripper import Gripper
+from app.core.nudge import NudgeConfig, inside, keep_better, nudges
 from app.core.rectangles import GraspRectangle
 from app.core.rgbd import CameraIntrinsics, RGBDFrame
 from app.core.scale import ScaleConfig, ScaleEstimate, estimate_scale
@@ -62,6 +63,7 @@ class DetectorConfig:
     scale: ScaleConfig | None = None
     foreground: ForegroundConfig | None = None
     max_objects: int = 3
+    nudge: NudgeConfig = field(default_factory=NudgeConfig)
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:
@@ -278,6 +280,33 @@ class GraspDetector:
         )
         return detection, candidates
 
+    def _nudged(
+        self,
+        frame: RGBDFrame,
+        maps: FrameMaps,
+        candidates: Candidates,
+        forest: NDArray[np.float64],
+        score: NDArray[np.float64],
+        sizes_px: NDArray[np.float64],
+    ) -> tuple[Candidates, NDArray[np.float64], NDArray[np.float64]]:
+        """The candidates with each of the best ``config.nudge.top`` replaced by its best-scoring nudge where that
+        scores higher (:mod:`app.core.nudge`); a nudge keeps its parent's first-step log-odds. ``frame`` and ``maps``
+        are the search's (the object's canonical view), ``sizes_px`` the searched (opening, jaw) pairs there."""
+        top = np.lexsort((-candidates.scores, -score))[: self.config.nudge.top]
+        openings = (float(sizes_px[:, 0].min()), float(sizes_px[:, 0].max()))
+        moved, parents = nudges(candidates.params[top], self.config.nudge, openings)
+        usable = inside(moved, maps.region)
+        moved, parents = moved[usable], top[parents[usable]]
+        if moved.shape[0] == 0:
+            return candidates, forest, score
+        features = extract(frame, moved, feature_set_name=self.model.feature_set_name, maps=maps)
+        moved_forest = self.model.probability(features)
+        moved_score = ranking_probability(moved_forest, candidates.scores[parents], self.first_step_weight)
+        params, forest, score = candidates.params.copy(), forest.copy(), score.copy()
+        for parent, index in keep_better(score, moved_score, parents).items():
+            params[parent], forest[parent], score[parent] = moved[index], moved_forest[index], moved_score[index]
+        return Candidates(params, candidates.scores, candidates.evaluated), forest, score
+
     def _detect_object(
         self,
         frame: RGBDFrame,
@@ -303,6 +332,8 @@ class GraspDetector:
         features = extract(view.frame, candidates.params, feature_set_name=self.model.feature_set_name, maps=maps)
         forest = self.model.probability(features)
         score = ranking_probability(forest, candidates.scores, self.first_step_weight)
+        if self.config.nudge.top:
+            candidates, forest, score = self._nudged(view.frame, maps, candidates, forest, score, plan.sizes_px)
         probability = score if self.calibration is None else self.calibration(score)
         order = np.lexsort((-candidates.scores, -score))
         kept = thin(candidates.params, order, self.config.nms_distance_px, self.config.nms_angle_deg, top_k)

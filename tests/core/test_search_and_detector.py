@@ -9,6 +9,7 @@ from app.core.features.maps import Region, frame_maps
 from app.core.features.search_maps import angle_score_maps, score_components
 from app.core.foreground import find_foreground
 from app.core.metrics import CORNELL_METRIC
+from app.core.nudge import NudgeConfig
 from app.core.rectangles import GraspRectangle, rectangles_to_array
 from app.core.rgbd import RGBDFrame, clean_depth
 from app.core.search import SearchConfig, cell_nms, first_step
@@ -177,6 +178,32 @@ def test_grasps_are_ranked_by_the_blended_probability(model, held_out, weight: f
     assert scores == sorted(scores, reverse=True)
     if used == 0.0:
         assert all(g.ranking_score == g.forest_probability for g in detection.grasps)
+
+
+def test_nudging_the_best_candidates(model, held_out) -> None:
+    plain = GraspDetector(model)
+    nudged = GraspDetector(model, DetectorConfig(nudge=NudgeConfig(top=3)))
+    assert GraspDetector(model, DetectorConfig(nudge=NudgeConfig(top=0))).config == plain.config
+    moved_any = False
+    for sample in held_out[:4]:
+        before, searched = plain.detect_with_candidates(sample.frame, top_k=5)
+        after, ranked = nudged.detect_with_candidates(sample.frame, top_k=5)
+        # A nudge replaces its parent only when it scores higher, so the best can only rise.
+        assert after.best.ranking_score >= before.best.ranking_score
+        assert after.candidates == before.candidates
+        used = model.first_step_weight
+        for grasp in after.grasps:
+            first_step = 1 / (1 + np.exp(-grasp.first_step_score))
+            expected = (1 - used) * grasp.forest_probability + used * first_step
+            assert grasp.ranking_score == pytest.approx(expected, abs=1e-12)
+        scores = [g.ranking_score for g in after.grasps]
+        assert scores == sorted(scores, reverse=True)
+        # The ranked candidates are the searched ones, at most 3 of them replaced by a nudge.
+        assert np.array_equal(ranked.scores, searched.scores)
+        replaced = ~np.all(np.isclose(ranked.params, searched.params), axis=1)
+        assert replaced.sum() <= 3
+        moved_any |= bool(replaced.any())
+    assert moved_any, "no candidate was replaced by a nudge on any of the frames"
 
 
 def test_depth_cues_found_beforehand_change_nothing(model, held_out) -> None:
