@@ -91,8 +91,13 @@ def choose(inner: Sequence, weight: float, variant: Variant | None) -> tuple[flo
     scores, outcomes = [], []
     for image in inner:
         score = reranked(image.params, ranking_probability(image.forest, image.first_step, weight), lam, variant)
-        kept = thin(image.params, _order(score, image.first_step), config.nms_distance_px, config.nms_angle_deg,
-                    CALIBRATION_TOP_K)
+        kept = thin(
+            image.params,
+            _order(score, image.first_step),
+            config.nms_distance_px,
+            config.nms_angle_deg,
+            CALIBRATION_TOP_K,
+        )
         scores.append(score[kept])
         outcomes.append(image.correct[kept])
     return lam, fit_calibration(np.concatenate(scores), np.concatenate(outcomes), "platt"), mrr
@@ -171,7 +176,8 @@ def main(caches: list[Path]) -> None:
         p = np.array(group["probabilities"])
         y = np.array(group["outcomes"], dtype=float)
         print(
-            f"pooled {name:10s} right {int(y.sum())}/{y.size}  ECE {reliability(p.tolist(), y.astype(bool).tolist())['ece']:.4f}"
+            f"pooled {name:10s} right {int(y.sum())}/{y.size}"
+            f"  ECE {reliability(p.tolist(), y.astype(bool).tolist())['ece']:.4f}"
             f"  log loss {float(-np.mean(y * np.log(p) + (1 - y) * np.log(1 - p))):.4f}"
             f"  Brier {float(np.mean((p - y) ** 2)):.4f}  mean p {p.mean():.3f} / right {y.mean():.3f}"
         )

@@ -5,7 +5,8 @@
 For each fold model of a cache (``cache_models.py``), detection as served (the per-opening quota on, the model's
 own blend weight) runs on the fold's held-out images, and for every object it searched this keeps the first step's
 candidates (frame pixels), their first-step log-odds, the forest's probability of each and whether each is right
-(the rectangle metric against the image's positives). Written to ``CACHE_DIR/outer_candidates.pkl`` as a list of
+(the rectangle metric against the image's positives), and the object's pixel centroid and principal axes
+(:func:`object_axes`). Written to ``CACHE_DIR/outer_candidates.pkl`` as a list of
 dicts, one per image, so that re-rankings of the same candidates (``consensus.py``) are scored without detecting
 again. Nothing is scored or chosen here.
 """
@@ -25,6 +26,14 @@ from app.core.detector import GraspDetector
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import rectangles_to_array
 from app.training.samples import load_samples
+
+
+def object_axes(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An object mask's pixel centroid (x, y), its principal axes as rows (major first) and their variances (px²)."""
+    ys, xs = np.nonzero(mask)
+    points = np.stack([xs, ys], axis=1).astype(np.float64)
+    variances, vectors = np.linalg.eigh(np.cov(points, rowvar=False))
+    return points.mean(axis=0), vectors[:, ::-1].T, variances[::-1]
 
 
 def capture(cache: Path, samples: dict) -> list[dict]:
@@ -50,7 +59,10 @@ def capture(cache: Path, samples: dict) -> list[dict]:
                 found, candidates = original(*args)  # type: ignore[operator]
                 forest, first_step = recorded[-1]
                 assert np.array_equal(first_step, candidates.scores)
-                objects.append({"params": candidates.params, "first_step": first_step, "forest": forest})
+                mask = args[1].for_object(args[2]).mask  # (frame, foreground, label, ...): the object's own pixels
+                objects.append(
+                    {"params": candidates.params, "first_step": first_step, "forest": forest, "axes": object_axes(mask)}
+                )
                 return found, candidates
 
             detector._detect_object = recording_object  # type: ignore[method-assign]
