@@ -76,9 +76,10 @@ class DetectorConfig:
         weight = "the model's" if self.first_step_weight is None else f"{self.first_step_weight:g}"
         scale = "the model's" if self.scale is None else self.scale.mode
         quota = ", candidates shared out among the openings" if self.search.per_opening else ""
+        nudged = f", the best {self.nudge.top} nudged" if self.nudge.top else ""
         return (
             f"search every {self.search.angle_step_deg:g}°{quota}, first-step weight in the ranking {weight}, "
-            f"scale {scale}"
+            f"scale {scale}{nudged}"
         )
 
 

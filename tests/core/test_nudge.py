@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from app.core.detector import DetectorConfig
 from app.core.features.maps import Region
 from app.core.nudge import NUDGES_PER_CANDIDATE, NudgeConfig, inside, keep_better, nudges
 
@@ -73,3 +74,8 @@ def test_keep_better_takes_only_strict_improvements() -> None:
 def test_nudge_config_is_validated(kwargs: dict) -> None:
     with pytest.raises(ValueError, match="nudge"):
         NudgeConfig(**kwargs)
+
+
+def test_the_detector_config_says_when_it_nudges() -> None:
+    assert "nudged" not in DetectorConfig().describe()
+    assert "the best 3 nudged" in DetectorConfig(nudge=NudgeConfig(top=3)).describe()
