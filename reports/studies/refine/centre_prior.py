@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from consensus import _order  # this folder's, on sys.path as the script's own
 from consensus_capture import object_axes
+from fold_cache import outer_and_inner
 from folders import dataset_folders
 
 from app.core.calibration import fit_calibration
@@ -95,14 +96,11 @@ def best_grasp(image: dict, beta: float) -> tuple[np.ndarray, float, bool]:
 
 
 def evaluate(cache: Path, samples: dict, betas: tuple[float, ...]) -> dict:
-    with open(cache / "outer_candidates.pkl", "rb") as handle:
-        images = pickle.load(handle)
-    choices = {}
-    for fold in sorted({i["fold"] for i in images}):
-        with open(cache / f"oof{fold}.pkl", "rb") as handle:
-            inner = pickle.load(handle)
-        weight = next(i["first_step_weight"] for i in images if i["fold"] == fold)
-        choices[fold] = choose(inner, inner_axes(cache, fold, inner, samples), weight, betas)
+    images, inner = outer_and_inner(cache)
+    choices = {
+        fold: choose(candidates, inner_axes(cache, fold, candidates, samples), weight, betas)
+        for fold, (candidates, weight) in inner.items()
+    }
     rows, repeated = [], 0
     for image in images:
         if image["trial_labels"]:

@@ -15,13 +15,13 @@ a robot's trials are left out of the figures (their unlabelled rectangles count 
 from __future__ import annotations
 
 import json
-import pickle
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from fold_cache import outer_and_inner  # this folder's, on sys.path as the script's own
 
 from app.core.calibration import fit_calibration
 from app.core.detection import ranking_probability, thin
@@ -118,14 +118,8 @@ def best_grasp(image: dict, lam: float, variant: Variant | None) -> tuple[np.nda
 
 
 def evaluate(cache: Path, name: str, variant: Variant | None) -> dict:
-    with open(cache / "outer_candidates.pkl", "rb") as handle:
-        images = pickle.load(handle)
-    choices = {}
-    for fold in sorted({i["fold"] for i in images}):
-        with open(cache / f"oof{fold}.pkl", "rb") as handle:
-            inner = pickle.load(handle)
-        weight = next(i["first_step_weight"] for i in images if i["fold"] == fold)
-        choices[fold] = choose(inner, weight, variant)
+    images, inner = outer_and_inner(cache)
+    choices = {fold: choose(candidates, weight, variant) for fold, (candidates, weight) in inner.items()}
     counts: dict[str, int] = {}
     probabilities, outcomes, served_repeated = [], [], 0
     for image in images:

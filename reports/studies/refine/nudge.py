@@ -12,12 +12,12 @@ images whose labels are a robot's trials; writes each image's outcome to ``CACHE
 from __future__ import annotations
 
 import json
-import pickle
 import sys
 from pathlib import Path
 
 import numpy as np
-from folders import dataset_folders  # this folder's, on sys.path as the script's own
+from fold_cache import fold_models  # this folder's, on sys.path as the script's own
+from folders import dataset_folders
 
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.metrics import CORNELL_METRIC
@@ -45,11 +45,9 @@ def main(caches: list[Path]) -> None:
     for name, config in VARIANTS.items():
         for cache in caches:
             outcomes = []
-            for model_path in sorted(cache.glob("model*.pkl")):
-                fold = model_path.stem.removeprefix("model")
-                with open(model_path, "rb") as handle:
-                    detector = GraspDetector(pickle.load(handle), config)
-                for sample_id in json.loads((cache / f"fold{fold}.json").read_text()):
+            for _, model, held_out in fold_models(cache):
+                detector = GraspDetector(model, config)
+                for sample_id in held_out:
                     sample = samples[sample_id]
                     if sample.trial_labels:
                         continue
