@@ -54,7 +54,9 @@ class DetectorConfig:
     """Detection parameters: the first step's, how much its probability weighs in the ranking
     (:mod:`app.core.detection`; ``None``: the weight the model's training chose), how the returned grasps are
     thinned, and how many objects are searched at most; ``scale`` and ``foreground`` override the model's canonical
-    scale and foreground cues (``None``: the model's)."""
+    scale and foreground cues (``None``: the model's); ``nudge``: the local search after the ranking
+    (:mod:`app.core.nudge`; off by default; when on, the ranked candidates include the nudges that replaced their
+    parents)."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
