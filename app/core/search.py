@@ -236,16 +236,15 @@ def first_step(
     chosen = np.concatenate([np.arange(starts[a], starts[a] + written[a]) for a in range(len(angles))])
     angle_index = np.repeat(np.arange(len(angles)), written)
     box = _BoxSelection(scores, centres, sizes, to_image, angles, sizes_px, maps.region, on_object, config)
-    if not config.per_opening:
-        params, kept_scores = box.best(chosen, angle_index, config.top_k)
-    else:
-        # Each opening's boxes on their own, then merged best first (ties in opening order).
+    if config.per_opening:  # each opening's boxes on their own, then merged best first (ties in opening order)
         _, opening_of_size = np.unique(sizes_px[:, 0], return_inverse=True)
-        openings = int(opening_of_size.max()) + 1
-        share = -(-config.top_k // openings)  # rounded up: every opening its full share
-        params, kept_scores = box.best(chosen, angle_index, share, opening_of_size[sizes[chosen]], openings)
-        order = np.argsort(-kept_scores, kind="stable")[: config.top_k]
-        params, kept_scores = params[order], kept_scores[order]
+        groups, n_groups = opening_of_size[sizes[chosen]], int(opening_of_size.max()) + 1
+    else:  # one group: the plain top top_k
+        groups, n_groups = np.zeros(chosen.size, dtype=np.intp), 1
+    share = -(-config.top_k // n_groups)  # rounded up: every opening its full share
+    params, kept_scores = box.best(chosen, angle_index, share, groups, n_groups)
+    order = np.argsort(-kept_scores, kind="stable")[: config.top_k]
+    params, kept_scores = params[order], kept_scores[order]
     if kept_scores.size == 0:
         return Candidates(params=np.zeros((0, 5)), scores=np.zeros(0), evaluated=0)
     return Candidates(params=params, scores=kept_scores, evaluated=evaluated)
@@ -271,31 +270,26 @@ class _BoxSelection:
         chosen: NDArray[np.intp],
         angle_index: NDArray[np.intp],
         top_k: int,
-        groups: NDArray[np.intp] | None = None,
-        n_groups: int = 1,
+        groups: NDArray[np.intp],
+        n_groups: int,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The best ``top_k`` after cell non-maximum suppression of the boxes ``chosen`` (buffer indices, each with
-        its angle's index): their rectangles (n, 5) in image pixels and their scores, best first. With ``groups``
-        (each box's group, of ``n_groups``), the best ``top_k`` of each group, each group thinned on its own, in
-        group order: what a call per group would give, concatenated, in one pass (one set of array calls for all
-        groups rather than one per group)."""
-        if groups is None:
-            if chosen.size > PREFILTER * top_k:  # only the best few thousand can win a cell that matters
-                best = np.argpartition(-self.scores[chosen], PREFILTER * top_k)[: PREFILTER * top_k]
-                chosen, angle_index = chosen[best], angle_index[best]
-        else:
-            # The boxes group by group, each group's in their order: a stable sort of small labels is a radix sort.
-            by_group = np.argsort(groups.astype(np.uint16), kind="stable")
-            bounds = np.concatenate([[0], np.cumsum(np.bincount(groups, minlength=n_groups))])
-            negated = -self.scores[chosen]
-            picked = []
-            for group in range(n_groups):
-                members = by_group[bounds[group] : bounds[group + 1]]
-                if members.size > PREFILTER * top_k:
-                    members = members[np.argpartition(negated[members], PREFILTER * top_k)[: PREFILTER * top_k]]
-                picked.append(members)
-            members = np.concatenate([np.zeros(0, np.intp), *picked])
-            chosen, angle_index, groups = chosen[members], angle_index[members], groups[members]
+        """The best ``top_k`` of each group after cell non-maximum suppression of the boxes ``chosen`` (buffer
+        indices, each with its angle's index and its group, of ``n_groups``), each group thinned on its own: their
+        rectangles (n, 5) in image pixels and their scores, in group order and best first within each. What a call
+        per group would give, concatenated, in one pass (one set of array calls for all groups, not one per group)."""
+        # The boxes group by group, each group's in their order (one group: as they are; a stable sort of small
+        # labels is a radix sort).
+        by_group = np.arange(chosen.size) if n_groups == 1 else np.argsort(groups.astype(np.uint16), kind="stable")
+        bounds = np.concatenate([[0], np.cumsum(np.bincount(groups, minlength=n_groups))])
+        negated = -self.scores[chosen]
+        picked = []
+        for group in range(n_groups):
+            members = by_group[bounds[group] : bounds[group + 1]]
+            if members.size > PREFILTER * top_k:  # only the best few thousand can win a cell that matters
+                members = members[np.argpartition(negated[members], PREFILTER * top_k)[: PREFILTER * top_k]]
+            picked.append(members)
+        members = np.concatenate([np.zeros(0, np.intp), *picked])
+        chosen, angle_index, groups = chosen[members], angle_index[members], groups[members]
         # The chosen boxes' centres into the image, each by its angle's affine map.
         affine = self.to_image[angle_index]
         x, y = self.centres[chosen, 0], self.centres[chosen, 1]
@@ -307,7 +301,7 @@ class _BoxSelection:
             row = np.clip(np.rint(image_y).astype(np.intp) - region.y0, 0, region.shape[0] - 1)
             keep = self.on_object[row, col] > 0
             chosen, angle_index, image_x, image_y = chosen[keep], angle_index[keep], image_x[keep], image_y[keep]
-            groups = None if groups is None else groups[keep]
+            groups = groups[keep]
         if chosen.size == 0:
             return np.zeros((0, 5)), np.zeros(0)
         # Candidates carry the sizes a full-resolution box has, whole pixels with thirds of whole pixels, whatever
@@ -320,11 +314,7 @@ class _BoxSelection:
         )
         params = np.column_stack([image_x, image_y, self.angles[angle_index], whole[self.sizes[chosen]]])
         scores = self.scores[chosen]
-        angle_step_rad = np.radians(self.config.angle_step_deg)
-        if groups is None:
-            kept = cell_nms(params, scores, self.config.cell_px, angle_step_rad)[:top_k]
-            return params[kept], scores[kept]
-        winners = cell_nms(params, scores, self.config.cell_px, angle_step_rad, groups)
+        winners = cell_nms(params, scores, self.config.cell_px, np.radians(self.config.angle_step_deg), groups)
         # Each group's first top_k (the winners come group by group, best first within each).
         group_of = groups[winners]
         start_of_group = np.searchsorted(group_of, group_of, side="left")
