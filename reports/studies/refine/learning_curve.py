@@ -29,9 +29,10 @@ from app.training.train import TrainingConfig, train_model
 
 OUT = Path(__file__).parent / "learning_curve"
 FOLDS = 5
+Folds = list[tuple[list[GraspSample], list[GraspSample]]]
 
 
-def subsampled_folds(samples: list[GraspSample], seed: int, k: int) -> list[tuple[list[GraspSample], list[GraspSample]]]:
+def subsampled_folds(samples: list[GraspSample], seed: int, k: int) -> Folds:
     """The 5 object-wise folds as (training, held-out Cornell) pairs, each training set cut to k Cornell objects."""
     assignment = fold_of_samples(samples, FOLDS, "object")
     folds = []
@@ -46,7 +47,7 @@ def subsampled_folds(samples: list[GraspSample], seed: int, k: int) -> list[tupl
     return folds
 
 
-def leave_one_out_folds(samples: list[GraspSample]) -> list[tuple[list[GraspSample], list[GraspSample]]]:
+def leave_one_out_folds(samples: list[GraspSample]) -> Folds:
     """One fold per Cornell object: held out alone, every other development image trained on."""
     objects = sorted({s.object_id for s in samples if s.dataset == "cornell"})
     return [
