@@ -67,16 +67,19 @@ def run(seed: int) -> None:
 
 
 def score() -> None:
+    totals: dict[str, np.ndarray] = {}
     for path in sorted(OUT.glob("s*.json")):
         seed = int(path.stem.removeprefix("s"))
         outcomes = [o for fold in json.loads(path.read_text()).values() for o in fold]
         cached = json.loads((HERE / "outcomes" / f"c{seed}_per_opening.json").read_text())
-        for name, rows in (("copies", outcomes), (f"c{seed}", cached)):
+        for name, rows in (("copies", outcomes), ("caches", cached)):
             cornell = [o["correct"] for o in rows if o["sample_id"].startswith("pcd")]
             jacquard = [o["correct"] for o in rows if not o["sample_id"].startswith("pcd")]
-            print(
-                f"seed {seed} {name:7s} Cornell {sum(cornell)}/{len(cornell)}, Jacquard {sum(jacquard)}/{len(jacquard)}"
-            )
+            counts = np.array([sum(cornell), len(cornell), sum(jacquard), len(jacquard)])
+            totals[name] = totals.get(name, 0) + counts
+            print(f"seed {seed} {name}: Cornell {counts[0]}/{counts[1]}, Jacquard {counts[2]}/{counts[3]}")
+    for name, counts in totals.items():
+        print(f"all seeds {name}: Cornell {counts[0]}/{counts[1]}, Jacquard {counts[2]}/{counts[3]}")
 
 
 if __name__ == "__main__":
