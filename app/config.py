@@ -47,6 +47,13 @@ class Settings(BaseSettings):
         description="Arrays below this size reuse the heap a previous request freed instead of a fresh mmap "
         "(app/api/memory.py); 0 = glibc's default.",
     )
+    heap_arenas: int = Field(
+        default=1,
+        ge=0,
+        le=1024,
+        description="malloc arenas the service's threads share (app/api/memory.py): one keeps the heap a burst of "
+        "large frames frees where the idle trim returns it; 0 = glibc's default (eight per core).",
+    )
     detection_threads: int | None = Field(
         default=None,
         ge=1,

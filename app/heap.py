@@ -15,6 +15,7 @@ from functools import cache
 M_TRIM_THRESHOLD = -1
 M_MMAP_THRESHOLD = -3
 M_MMAP_MAX = -4
+M_ARENA_MAX = -8
 #: The largest value mallopt takes (a C int).
 MALLOPT_MAX = 2**31 - 1
 
@@ -35,6 +36,22 @@ def mallopt(parameter: int, value: int) -> bool:
     if function is None:
         return False
     return bool(function(ctypes.c_int(parameter), ctypes.c_int(value)))
+
+
+def malloc_info() -> str | None:
+    """glibc's ``malloc_info(0, …)``: its XML description of every arena (``<heap nr="…">`` each), or ``None``
+    off glibc."""
+    libc = _libc()
+    if libc is None or not hasattr(libc, "malloc_info") or not hasattr(libc, "open_memstream"):
+        return None
+    buffer, size = ctypes.c_char_p(), ctypes.c_size_t()
+    libc.open_memstream.restype = ctypes.c_void_p
+    stream = libc.open_memstream(ctypes.byref(buffer), ctypes.byref(size))
+    libc.malloc_info(0, ctypes.c_void_p(stream))
+    libc.fclose(ctypes.c_void_p(stream))
+    text = ctypes.string_at(buffer, size.value).decode()
+    libc.free(buffer)
+    return text
 
 
 def malloc_trim() -> bool:

@@ -17,7 +17,7 @@ from app.api.admission import AdmissionMiddleware, DetectionGate
 from app.api.auth import ApiKeyIfAll
 from app.api.errors import install_error_handlers
 from app.api.logs import configure_logging
-from app.api.memory import keep_freed_heap, release_unused_heap, trim_when_idle
+from app.api.memory import keep_freed_heap, limit_heap_arenas, release_unused_heap, trim_when_idle
 from app.api.metrics import ServiceMetrics
 from app.api.openapi import install_openapi
 from app.api.reload import ModelWatcher, load_service_state
@@ -34,6 +34,7 @@ logger = logging.getLogger(__name__)
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the application; the model is loaded in the lifespan, never at import."""
     settings = settings or get_settings()
+    limit_heap_arenas(settings.heap_arenas)  # here, before any thread of the service's (or its server's) allocates
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

@@ -7,6 +7,13 @@ is loaded (at start-up and after each switch of version) and, on a worker thread
 the service has then been idle for a while (:func:`trim_when_idle`), never inside a request. Elsewhere than glibc
 (macOS, musl) it does nothing. reports/memory.json has the resident sizes the service keeps with it.
 
+Each thread that allocates gets a malloc arena of its own (glibc makes up to eight per core), and a request runs
+on several threads (the request's, the depth decoder's, the search's angle workers), so a burst of large frames
+left its freed blocks spread over many arenas, where the idle trim did not return all of them: 1024² frames with
+overlays kept the idle service 8–15 % above its start. With one arena (:func:`limit_heap_arenas`,
+``GRASP_HEAP_ARENAS``) it came back to within 2 %, and a sequential client's latency did not change
+(reports/memory.json).
+
 Between those trims, a request's arrays should reuse the pages the previous request freed. By default glibc gives
 each large array (above a threshold it raises as it sees them freed) its own ``mmap``, and unmaps it on free, so
 every detection faulted its working set in afresh (each page zeroed by the kernel; the test counts the faults).
@@ -20,7 +27,14 @@ import asyncio
 import gc
 from collections.abc import Callable
 
-from app.heap import M_MMAP_THRESHOLD, M_TRIM_THRESHOLD, MALLOPT_MAX, malloc_trim, mallopt
+from app.heap import M_ARENA_MAX, M_MMAP_THRESHOLD, M_TRIM_THRESHOLD, MALLOPT_MAX, malloc_trim, mallopt
+
+
+def limit_heap_arenas(arenas: int) -> bool:
+    """At most ``arenas`` malloc arenas for the process's threads (glibc's ``M_ARENA_MAX``); whether the C library
+    took it. ``0`` leaves glibc's own limit (eight per core). Called before the service's threads allocate: a
+    thread that already has an arena keeps it."""
+    return arenas > 0 and mallopt(M_ARENA_MAX, arenas)
 
 
 def keep_freed_heap(mmap_threshold_bytes: int) -> bool:

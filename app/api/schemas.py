@@ -221,7 +221,11 @@ class TrainJobOut(BaseModel):
     host: str | None
     cancel_requested: bool
     version: str | None = Field(description="The published version, once succeeded.")
-    cross_validation: dict[str, Any] | None = Field(description="Its per-rectangle CV, once succeeded.")
+    cross_validation: dict[str, Any] | None = Field(
+        description="Once succeeded: the recipe's top-1 detection on held-out images (``metric`` says so), by object "
+        "(``split``: object) when every image names its object, else by image; ``images``, ``right``, ``top1``, "
+        "``per_dataset``, ``folds`` and ``seconds``."
+    )
     error: str | None = Field(description="Why it failed or was cancelled.")
     status_url: str
     log_tail: list[str] | None = Field(default=None, description="The log's last lines (GET /train/{job_id}).")

@@ -243,6 +243,7 @@ def decode_depth(
     if kind is DepthKind.RANGE:
         if intrinsics is None:
             raise IntrinsicsError("a range image needs camera intrinsics to be converted to camera z")
+        intrinsics.check_frame(*depth.shape)
         depth = range_to_depth(depth, intrinsics)
     return depth
 

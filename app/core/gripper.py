@@ -27,7 +27,8 @@ from typing import ClassVar
 
 from app.errors import GripperError
 
-#: Plausible bounds for any gripper, metres: a request outside them is a unit mistake (millimetres, say).
+#: Plausible bounds for any gripper's sizes, metres (the opening, the plate, the fingers): a request outside them is
+#: a unit mistake (millimetres, say).
 MIN_PLATE_M = 0.001
 MAX_OPENING_M = 0.5
 
@@ -57,8 +58,10 @@ class Gripper:
         for key, value in values.items():
             if not (isinstance(value, int | float) and math.isfinite(value)):
                 raise GripperError(f"gripper {key} must be a finite number of metres, got {value!r}")
-        if not 0.0 < self.max_opening_m <= MAX_OPENING_M:
-            raise GripperError(f"gripper max_opening_m must be in (0, {MAX_OPENING_M}] m, got {self.max_opening_m}")
+        if not MIN_PLATE_M <= self.max_opening_m <= MAX_OPENING_M:
+            raise GripperError(
+                f"gripper max_opening_m must be in [{MIN_PLATE_M}, {MAX_OPENING_M}] m, got {self.max_opening_m}"
+            )
         if not MIN_PLATE_M <= self.plate_width_m <= MAX_OPENING_M:
             raise GripperError(
                 f"gripper plate_width_m must be in [{MIN_PLATE_M}, {MAX_OPENING_M}] m, got {self.plate_width_m}"
@@ -68,8 +71,10 @@ class Gripper:
                 f"gripper min_opening_m must be in [0, max_opening_m), got {self.min_opening_m} "
                 f"(max {self.max_opening_m})"
             )
-        if self.finger_depth_m is not None and not 0.0 < self.finger_depth_m <= MAX_OPENING_M:
-            raise GripperError(f"gripper finger_depth_m must be in (0, {MAX_OPENING_M}] m")
+        if self.finger_depth_m is not None and not MIN_PLATE_M <= self.finger_depth_m <= MAX_OPENING_M:
+            raise GripperError(
+                f"gripper finger_depth_m must be in [{MIN_PLATE_M}, {MAX_OPENING_M}] m, got {self.finger_depth_m}"
+            )
 
     @classmethod
     def preset(cls, name: str) -> Gripper:

@@ -32,6 +32,9 @@ from app.core.rgbd import RGBDFrame
 from app.errors import EmptyDepthError, IntrinsicsError, InvalidFrameError, PoseUnavailable
 
 Approach = Literal["optical_axis", "normal"]
+#: The farthest a robot's base may be from its camera along each axis, metres: a larger translation is a unit
+#: mistake, and one of 1e300 m overflowed the pose to infinities.
+MAX_TRANSLATION_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,12 @@ def check_transform(camera_to_base: ArrayLike) -> NDArray[np.float64]:
         raise InvalidFrameError("camera_to_base must be rigid: orthonormal rotation and last row 0 0 0 1")
     if np.linalg.det(rotation) < 0:
         raise InvalidFrameError("camera_to_base must be a proper rotation (determinant +1), not a reflection")
+    farthest = float(np.abs(t[:3, 3]).max())  # (not the norm, whose squares overflow for 1e300)
+    if farthest > MAX_TRANSLATION_M:
+        raise InvalidFrameError(
+            f"camera_to_base translates by {farthest:.3g} m along an axis; at most {MAX_TRANSLATION_M:g} m "
+            "(a transform in millimetres?)"
+        )
     return t
 
 

@@ -29,6 +29,18 @@ from app.errors import (
 #: Accepted image sizes, pixels per side: below, no grasp rectangle fits; above, it is not a depth camera frame.
 MIN_SIDE_PX = 16
 MAX_SIDE_PX = 8192
+#: Depth a camera can measure, metres: a value outside is no measurement (a sensor's code for "none", a unit
+#: mistake such as a float image in millimetres, or an overflow) and is marked missing like zero and NaN. Every
+#: frame of the development data lies within (Cornell 0.03–2.0 m, Jacquard 0.6–4.2 m).
+MIN_DEPTH_M = 1e-3
+MAX_DEPTH_M = 100.0
+#: Focal lengths a pinhole camera model may have, pixels: outside, the arithmetic of back-projection and of sizes in
+#: pixels overflows or underflows (1e-40 px gave infinities in the features). Checked against the frame too: its
+#: field of view must lie within [MIN_FOV_DEG, MAX_FOV_DEG] along each axis.
+MIN_FOCAL_PX = 1.0
+MAX_FOCAL_PX = 1e6
+MIN_FOV_DEG = 0.1
+MAX_FOV_DEG = 175.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,10 +61,35 @@ class CameraIntrinsics:
         values = np.array([self.fx, self.fy, self.cx, self.cy], dtype=np.float64)
         if not np.isfinite(values).all():
             raise IntrinsicsError(f"intrinsics must be finite, got fx={self.fx} fy={self.fy} cx={self.cx} cy={self.cy}")
-        if self.fx <= 0 or self.fy <= 0:
-            raise IntrinsicsError(f"focal lengths must be positive pixels, got fx={self.fx}, fy={self.fy}")
+        if not (MIN_FOCAL_PX <= self.fx <= MAX_FOCAL_PX and MIN_FOCAL_PX <= self.fy <= MAX_FOCAL_PX):
+            raise IntrinsicsError(
+                f"focal lengths must be in [{MIN_FOCAL_PX:g}, {MAX_FOCAL_PX:g}] pixels, got fx={self.fx}, fy={self.fy}"
+            )
+        reach = 3 * MAX_SIDE_PX
+        if not (abs(self.cx) <= reach and abs(self.cy) <= reach):
+            raise IntrinsicsError(
+                f"principal point must lie within {reach} px of the image, got cx={self.cx}, cy={self.cy}"
+            )
         for name in ("fx", "fy", "cx", "cy"):
             object.__setattr__(self, name, float(getattr(self, name)))
+
+    def check_frame(self, height: int, width: int) -> None:
+        """Refuse (:class:`IntrinsicsError`) a camera that cannot have taken a ``height`` × ``width`` frame: a
+        principal point more than one frame's size beyond its edges, or a field of view outside
+        [``MIN_FOV_DEG``, ``MAX_FOV_DEG``] along either axis (a frame cropped from a larger one keeps its camera's
+        focal lengths and has a narrower view, so the lower bound is far below any lens's)."""
+        if not (-width <= self.cx <= 2 * width and -height <= self.cy <= 2 * height):
+            raise IntrinsicsError(
+                f"principal point ({self.cx:g}, {self.cy:g}) px is more than a frame's size outside the "
+                f"{height}x{width} frame: not this frame's camera"
+            )
+        fov_x = np.degrees(2 * np.arctan(width / (2 * self.fx)))
+        fov_y = np.degrees(2 * np.arctan(height / (2 * self.fy)))
+        if not (MIN_FOV_DEG <= fov_x <= MAX_FOV_DEG and MIN_FOV_DEG <= fov_y <= MAX_FOV_DEG):
+            raise IntrinsicsError(
+                f"fx={self.fx:g}, fy={self.fy:g} px give a {fov_x:.3g}° x {fov_y:.3g}° field of view over the "
+                f"{height}x{width} frame; a pinhole camera's lies within [{MIN_FOV_DEG:g}°, {MAX_FOV_DEG:g}°]"
+            )
 
     @classmethod
     def from_matrix(cls, k: ArrayLike) -> CameraIntrinsics:
@@ -149,14 +186,15 @@ def _check_size(shape: tuple[int, ...], what: str) -> None:
 
 
 def clean_depth(depth_m: NDArray[np.floating]) -> NDArray[np.float32]:
-    """``depth_m`` as :class:`RGBDFrame` holds it: a float32 copy with NaN wherever the value is not a positive
-    number (what a frame built from ``depth_m`` will hold, bit for bit)."""
+    """``depth_m`` as :class:`RGBDFrame` holds it: a float32 copy with NaN wherever the value is not a number of
+    metres within [``MIN_DEPTH_M``, ``MAX_DEPTH_M``] (what a frame built from ``depth_m`` will hold, bit for bit)."""
     return _cleaned(depth_m)[0]
 
 
 def _cleaned(depth_m: NDArray[np.floating]) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     depth = depth_m.astype(np.float32, copy=True)
-    valid = np.isfinite(depth) & (depth > 0)
+    with np.errstate(invalid="ignore"):
+        valid = (depth >= np.float32(MIN_DEPTH_M)) & (depth <= np.float32(MAX_DEPTH_M))  # False for NaN
     depth[~valid] = np.nan
     return depth, valid
 
@@ -179,7 +217,9 @@ class RGBDFrame:
         intrinsics: the camera model of both images; ``None`` when unknown (no 3-D pose then).
         background_rgb: optional image of the empty scene, uint8 (H, W, 3), for background subtraction.
 
-    Non-positive or non-finite depth values are turned into NaN on construction.
+    Depth values that are not metres within [``MIN_DEPTH_M``, ``MAX_DEPTH_M``] are turned into NaN on
+    construction. The intrinsics are not checked against the frame's size here (a crop of a frame keeps its
+    camera): where a frame enters the service, :meth:`CameraIntrinsics.check_frame` is.
     """
 
     rgb: NDArray[np.uint8]
@@ -210,7 +250,10 @@ class RGBDFrame:
             raise FrameDtypeError(f"depth must be floating-point metres, got {depth.dtype}")
         depth, valid = _cleaned(depth)
         if not valid.any():
-            raise EmptyDepthError("depth has no valid pixel (all missing, zero or negative)")
+            raise EmptyDepthError(
+                f"depth has no valid pixel: none within [{MIN_DEPTH_M:g}, {MAX_DEPTH_M:g}] m (all missing, zero, "
+                "negative or out of range: a depth_scale or a float image in the wrong unit?)"
+            )
         depth.setflags(write=False)
         valid.setflags(write=False)
         object.__setattr__(self, "depth_m", depth)

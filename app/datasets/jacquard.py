@@ -86,6 +86,11 @@ class JacquardDataset:
     def __iter__(self) -> Iterator[GraspSample]:
         return (self.load(sample_id) for sample_id in self._views)
 
+    def object_id(self, sample_id: str) -> str | None:
+        """The object a view shows (the folder its files are in)."""
+        view = self._views.get(sample_id)
+        return None if view is None else view[1]
+
     def check_annotations(self) -> int:
         """Without decoding an image: every view has its depth and grasps files, and every grasps file parses
         (:class:`AnnotationFormatError` names the file and line). Returns the number of valid positives."""

@@ -4,9 +4,9 @@ Reads the datasets (Cornell or Jacquard folders, told apart automatically), brin
 scale, builds labelled and mined rectangles (and their mirror images), extracts features, selects features, fits
 the weighted forest and the first-step scorer, runs the search round, chooses the ranking weight and fits the
 probability calibration out of fold (:mod:`app.training.ranking_oof`), cross-validates the recipe per rectangle
-(``--no-cv`` skips it), and publishes a new version to the model store. Every image is used, the locked-away
-objects of :mod:`app.training.lockbox` included, unless ``--development`` leaves them out. Exit status 2 on a bad
-dataset, config or store.
+(``--cv detection`` measures top-1 detection instead, ``--no-cv`` skips it), and publishes a new version to the
+model store. Every image is used, the locked-away objects of :mod:`app.training.lockbox` included, unless
+``--development`` leaves them out. Exit status 2 on a bad dataset, config or store.
 """
 
 from __future__ import annotations
@@ -35,8 +35,15 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--store", type=Path, default=Path("model_store"))
     parser.add_argument("--name", default="grasp-forest")
     parser.add_argument("--seed", type=int)
-    parser.add_argument("--no-cv", action="store_true", help="skip the cross-validation")
-    parser.add_argument("--cv-split", choices=["image", "object"], default="image")
+    parser.add_argument(
+        "--cv",
+        choices=["detection", "rectangles", "none"],
+        default="rectangles",
+        help="detection: top-1 detection on held-out images (each fold trains the whole recipe; the figure /train "
+        "jobs report); rectangles: the forest's per-rectangle classification (quick); none: skip it",
+    )
+    parser.add_argument("--no-cv", action="store_true", help="skip the cross-validation (the same as --cv none)")
+    parser.add_argument("--cv-split", choices=["image", "object", "auto"], default="image")
     parser.add_argument("--no-activate", action="store_true", help="publish without making it the latest")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
@@ -62,7 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 name=args.name,
                 activate=not args.no_activate,
                 development=args.development,
-                cv=not args.no_cv,
+                cv=None if args.no_cv or args.cv == "none" else args.cv,
                 cv_split=args.cv_split,
                 progress=not args.quiet,
                 extra_metadata={"parallel_backend": f"dask {args.scheduler}" if args.scheduler else "local"},

@@ -18,19 +18,21 @@ from pathlib import Path
 
 from app.datasets.jacquard import JacquardDataset
 from app.datasets.opening import open_dataset
-from app.errors import DatasetError, DatasetNotFoundError, DatasetPathRefused
+from app.errors import DatasetError, DatasetNotFoundError, DatasetPathRefused, RequestFieldError
 
 MAX_DATASETS = 16
 
 
 @dataclass(frozen=True)
 class CheckedDataset:
-    """A dataset folder a job may read: its resolved path, kind and counts."""
+    """A dataset folder a job may read: its resolved path, kind and counts; ``objects`` is the number of distinct
+    objects its images show, 0 when some image does not say which."""
 
     path: Path
     kind: str
     samples: int
     positives: int
+    objects: int = 0
 
 
 def _inside(path: Path, roots: Sequence[Path]) -> bool:
@@ -64,7 +66,9 @@ def check_dataset_path(requested: str, roots: Sequence[Path], base: Path | None 
         raise DatasetNotFoundError(f"{requested} is not a Cornell or Jacquard dataset: {error}") from None
     positives = dataset.check_annotations()
     kind = "jacquard" if isinstance(dataset, JacquardDataset) else "cornell"
-    return CheckedDataset(path=resolved, kind=kind, samples=len(dataset), positives=positives)
+    object_ids = [dataset.object_id(sample_id) for sample_id in dataset.sample_ids]
+    objects = len(set(object_ids)) if all(object_ids) else 0
+    return CheckedDataset(path=resolved, kind=kind, samples=len(dataset), positives=positives, objects=objects)
 
 
 def check_dataset_paths(
@@ -83,3 +87,17 @@ def check_dataset_paths(
             raise DatasetError(f"{dataset.path} is named twice")
         seen.add(dataset.path)
     return checked
+
+
+def check_cv_folds(checked: Sequence[CheckedDataset], folds: int) -> None:
+    """Refuse (:class:`RequestFieldError`, 422) ``folds`` that the job's cross-validation could not fill: it
+    holds out whole objects per dataset when every dataset names its objects (so no fold may outnumber the largest
+    dataset's objects), else whole images (the largest dataset's images)."""
+    by_object = all(d.objects for d in checked)
+    groups = max(d.objects if by_object else d.samples for d in checked)
+    if folds > groups:
+        what = "objects" if by_object else "images"
+        raise RequestFieldError(
+            f"config: cv_folds {folds} is more than the {groups} {what} of the largest dataset; each fold holds out "
+            f"whole {what}, so at most {groups} folds"
+        )

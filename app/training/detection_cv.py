@@ -78,3 +78,34 @@ def cross_validated_rows(
         rows += train_and_test(train, test, config, detector=detector, top_k=top_k, fold=fold, test_scales=test_scales)
     order = {s.sample_id: i for i, s in enumerate(samples)}
     return sorted(rows, key=lambda r: (r["test_scale"], order[r["sample_id"]]))
+
+
+#: What :func:`detection_summary` measures, in the words a job's record gives it.
+DETECTION_METRIC = (
+    "top-1 detection: the share of held-out images whose best grasp matches one of their labelled rectangles "
+    "(IoU at least 0.25 and angle within 30 degrees), each fold's model trained on the other folds only"
+)
+
+
+def cv_split_for(samples: Sequence[GraspSample]) -> Split:
+    """``object`` when every image names its object (no fold then sees a held-out object), else ``image``."""
+    return "object" if samples and all(s.object_id for s in samples) else "image"
+
+
+def detection_summary(rows: Sequence[dict], folds: int, split: Split) -> dict:
+    """The figures of a detection CV's outcome rows (:func:`cross_validated_rows`), overall and per dataset."""
+    by_dataset: dict[str, list[dict]] = {}
+    for row in rows:
+        by_dataset.setdefault(row["dataset"], []).append(row)
+
+    def figures(group: Sequence[dict]) -> dict:
+        right = sum(bool(r["correct"]) for r in group)
+        return {"images": len(group), "right": right, "top1": round(right / max(len(group), 1), 4)}
+
+    return {
+        "metric": DETECTION_METRIC,
+        "split": split,
+        "folds": folds,
+        **figures(rows),
+        "per_dataset": {name: figures(group) for name, group in sorted(by_dataset.items())},
+    }

@@ -10,7 +10,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -18,12 +18,17 @@ from app.datasets.opening import open_dataset
 from app.errors import DatasetError
 from app.store import ModelStore, StoredModel
 from app.training.cross_validation import cross_validate
+from app.training.detection_cv import cross_validated_rows, cv_split_for, detection_summary
 from app.training.samples import load_samples
 from app.training.train import TrainingConfig, selected_per_group, train_model, training_stages
 
 logger = logging.getLogger("app.training")
 
 StageCallback = Callable[[str], None]
+#: Which cross-validation a run reports: ``detection`` (top-1 detection on held-out images, the figure the README
+#: gives; each fold trains the whole recipe) or ``rectangles`` (the forest's per-rectangle classification, quick).
+CvKind = Literal["detection", "rectangles"]
+CvSplit = Literal["object", "image", "auto"]
 
 
 def dataset_digest(root: Path) -> str:
@@ -54,7 +59,8 @@ def job_stages(config: TrainingConfig, *, cv: bool) -> list[str]:
 
 @dataclass(frozen=True)
 class TrainingResult:
-    """What a run published, its per-rectangle CV (``None`` when skipped) and how long it took (seconds)."""
+    """What a run published, its CV (``None`` when skipped; its ``metric`` and ``split`` say which) and how long it
+    took (seconds)."""
 
     published: StoredModel
     cross_validation: dict[str, Any] | None
@@ -71,14 +77,15 @@ def train_and_publish(
     name: str,
     activate: bool = True,
     development: bool = False,
-    cv: bool = True,
-    cv_split: str = "image",
+    cv: CvKind | None = "rectangles",
+    cv_split: CvSplit = "image",
     progress: bool = False,
     on_stage: StageCallback | None = None,
     extra_metadata: dict[str, Any] | None = None,
 ) -> TrainingResult:
     """Read, train, cross-validate and publish (see ``python -m app.training --help``); ``on_stage`` hears each
-    of :func:`job_stages` as it starts. Raises :class:`DatasetError` (and other :class:`GraspError`) on bad data."""
+    of :func:`job_stages` as it starts. ``cv_split="auto"``: by object when every image names its object, else by
+    image. Raises :class:`DatasetError` (and other :class:`GraspError`) on bad data."""
     report = on_stage or (lambda _stage: None)
     start = time.perf_counter()
     report("reading")
@@ -93,12 +100,19 @@ def train_and_publish(
     train_s = time.perf_counter() - start
     logger.info("fitted in %.1f s from reading the files", train_s)
     scores = None
-    if cv:
+    if cv is not None:
         report("cross-validation")
         cv_start = time.perf_counter()
-        scores = cross_validate(rows, config, cv_split)
+        split = cv_split_for(samples) if cv_split == "auto" else cv_split
+        if cv == "detection":
+            outcomes = cross_validated_rows(samples, config, config.cv_folds, split)
+            scores = detection_summary(outcomes, config.cv_folds, split)
+            shown = f"top-1 {scores['right']}/{scores['images']}"
+        else:
+            scores = {"metric": "per-rectangle classification", **cross_validate(rows, config, split)}
+            shown = str(scores["mean"])
         scores["seconds"] = round(time.perf_counter() - cv_start, 1)
-        logger.info("%s-wise %d-fold CV: %s (%.0f s)", cv_split, config.cv_folds, scores["mean"], scores["seconds"])
+        logger.info("%s-wise %d-fold %s CV: %s (%.0f s)", split, config.cv_folds, cv, shown, scores["seconds"])
     metadata = {
         "datasets": [_dataset_entry(path, [s for s in samples if s.sample_id in ids]) for path, ids in by_path],
         "locked_objects": "excluded" if development else "included",

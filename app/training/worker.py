@@ -3,7 +3,8 @@
 
 It runs :func:`app.training.pipeline.train_and_publish` on the job's datasets and config and keeps the job's record
 (:mod:`app.training.jobs`) current: ``running`` with its pid, each stage with the progress so far, a heartbeat every
-``HEARTBEAT_S``, and at the end ``succeeded`` (the published version and its CV) or ``failed`` (the error).
+``HEARTBEAT_S``, and at the end ``succeeded`` (the published version and its detection CV: top-1 on held-out
+images, by object where the datasets name their objects) or ``failed`` (the error).
 A cancellation is a file, ``cancel``, in the job's folder (so the API never races the worker for the record): the
 heartbeat sees it and ends the process as ``cancelled``, unless publishing has begun, which then completes.
 """
@@ -77,6 +78,8 @@ class _Worker:
                     name=record.name,
                     activate=record.activate,
                     on_stage=self._on_stage,
+                    cv="detection",
+                    cv_split="auto",
                     extra_metadata={"training_job": self.job_id, "parallel_backend": backend},
                 )
         except Exception as error:  # the record must say why, whatever went wrong
@@ -97,7 +100,7 @@ class _Worker:
                 progress=1.0,
                 stage=None,
                 version=result.published.version,
-                cross_validation=None if cv is None else {k: cv.get(k) for k in ("split", "folds", "mean", "seconds")},
+                cross_validation=cv,
             )
         return 0
 

@@ -74,3 +74,48 @@ def test_an_idle_service_trims_once_after_detections(monkeypatch: pytest.MonkeyP
 
     asyncio.run(scenario())
     assert trims == [3, 4]  # not while busy, not twice for the same detections
+
+
+#: The service started in a child process (its own allocator), detections on the request threads and their
+#: helpers, then glibc's count of arenas.
+_ARENAS_AFTER_REQUESTS = """
+import sys, tempfile
+from pathlib import Path
+import cv2, numpy as np
+from fastapi.testclient import TestClient
+from app.config import Settings
+from app.heap import malloc_info
+from app.main import create_app
+from app.store import ModelStore
+from tests.factories import make_grasp_model, make_scene
+store = Path(tempfile.mkdtemp())
+app = create_app(Settings(model_store_dir=store, heap_arenas=int(sys.argv[1])))  # first, as uvicorn's factory
+ModelStore(store).publish("grasp-forest", make_grasp_model(1), {"note": "arena test"})
+scene = make_scene(seed=600, n_objects=1)
+rgb = cv2.imencode(".png", scene.sample.frame.rgb)[1].tobytes()
+depth = cv2.imencode(".png", np.nan_to_num(scene.sample.frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+with TestClient(app) as client:
+    for _ in range(6):
+        files = {"rgb": ("r.png", rgb, "image/png"), "depth": ("d.png", depth, "image/png")}
+        assert client.post("/grasp", files=files, data={"intrinsics": "kinect_v1", "overlay": "true"}).status_code < 500
+print(malloc_info().count("<heap nr="))
+"""
+
+
+def _arenas_after_requests(arenas: int) -> int:
+    done = subprocess.run(
+        [sys.executable, "-c", _ARENAS_AFTER_REQUESTS, str(arenas)], capture_output=True, text=True, check=True
+    )
+    return int(done.stdout.split()[-1])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="malloc arenas are glibc's")
+def test_the_service_threads_share_one_arena() -> None:
+    """Issue #31, defect 4: with an arena per thread, a burst of large frames left freed heap in arenas the idle
+    trim did not return (22 % above the start after 330 requests); the service now keeps to one."""
+    assert _arenas_after_requests(1) == 1
+    assert _arenas_after_requests(0) > 1  # glibc's default, for contrast: the threads made arenas of their own
+
+
+def test_a_zero_arena_limit_leaves_the_allocator_alone() -> None:
+    assert memory.limit_heap_arenas(0) is False

@@ -23,8 +23,8 @@ from tests.waiting import wait_until
 
 #: Small and quick: a job takes a few seconds, most of it the worker's imports.
 QUICK = {"forest": {"n_estimators": 8}, "search_rounds": 1, "ranking_folds": 0, "cv_folds": 2, "n_jobs": 1}
-#: Enough work to be caught running (cancel, kill): more trees, more rounds, the ranking study.
-SLOW = {"forest": {"n_estimators": 128}, "search_rounds": 3, "ranking_folds": 3, "cv_folds": 5, "n_jobs": 1}
+#: Enough work to be caught running (a kill): more trees, more rounds, the ranking study.
+SLOW = {"forest": {"n_estimators": 128}, "search_rounds": 3, "ranking_folds": 3, "cv_folds": 2, "n_jobs": 1}
 
 
 @pytest.fixture(scope="module")
@@ -98,6 +98,10 @@ def _wait(client: TestClient, job_id: str, until: tuple[str, ...], timeout_s: fl
                      "invalid_field", id="booster-not-an-object"),
         pytest.param({"dataset_path": "{data}/cornell", "config": {"scorer_blas_threads": 0}}, 422,
                      "invalid_field", id="bad-scorer-blas-threads"),
+        pytest.param({"dataset_path": "{data}/cornell", "config": {"cv_folds": 5}}, 422, "invalid_field",
+                     id="more-folds-than-objects"),
+        pytest.param({"dataset_paths": ["{data}/cornell", "{data}/bad"], "config": {"cv_folds": 5}}, 422,
+                     "annotation_format", id="folds-checked-after-the-paths"),
         pytest.param({"dataset_path": "{data}/cornell", "name": "../x"}, 422, "invalid_request", id="bad-name"),
         pytest.param({}, 422, "invalid_request", id="no-dataset"),
         pytest.param({"dataset_path": "{data}/cornell", "dataset_paths": ["{data}/cornell"]}, 422,
@@ -115,6 +119,8 @@ def test_refusals_before_any_job_starts(
     assert (response.status_code, response.json()["code"]) == (status, code), response.text
     if code == "annotation_format":
         assert "pcd0100cpos.txt:" in response.json()["detail"]
+    if body.get("config", {}).get("cv_folds") == 5 and code == "invalid_field":
+        assert "the 2 objects of the largest dataset" in response.json()["detail"]
     assert (
         client.get("/train").json()["jobs"] == [] and not (store / jobs_module.JOBS_DIR / "grasp-forest.lock").exists()
     )
@@ -146,7 +152,11 @@ def test_a_job_runs_to_a_new_active_version_and_a_second_one_waits(client: TestC
     assert again.status_code == 409 and again.json()["job_id"] == job_id
     body = _wait(client, job_id, ("succeeded", "failed"))
     assert body["state"] == "succeeded", body
-    assert body["version"] == "v0002" and body["progress"] == 1.0 and body["cross_validation"]["folds"] == 2
+    assert body["version"] == "v0002" and body["progress"] == 1.0
+    cv = body["cross_validation"]  # the recipe's top-1 detection on held-out objects, the README's metric
+    assert (cv["folds"], cv["split"], cv["images"]) == (2, "object", 4) and cv["metric"].startswith("top-1 detection")
+    assert 0 <= cv["right"] <= 4 and cv["top1"] == round(cv["right"] / 4, 4)
+    assert cv["per_dataset"] == {"cornell": {"images": 4, "right": cv["right"], "top1": cv["top1"]}}
     assert body["stages"] == ["reading", "features", "search round 1", "cross-validation", "publishing"]
     assert body["started_at"] <= body["ended_at"] and any("published grasp-forest v0002" in x for x in body["log_tail"])
     assert ModelStore(store).active_version("grasp-forest") == "v0002"
@@ -156,15 +166,21 @@ def test_a_job_runs_to_a_new_active_version_and_a_second_one_waits(client: TestC
     assert client.delete(f"/train/{job_id}").status_code == 409  # finished: nothing to cancel
 
 
-def test_a_cancelled_job_publishes_nothing(client: TestClient, store: Path, data: Path) -> None:
-    job_id = client.post("/train", json={"dataset_path": str(data / "cornell"), "config": SLOW}).json()["job_id"]
-    _wait(client, job_id, ("running",))
+def test_a_cancelled_job_publishes_nothing(
+    client: TestClient, store: Path, data: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Cancelled where it is known to be: a worker that holds still in its features stage (a real one may finish
+    # before the cancel lands).
+    monkeypatch.setattr(launcher, "WORKER_MODULE", "tests.training.stage_pausing_worker")
+    job_id = client.post("/train", json={"dataset_path": str(data / "cornell"), "config": QUICK}).json()["job_id"]
+    wait_until(lambda: client.get(f"/train/{job_id}").json()["stage"] == "features", timeout_s=120)
     cancelling = client.delete(f"/train/{job_id}")
     assert cancelling.status_code == 202 and cancelling.json()["cancel_requested"] is True
     body = _wait(client, job_id, ("cancelled", "succeeded", "failed"), timeout_s=30)
     assert body["state"] == "cancelled" and body["ended_at"] is not None
     assert ModelStore(store).versions("grasp-forest") == ["v0001"]
     # The lock went with the worker: the name takes a new job at once.
+    monkeypatch.setattr(launcher, "WORKER_MODULE", "app.training.worker")
     again = client.post("/train", json={"dataset_path": str(data / "cornell"), "config": QUICK})
     assert again.status_code == 202
     _wait(client, again.json()["job_id"], ("succeeded", "failed"))

@@ -237,6 +237,8 @@ def grasp(
         if pending is not None:
             wait([pending])  # the colour image's error is the one reported, as when they decoded in turn
         raise
+    if camera is not None:
+        camera.check_frame(*rgb_image.shape[:2])
     depth_m, cues = (None, None) if pending is None else pending.result()
     background_bytes = _read(background, limit, "background")
     mask_bytes = _read(mask, limit, "mask")

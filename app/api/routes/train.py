@@ -19,7 +19,7 @@ from app.api.auth import ApiKeyIfAll, ApiKeyRequired
 from app.api.deps import SettingsDep
 from app.api.schemas import ErrorResponse, TrainAccepted, TrainJobOut, TrainJobsOut, TrainRequest
 from app.errors import RequestFieldError, TrainingJobFinished, TrainingJobNotFound
-from app.training.dataset_paths import check_dataset_paths
+from app.training.dataset_paths import check_cv_folds, check_dataset_paths
 from app.training.jobs import JobRecord, JobStore
 from app.training.launcher import request_cancel, submit
 from app.training.train import TrainingConfig
@@ -65,6 +65,7 @@ def start(body: TrainRequest, settings: SettingsDep, request: Request) -> JSONRe
         config = TrainingConfig.from_dict(body.config)
     except (TypeError, ValueError) as error:
         raise RequestFieldError(f"config: {error}") from None
+    check_cv_folds(checked, config.cv_folds)
     record = submit(
         settings.model_store_dir,
         body.name,
