@@ -57,6 +57,7 @@ TRUSTED_TYPES: tuple[str, ...] = (
     "app.core.calibration.ProbabilityCalibration",
     "app.core.forest.WeightedRandomForestClassifier",
     "app.core.foreground.ForegroundConfig",
+    "app.core.geometric_ranking.GeometricRanker",
     "app.core.grasp_model.GraspModel",
     "app.core.linear_scorer.StripLinearScorer",
     "app.core.scale.ScaleConfig",

@@ -33,6 +33,56 @@ class ErrorResponse(BaseModel):
     code: str = Field(examples=["frame_shape"])
 
 
+class RectangleOut(BaseModel):
+    """A grasp rectangle, image pixels (x right, y down); angle of the closing axis from +x towards +y."""
+
+    x: float = Field(description="Centre x, pixels.", examples=[318.4])
+    y: float = Field(description="Centre y, pixels.", examples=[262.0])
+    angle_rad: float = Field(description="Closing-axis angle in [-π/2, π/2), radians.", examples=[1.309])
+    opening_px: float = Field(description="Length along the closing axis (jaw opening), pixels.", examples=[54.0])
+    jaw_px: float = Field(description="Length across it (plate size), pixels.", examples=[28.0])
+    corners: list[list[float]] = Field(description="Four vertices [x, y], Cornell order (v0→v1 = closing axis).")
+
+
+class ChecksOut(BaseModel):
+    """Whether a gripper can execute the grasp (app/core/grasp_checks.py), metres and degrees; null where a check
+    was skipped (``skipped`` says why)."""
+
+    clearance_m: float | None = Field(
+        description="Signed distance from the fully open fingers (plate width, finger thickness) to the nearest "
+        "obstacle on their way down: positive when both fit in free space, negative when one meets something.",
+        examples=[0.012],
+    )
+    neighbour_clearance_m: float | None = Field(
+        description="The same, counting only other objects (null when none is near).", examples=[None]
+    )
+    width_m: float | None = Field(
+        description="The object's width along the closing axis in the strip the pads close on.", examples=[0.048]
+    )
+    antipodal_deg: float | None = Field(
+        description="The larger angle between the closing axis and the object's outline normal at the two contacts "
+        "(0: square on two parallel sides; 45: across a corner).",
+        examples=[6.0],
+    )
+    centre_offset_m: float | None = Field(
+        description="Lateral distance from the grasp's centre to the centroid of the object's top.", examples=[0.011]
+    )
+    vetoed: str | None = Field(
+        description="Why the gripper cannot execute it (null when it can, or without a gripper). A vetoed grasp is "
+        "only returned when every candidate was vetoed.",
+        examples=[None],
+    )
+    approach: str | None = Field(
+        description="The direction the checks bring the gripper in along: support_normal (top-down onto the table) "
+        "or optical_axis; null without the checks in metres.",
+        examples=["support_normal"],
+    )
+    skipped: dict[str, str] = Field(
+        description="Checks not made, and why (e.g. no intrinsics, no gripper, one object in the frame).",
+        examples=[{"neighbour_clearance_m": "one object in the frame"}],
+    )
+
+
 class GraspOut(BaseModel):
     """One grasp rectangle, image pixels (x right, y down); angle of the closing axis from +x towards +y."""
 
@@ -50,11 +100,17 @@ class GraspOut(BaseModel):
     )
     ranking_score: float = Field(
         description="The score that ranks the grasps: the forest's probability blended with a little of the first "
-        "step's σ(log-odds).",
+        "step's σ(log-odds), then (models from v0007) with the rectangle's geometry against the object in a learnt "
+        "second stage.",
         examples=[0.88],
     )
     forest_probability: float = Field(description="The weighted forest's own probability.", examples=[0.93])
     first_step_score: float = Field(description="First-step linear log-odds.", examples=[2.1])
+    recentred: RectangleOut = Field(
+        description="The rectangle moved along its closing axis onto the middle of the object between its jaws: "
+        "what a gripper should execute (the poses are computed for it)."
+    )
+    checks: ChecksOut
 
 
 class PoseOut(BaseModel):
@@ -109,6 +165,9 @@ class ObjectOut(BaseModel):
     mask_png_base64: str = Field(description="The object's mask as a 1-bit PNG (non-zero = object), base64.")
     best: GraspOut
     pose: PoseOut | None = Field(description="Its best grasp's pose in the camera optical frame, when available.")
+    all_vetoed: bool = Field(
+        default=False, description="Every candidate checked was vetoed for the gripper: its grasps say why."
+    )
 
 
 class GraspResponse(BaseModel):

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from app.core.features.maps import Region
 from app.core.foreground import ForegroundSource
+from app.core.grasp_checks import GraspCheck
 from app.core.rectangles import GraspRectangle, angle_difference
 from app.core.scale import ScaleEstimate
 from app.core.sizes import SizePlan
@@ -26,13 +27,22 @@ from app.core.sizes import SizePlan
 class Grasp:
     """A ranked grasp: the rectangle; the probability that it holds (the ranking score through the model's
     calibration, or the ranking score itself for a model without one); the ranking score (see the module
-    docstring); the forest's own probability; and the first step's log-odds."""
+    docstring); the forest's own probability; the first step's log-odds; the rectangle moved onto the object's
+    middle along its closing axis (``recentred``, what a gripper should execute) and its geometric checks
+    (:mod:`app.core.grasp_checks`; ``None`` for a detection that did not check)."""
 
     rectangle: GraspRectangle
     probability: float
     forest_probability: float
     first_step_score: float
     ranking_score: float
+    recentred: GraspRectangle | None = None
+    check: GraspCheck | None = None
+
+    @property
+    def executed(self) -> GraspRectangle:
+        """The rectangle to execute: the re-centred one when there is one."""
+        return self.recentred if self.recentred is not None else self.rectangle
 
     def __post_init__(self) -> None:
         for name in ("probability", "forest_probability", "ranking_score"):
@@ -62,6 +72,10 @@ class DetectedObject:
         sizes: the searched sizes (canonical pixels) and where they came from.
         view_factor: the view's actual canonical pixels per frame pixel (the estimate's factor, to within the
             rounding of the resized crop): frame sizes are canonical sizes over it.
+        checks_skipped: the geometric checks not made for its grasps, and why (check name → reason).
+        checks_approach: the direction the checks bring the gripper in along (``support_normal``: top-down onto
+            the table; ``optical_axis``; ``None`` when nothing was checked in metres).
+        all_vetoed: every candidate checked was vetoed (its grasps are the best ones, each saying why).
     """
 
     label: int
@@ -73,6 +87,9 @@ class DetectedObject:
     scale: ScaleEstimate
     sizes: SizePlan
     view_factor: float = 1.0
+    checks_skipped: dict[str, str] = field(default_factory=dict)
+    checks_approach: str | None = None
+    all_vetoed: bool = False
 
     def __post_init__(self) -> None:
         _check_ranked(self.grasps)

@@ -10,8 +10,13 @@
 4. **first step** (:mod:`app.core.search`): the linear scorer over every grid rectangle, top ``top_k`` after cell
    non-maximum suppression;
 5. **second step**: full feature vectors of those candidates and the weighted forest's probability, blended with
-   the first step's own probability σ(log-odds) (``first_step_weight``, below), ranked; the returned grasps are
-   thinned so no two are within ``nms_distance_px`` and ``nms_angle_deg`` of each other.
+   the first step's own probability σ(log-odds) (``first_step_weight``, below), and — for a model that learnt one
+   — the blend and each rectangle's geometry against the object in the learnt second stage
+   (:mod:`app.core.geometric_ranking`), ranked; the returned grasps are thinned so no two are within
+   ``nms_distance_px`` and ``nms_angle_deg`` of each other;
+6. **checks** (:mod:`app.core.grasp_checks`): each returned grasp is re-centred on the object along its closing
+   axis and checked in metres (clearance, width, centring, neighbours); with a gripper, a grasp it cannot execute
+   is vetoed and the next one ranked takes its place.
 
 With several objects in the frame (``Foreground.labels``) up to ``max_objects`` of them are searched, each in
 its own view at its own scale; the detection's grasps are those of the object with the best-ranked grasp, and
@@ -35,6 +40,7 @@ from app.core.detection import DetectedObject, Detection, Grasp, ranking_probabi
 from app.core.features.extract import extract
 from app.core.features.maps import FrameMaps, Region, frame_maps
 from app.core.foreground import Foreground, ForegroundConfig, find_foreground, is_legacy
+from app.core.grasp_checks import CheckConfig, GraspCheck, GraspChecker
 from app.core.grasp_model import GraspModel
 from app.core.gripper import Gripper
 from app.core.nudge import NudgeConfig, inside, keep_better, nudges
@@ -43,6 +49,7 @@ from app.core.rgbd import CameraIntrinsics, RGBDFrame
 from app.core.scale import ScaleConfig, ScaleEstimate, estimate_scale
 from app.core.search import Candidates, SearchConfig, first_step
 from app.core.sizes import SizePlan, gripper_sizes, within_gripper
+from app.core.strip_profile import ObjectShape, strip_profiles
 from app.errors import NoObjectFound
 
 #: View pixels beyond the search region that the crop keeps, for the maps' filter windows.
@@ -56,7 +63,8 @@ class DetectorConfig:
     thinned, and how many objects are searched at most; ``scale`` and ``foreground`` override the model's canonical
     scale and foreground cues (``None``: the model's); ``nudge``: the local search after the ranking
     (:mod:`app.core.nudge`; off by default; when on, the ranked candidates include the nudges that replaced their
-    parents)."""
+    parents); ``checks``: the geometric checks' constants; ``geometric_ranking``: use the model's learnt second
+    stage when it has one (False ranks by the blended score, as models before it did)."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
@@ -66,6 +74,8 @@ class DetectorConfig:
     foreground: ForegroundConfig | None = None
     max_objects: int = 3
     nudge: NudgeConfig = field(default_factory=NudgeConfig)
+    checks: CheckConfig = field(default_factory=CheckConfig)
+    geometric_ranking: bool = True
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:
@@ -337,9 +347,14 @@ class GraspDetector:
         score = ranking_probability(forest, candidates.scores, self.first_step_weight)
         if self.config.nudge.top:
             candidates, forest, score = self._nudged(view.frame, maps, candidates, forest, score, plan.sizes_px)
+        shape = ObjectShape.of(target.mask)
+        frame_params = candidates.params if view.identity else view.to_frame(candidates.params)
+        ranker = self.model.geometric_ranker if self.config.geometric_ranking else None
+        profiles = strip_profiles(shape, frame_params)
+        if ranker is not None:
+            score = ranker.score(score, profiles.features)
         probability = score if self.calibration is None else self.calibration(score)
         order = np.lexsort((-candidates.scores, -score))
-        kept = thin(candidates.params, order, self.config.nms_distance_px, self.config.nms_angle_deg, top_k)
         shown = candidates.params
         if plan.source == "gripper" and gripper is not None and view.frame.intrinsics is not None:
             # The search rounds sizes to whole pixels (app.core.search), and the pose measures an opening at its
@@ -349,6 +364,19 @@ class GraspDetector:
             shown = within_gripper(shown, gripper, view.frame.depth_m, view.frame.intrinsics, (widest, plate))
         params = shown if view.identity else view.to_frame(shown)
         timings["step2"] = timings.get("step2", 0.0) + time.perf_counter() - mark
+        mark = time.perf_counter()
+        recentred = params.copy()
+        recentred[:, 0] += profiles.shift_px * np.cos(params[:, 2])
+        recentred[:, 1] += profiles.shift_px * np.sin(params[:, 2])
+        kept, checks, skipped, approach, all_vetoed = self._executable(
+            frame, shape, target.objects, candidates.params, order, recentred, top_k, gripper
+        )
+        executed = np.array([checks[i].recentred for i in kept])
+        if plan.source == "gripper" and gripper is not None and frame.intrinsics is not None:
+            assert frame.depth_m is not None
+            widest, plate = plan.sizes_px.max(axis=0) / view.factor
+            executed = within_gripper(executed, gripper, frame.depth_m, frame.intrinsics, (widest, plate))
+        timings["checks"] = timings.get("checks", 0.0) + time.perf_counter() - mark
         grasps = tuple(
             Grasp(
                 rectangle=GraspRectangle(*params[i]),
@@ -356,8 +384,10 @@ class GraspDetector:
                 forest_probability=float(forest[i]),
                 first_step_score=float(candidates.scores[i]),
                 ranking_score=float(score[i]),
+                recentred=GraspRectangle(*executed[rank]),
+                check=checks[i],
             )
-            for i in kept
+            for rank, i in enumerate(kept)
         )
         region = viewed.region
         if not view.identity:
@@ -373,5 +403,40 @@ class GraspDetector:
             scale=estimate,
             sizes=plan,
             view_factor=view.factor,
+            checks_skipped=skipped,
+            checks_approach=approach,
+            all_vetoed=all_vetoed,
         )
         return found, Candidates(params, candidates.scores, candidates.evaluated)
+
+    def _executable(
+        self,
+        frame: RGBDFrame,
+        shape: ObjectShape,
+        objects: NDArray[np.bool_],
+        view_params: NDArray[np.float64],
+        order: NDArray[np.intp],
+        recentred: NDArray[np.float64],
+        top_k: int,
+        gripper: Gripper | None,
+    ) -> tuple[list[int], dict[int, GraspCheck], dict[str, str], str | None, bool]:
+        """The candidates to return, best first: the first ``top_k`` after thinning (``view_params``, in
+        ``order``) that no check vetoes, their checks (of the ``recentred`` frame rectangles), what was skipped,
+        the checks' approach, and whether every candidate was vetoed (then the best ``top_k`` are returned as they
+        are, each saying why). Candidates are checked a batch at a time, as far down the ranking as it takes."""
+        checks: dict[int, GraspCheck] = {}
+        checker = GraspChecker(frame, shape, objects, gripper, self.config.checks)
+        limit = top_k
+        distance, angle = self.config.nms_distance_px, self.config.nms_angle_deg
+        while True:
+            survivors = thin(view_params, order, distance, angle, limit)
+            new = [i for i in survivors if i not in checks]
+            if new:
+                checks.update(zip(new, checker.check(recentred[new]).checks, strict=True))
+            executable = [i for i in survivors if checks[i].vetoed is None]
+            if len(executable) >= top_k or len(survivors) < limit:
+                break
+            limit *= 2
+        if not executable:
+            return survivors[:top_k], checks, checker.skipped, checker.approach, True
+        return executable[:top_k], checks, checker.skipped, checker.approach, False

@@ -14,6 +14,7 @@ from app.core.calibration import ProbabilityCalibration
 from app.core.features.registry import feature_set
 from app.core.foreground import ForegroundConfig
 from app.core.forest import WeightedRandomForestClassifier
+from app.core.geometric_ranking import GeometricRanker
 from app.core.linear_scorer import StripLinearScorer
 from app.core.scale import ScaleConfig
 from app.core.sizes import search_sizes
@@ -47,6 +48,8 @@ class GraspModel:
             so every image counts alike); ``None``: unweighted.
         booster: boosted trees on the same selected features (:mod:`app.core.boosting`), whose probability is
             averaged with the forest's; ``None`` (the default, and every model before it): the forest alone.
+        geometric_ranker: the ranking's learnt second stage over the blended score and the rectangle's geometry
+            (:mod:`app.core.geometric_ranking`); ``None`` (every model before v0007): the blended score ranks.
     """
 
     feature_set_name: str
@@ -62,6 +65,7 @@ class GraspModel:
     size_percentiles: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     positive_weights: NDArray[np.float64] | None = None
     booster: BoostedTrees | None = None
+    geometric_ranker: GeometricRanker | None = None
 
     def __post_init__(self) -> None:
         size = feature_set(self.feature_set_name).size
@@ -140,6 +144,8 @@ class GraspModel:
         digest.update(f"({self.scale_config!r}, {foreground}, {self.size_percentiles!r})".encode())
         if self.booster is not None:  # after everything else, so a model without one keeps its fingerprint
             digest.update(self.booster.digest())
+        if self.geometric_ranker is not None:  # likewise
+            digest.update(self.geometric_ranker.digest())
         return digest.hexdigest()
 
     def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:

@@ -133,7 +133,7 @@ def test_detector_finds_held_out_grasps(model, held_out) -> None:
         detection = detector.detect(sample.frame, top_k=3)
         assert 1 <= len(detection.grasps) <= 3
         assert detection.used_depth and detection.foreground_source == "background"
-        assert set(detection.timings_ms) == {"foreground", "view", "features", "step1", "step2", "total"}
+        assert set(detection.timings_ms) == {"foreground", "view", "features", "step1", "step2", "checks", "total"}
         truths = rectangles_to_array(sample.positives)
         hits += CORNELL_METRIC.match_matrix(detection.best.rectangle.as_array(), truths).any()
         candidates = detector.candidates(sample.frame)

@@ -15,13 +15,25 @@ from fastapi.responses import Response
 
 from app.api.deps import MetricsDep, ServiceStateDep, SettingsDep
 from app.api.fields import parse_gripper, parse_intrinsics, parse_roi, parse_transform
-from app.api.schemas import ErrorResponse, GraspOut, GraspResponse, InputsUsed, ObjectOut, PoseOut, ScaleOut, SizesOut
+from app.api.schemas import (
+    ChecksOut,
+    ErrorResponse,
+    GraspOut,
+    GraspResponse,
+    InputsUsed,
+    ObjectOut,
+    PoseOut,
+    RectangleOut,
+    ScaleOut,
+    SizesOut,
+)
 from app.core.budget import Deadline
 from app.core.decode import MAX_DEPTH_SCALE_M, DepthKind, decode_depth, decode_mask, decode_rgb
 from app.core.depth_cues import DepthCues
 from app.core.detection import DetectedObject, Detection, Grasp
 from app.core.detector import GraspDetector
 from app.core.pose import GraspPose, grasp_pose
+from app.core.rectangles import GraspRectangle
 from app.core.rgbd import CameraIntrinsics, RGBDFrame, clean_depth
 from app.core.search import SearchConfig
 from app.datasets.render import draw_rectangles
@@ -77,7 +89,27 @@ def _depth_and_cues(
     return depth_m, None if detector is None else detector.depth_cues(depth_m, intrinsics)
 
 
-def _grasp_out(grasp: Grasp) -> GraspOut:
+def _rectangle_out(r: GraspRectangle) -> RectangleOut:
+    return RectangleOut(
+        x=r.x, y=r.y, angle_rad=r.angle, opening_px=r.opening_px, jaw_px=r.jaw_px, corners=r.corners().round(2).tolist()
+    )
+
+
+def _checks_out(grasp: Grasp, found: DetectedObject) -> ChecksOut:
+    check = grasp.check
+    return ChecksOut(
+        clearance_m=None if check is None else check.clearance_m,
+        neighbour_clearance_m=None if check is None else check.neighbour_clearance_m,
+        width_m=None if check is None else check.width_m,
+        antipodal_deg=None if check is None else check.antipodal_deg,
+        centre_offset_m=None if check is None else check.centre_offset_m,
+        vetoed=None if check is None else check.vetoed,
+        approach=found.checks_approach,
+        skipped=dict(found.checks_skipped),
+    )
+
+
+def _grasp_out(grasp: Grasp, found: DetectedObject) -> GraspOut:
     r = grasp.rectangle
     return GraspOut(
         x=r.x,
@@ -91,6 +123,8 @@ def _grasp_out(grasp: Grasp) -> GraspOut:
         ranking_score=grasp.ranking_score,
         forest_probability=grasp.forest_probability,
         first_step_score=grasp.first_step_score,
+        recentred=_rectangle_out(grasp.executed),
+        checks=_checks_out(grasp, found),
     )
 
 
@@ -125,7 +159,7 @@ def _object_out(
         pose = known[1]
     else:
         try:
-            pose = grasp_pose(frame, found.best.rectangle, approach=approach, camera_to_base=transform)[0]
+            pose = grasp_pose(frame, found.best.executed, approach=approach, camera_to_base=transform)[0]
         except PoseUnavailable:
             pose = None
     return ObjectOut(
@@ -133,8 +167,9 @@ def _object_out(
         bbox=[x, y, x + w, y + h],
         area_px=int(found.mask.sum()),
         mask_png_base64=base64.b64encode(mask_png.tobytes()).decode("ascii"),
-        best=_grasp_out(found.best),
+        best=_grasp_out(found.best, found),
         pose=_pose_out(pose),
+        all_vetoed=found.all_vetoed,
     )
 
 
@@ -277,7 +312,7 @@ def grasp(
     mark = time.perf_counter()
     pose = pose_base = reason = None
     try:
-        pose, pose_base = grasp_pose(frame, detection.best.rectangle, approach=approach, camera_to_base=transform)
+        pose, pose_base = grasp_pose(frame, detection.best.executed, approach=approach, camera_to_base=transform)
     except PoseUnavailable as error:
         reason = str(error)
     known = (detection.best, pose)
@@ -291,13 +326,15 @@ def grasp(
     wants_png = "image/png" in request.headers.get("accept", "")
     drawing = None
     if overlay or wants_png:
-        drawing = _png(draw_rectangles(frame.rgb, [g.rectangle for g in detection.grasps]))
+        drawing = _png(draw_rectangles(frame.rgb, [g.executed for g in detection.grasps]))
         if wants_png:
             return Response(content=drawing, media_type="image/png")
     stored = state.model
+    chosen = detection.chosen_object
+    assert chosen is not None  # the detector always reports the object whose grasps these are
     return GraspResponse(
-        best=_grasp_out(detection.best),
-        grasps=[_grasp_out(g) for g in detection.grasps],
+        best=_grasp_out(detection.best, chosen),
+        grasps=[_grasp_out(g, chosen) for g in detection.grasps],
         pose=_pose_out(pose),
         pose_base=_pose_out(pose_base),
         pose_unavailable_reason=reason,

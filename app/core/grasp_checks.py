@@ -1,0 +1,394 @@
+"""Whether a gripper can execute a grasp rectangle, in metres: finger clearance, width, centring, neighbours.
+
+Pure functions of the frame's depth and intrinsics, the gripper, the object's mask and the others' (the
+foreground), and the candidate's pad-band samples (:mod:`app.core.strip_profile`). Frames and units:
+
+* **Support plane** — a plane fitted to the depth of the pixels around the object that belong to no object (the
+  table), its normal ``up`` pointing towards the camera. **Heights** are metres above it. The gripper comes down
+  along −``up`` (top-down onto the table, as a parallel grasp of a rectangle assumes); without enough support
+  pixels it comes down the camera's optical axis and heights are metres nearer the camera than the farthest
+  sample (``approach`` says which).
+* **Lateral axes** — the rectangle's closing axis (cos a, sin a, 0) in the camera optical frame, made
+  perpendicular to ``up``, and ``up`` × it across; the grasp's origin is the re-centred centre pixel's ray at the
+  object's median depth.
+
+For each candidate, from its samples' camera-frame points (metres):
+
+* the **top** is the 95th percentile height of the object's samples in the run (what the pads close on); the
+  **fingertips** come down to ``grasp_depth_m`` below it (the simulated Baxter's 2.5 cm, at most the gripper's
+  finger depth), never lower than ``tip_clearance_m`` above the support;
+* ``width_m`` — the lateral extent along the closing axis of the object's samples in the run that lie above the
+  fingertips (the slab the pads close on), plus one sample step;
+* the **fingers** stand fully open, centred on that slab: each a box ``finger_thickness_m`` along the axis beyond
+  ±``max_opening_m`` / 2, over the band's width (the plate), from the fingertips up. Every sample above the
+  fingertips (object, neighbour or anything else: not the table) is an **obstacle**;
+* ``clearance_m`` — the signed distance, along the closing axis, from the fingers' boxes to the nearest obstacle:
+  positive when both fit in free space (the margin to the object's sides, or to a neighbour outside), negative when
+  an obstacle lies inside a finger's box on its way down (by how far); ``neighbour_clearance_m`` the same
+  counting only other objects' samples (``None`` when no other object is within the band);
+* ``centre_offset_m`` — the lateral distance from the grasp's centre to the centroid of the object's top (its
+  points within ``top_band_m`` of its highest: seen obliquely, a tall object's side would pull a plain mean off the
+  middle);
+* ``antipodal_deg`` — the outline normals' angle at the contacts (:mod:`app.core.strip_profile`; the image's
+  outline of the object, which from above is the sides the pads meet).
+
+**Vetoes** (physics, no weight): with a gripper, a rectangle with no object between its jaws, an object wider than
+the opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
+(clearance below zero) cannot be executed. Without a gripper nothing is vetoed; without depth or intrinsics the
+checks in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.gripper import Gripper
+from app.core.rgbd import RGBDFrame
+from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
+
+#: Samples of the support in a candidate's band needed to take its height there rather than the plane's.
+MIN_SUPPORT_SAMPLES = 10
+#: Pixels around the object's box whose support pixels the plane is fitted to: near enough that a curved table is
+#: locally flat (on Cornell's, 100 px put the plane 1.8 cm off the table beside the object, 20 px 4 mm).
+PLANE_PAD_PX = 30
+#: About how many pixels the support plane, the object's depth and its top are each measured on (a subsample).
+PLANE_SAMPLES = 1500
+CHECK_NAMES = ("clearance_m", "neighbour_clearance_m", "width_m", "antipodal_deg", "centre_offset_m")
+
+
+@dataclass(frozen=True)
+class CheckConfig:
+    """The checks' physical constants, metres: how far below the object's top the pads close, how close to the
+    support the fingertips may come, the fingers' thickness along the closing axis (grippers rarely publish it; about
+    a centimetre for the presets), the free space wanted on each side of the object, the top band of the centroid,
+    and the height above the fingertips from which a sample is an obstacle."""
+
+    grasp_depth_m: float = 0.025
+    tip_clearance_m: float = 0.005
+    finger_thickness_m: float = 0.01
+    width_margin_m: float = 0.003
+    top_band_m: float = 0.015
+    obstacle_height_m: float = 0.003
+
+
+@dataclass(frozen=True)
+class GraspCheck:
+    """One candidate's checks (metres and degrees; ``None`` where skipped), ``vetoed`` the reason it cannot be
+    executed (``None`` when it can, or nothing was checked), and ``recentred`` its rectangle (x, y, angle,
+    opening, jaw) moved onto the object's middle along its closing axis."""
+
+    clearance_m: float | None
+    neighbour_clearance_m: float | None
+    width_m: float | None
+    antipodal_deg: float | None
+    centre_offset_m: float | None
+    vetoed: str | None
+    recentred: tuple[float, float, float, float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class GraspChecks:
+    """The checks of the rectangles checked, in their order; what was skipped and why (by check name); and the
+    direction the gripper comes in along (``support_normal``, ``optical_axis``; ``None`` without metres)."""
+
+    checks: list[GraspCheck]
+    skipped: dict[str, str] = field(default_factory=dict)
+    approach: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class _Scene:
+    """Per object, once: the frame, the support plane (``up``, and ``up`` · a point of it) and the object's top."""
+
+    frame: RGBDFrame
+    up: NDArray[np.float64]
+    origin_height: float
+    approach: str
+    top_centroid: NDArray[np.float64] | None
+    object_depth_m: float
+
+    def points(self, flat: NDArray[np.integer]) -> NDArray[np.float64]:
+        """(..., 3) camera-frame points (metres) of the pixels at flat indices ``flat`` (NaN without depth or
+        outside the frame, where ``flat`` is −1)."""
+        return camera_points(self.frame, flat)
+
+
+def camera_points(frame: RGBDFrame, flat: NDArray[np.integer]) -> NDArray[np.float64]:
+    """(..., 3) camera optical frame points (metres) of the pixels at row-major flat indices ``flat`` (−1: none,
+    NaN); only those pixels are back-projected, not the whole frame."""
+    assert frame.depth_m is not None and frame.intrinsics is not None
+    k = frame.intrinsics
+    width = frame.shape[1]
+    safe = np.maximum(flat, 0)
+    z = np.where(flat >= 0, frame.depth_m.ravel()[safe], np.nan).astype(np.float64)
+    x = ((safe % width) - k.cx) / k.fx * z
+    y = ((safe // width) - k.cy) / k.fy * z
+    return np.stack([x, y, z], axis=-1)
+
+
+def _support_plane(
+    frame: RGBDFrame, objects: NDArray[np.bool_], shape: ObjectShape, pad_px: int
+) -> tuple[NDArray[np.float64], float] | None:
+    """``(up, up · p0)`` of a plane fitted to the pixels around the object that are no object's (least squares,
+    then again on the points within 1 cm of it), about ``PLANE_SAMPLES`` of them; ``None`` with fewer than 30."""
+    h, w = shape.mask.shape
+    bx0, by0, bx1, by1 = shape.box
+    y0, y1 = max(0, by0 - pad_px), min(h, by1 + pad_px)
+    x0, x1 = max(0, bx0 - pad_px), min(w, bx1 + pad_px)
+    step = max(1, int(math.sqrt((y1 - y0) * (x1 - x0) / PLANE_SAMPLES)))
+    rows, cols = np.mgrid[y0:y1:step, x0:x1:step]
+    flat = (rows * w + cols).ravel()
+    flat = flat[~(objects.ravel()[flat] | shape.mask.ravel()[flat])]
+    ring = camera_points(frame, flat)
+    ring = ring[np.isfinite(ring).all(axis=1)]
+    for _ in range(2):
+        if ring.shape[0] < 30:
+            return None
+        centre = ring.mean(axis=0)
+        offsets = ring - centre
+        normal = np.linalg.eigh(offsets.T @ offsets)[1][:, 0]  # the least-spread direction
+        if normal[2] > 0:  # towards the camera: the camera looks along +z
+            normal = -normal
+        distance = np.abs((ring - centre) @ normal)
+        ring = ring[distance < 0.01]
+    return normal, float(centre @ normal)
+
+
+def _scene(
+    frame: RGBDFrame, shape: ObjectShape, objects: NDArray[np.bool_], pad_px: int, config: CheckConfig
+) -> _Scene:
+    plane = _support_plane(frame, objects, shape, pad_px)
+    flat = np.flatnonzero(shape.mask.ravel())
+    own = camera_points(frame, flat[:: max(1, flat.size // PLANE_SAMPLES)])
+    own = own[np.isfinite(own).all(axis=1)]
+    depth = float(np.median(own[:, 2])) if own.size else float("nan")
+    if plane is None:
+        up = np.array([0.0, 0.0, -1.0])
+        origin = float(-np.nanmax(frame.depth_m)) if frame.depth_m is not None else 0.0
+        approach = "optical_axis"
+    else:
+        up, origin = plane
+        approach = "support_normal"
+    centroid = None
+    if own.shape[0]:
+        heights = own @ up - origin
+        top = own[heights >= np.percentile(heights, 99) - config.top_band_m]
+        centroid = top.mean(axis=0)
+    return _Scene(frame, up, origin, approach, centroid, depth)
+
+
+def _number(value: float) -> float | None:
+    return float(value) if np.isfinite(value) else None
+
+
+def _masked_rows(values: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """(m, k) each candidate's samples (flattened), NaN where not kept."""
+    return np.where(keep, values, np.nan).reshape(values.shape[0], -1)
+
+
+def _row_percentile(values: NDArray[np.float64], keep: NDArray[np.bool_], q: float) -> NDArray[np.float64]:
+    """(m,) the ``q``th percentile of each candidate's kept samples (NaN where none is kept)."""
+    rows = _masked_rows(values, keep)
+    count = np.isfinite(rows).sum(axis=1)
+    ordered = np.sort(rows, axis=1)  # NaN last
+    position = np.maximum(count - 1, 0) * q / 100.0
+    low = np.floor(position).astype(np.intp)
+    high = np.minimum(low + 1, np.maximum(count - 1, 0))
+    index = np.arange(rows.shape[0])
+    weight = position - low
+    value = ordered[index, low] * (1 - weight) + ordered[index, high] * weight
+    return np.where(count > 0, value, np.nan)
+
+
+def _check_many(
+    scene: _Scene,
+    profile: StripProfiles,
+    frame: RGBDFrame,
+    neighbours: NDArray[np.bool_] | None,
+    gripper: Gripper | None,
+    config: CheckConfig,
+) -> list[GraspCheck]:
+    """The checks of every row of ``profile`` (rectangles already re-centred: each centre is its run's middle),
+    all rows at once."""
+    params = profile.params
+    m = params.shape[0]
+    k = frame.intrinsics
+    assert k is not None
+    pixels = profile.pixels  # (m, across, along)
+    valid = pixels >= 0
+    points = scene.points(pixels)
+    finite = np.isfinite(points).all(axis=-1)
+    heights = np.nan_to_num(points @ scene.up - scene.origin_height)
+    # Heights from the support seen in each band (its samples on no object): a table is rarely flat over the
+    # whole neighbourhood the plane was fitted to (Cornell's is curved by centimetres), and it is the support under
+    # the fingers that stops them.
+    support = finite & ~profile.on_any
+    local = _row_percentile(heights, support, 50.0)
+    enough = support.sum(axis=(1, 2)) >= MIN_SUPPORT_SAMPLES
+    heights = heights - np.where(enough, np.nan_to_num(local), 0.0)[:, None, None]
+    columns = np.arange(pixels.shape[2])
+    in_run = (columns[None, :] >= profile.run[:, :1]) & (columns[None, :] <= profile.run[:, 1:2])
+    own = profile.on_object & finite & in_run[:, None, :]
+    top = _row_percentile(heights, own, 95.0)
+    finger = config.grasp_depth_m if gripper is None or gripper.finger_depth_m is None else gripper.finger_depth_m
+    tip = np.maximum(top - min(config.grasp_depth_m, finger), config.tip_clearance_m)
+    slab = own & (heights >= tip[:, None, None])
+    closing = np.stack([np.cos(params[:, 2]), np.sin(params[:, 2]), np.zeros(m)], axis=1)
+    axis = closing - (closing @ scene.up)[:, None] * scene.up
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    z = scene.object_depth_m
+    origin = np.stack([(params[:, 0] - k.cx) / k.fx * z, (params[:, 1] - k.cy) / k.fy * z, np.full(m, z)], axis=1)
+    along = np.nan_to_num(np.einsum("maln,mn->mal", points - origin[:, None, None, :], axis))
+    metres_per_px = z / math.sqrt(k.fx * k.fy)
+    step_m = (profile.along_px[:, 1] - profile.along_px[:, 0]) * metres_per_px
+    has_slab = slab.any(axis=(1, 2))
+    low = np.where(slab, along, np.inf).min(axis=(1, 2))
+    high = np.where(slab, along, -np.inf).max(axis=(1, 2))
+    low, high = np.where(has_slab, low, 0.0), np.where(has_slab, high, 0.0)
+    width = high - low + step_m
+    middle = (low + high) / 2
+    centre = origin + middle[:, None] * axis
+    offset = None
+    if scene.top_centroid is not None:
+        lateral = centre - scene.top_centroid
+        lateral -= (lateral @ scene.up)[:, None] * scene.up
+        offset = np.linalg.norm(lateral, axis=1)
+    clearance = neighbour = None
+    if gripper is not None:
+        obstacles = finite & (heights > tip[:, None, None] + config.obstacle_height_m)
+        half = gripper.max_opening_m / 2
+        s = along - middle[:, None, None]
+        plus = np.maximum(half - s, s - half - config.finger_thickness_m)
+        minus = np.maximum(s + half, -half - config.finger_thickness_m - s)
+        distances = np.minimum(plus, minus)
+        clearance = np.where(obstacles, distances, np.inf).min(axis=(1, 2))
+        if neighbours is not None:
+            theirs = neighbours.ravel()[np.maximum(pixels, 0)] & valid & obstacles
+            neighbour = np.where(theirs, distances, np.inf).min(axis=(1, 2))
+    checks = []
+    px_shift = middle / metres_per_px  # the slab's middle: a further shift along the rectangle's own axis
+    for i in range(m):
+        antipodal = None if not np.isfinite(profile.antipodal_deg[i]) else float(profile.antipodal_deg[i])
+        if not profile.has_run[i] or not own[i].any():
+            why = "no object between the jaws" if not profile.has_run[i] else "no depth on the object"
+            vetoed = why if gripper is not None else None
+            checks.append(GraspCheck(None, None, None, antipodal, None, vetoed, tuple(float(v) for v in params[i])))  # type: ignore[arg-type]
+            continue
+        finger_gap = None if clearance is None or not np.isfinite(clearance[i]) else float(clearance[i])
+        near = None if neighbour is None or not np.isfinite(neighbour[i]) else float(neighbour[i])
+        vetoed = None
+        if gripper is not None:
+            across = f"the object is {width[i] * 100:.1f} cm across"
+            if width[i] > gripper.max_opening_m - 2 * config.width_margin_m:
+                vetoed = f"{across}; the gripper opens {gripper.max_opening_m * 100:.1f} cm"
+            elif width[i] < gripper.min_opening_m:
+                vetoed = f"{across}; the gripper closes to {gripper.min_opening_m * 100:.1f} cm"
+            elif finger_gap is not None and finger_gap < 0:
+                who = "a neighbouring object" if near is not None and near < 0 else "the scene"
+                vetoed = f"a finger meets {who} on the way down ({finger_gap * 100:.1f} cm)"
+        angle = params[i, 2]
+        moved = (
+            float(params[i, 0] + px_shift[i] * math.cos(angle)),
+            float(params[i, 1] + px_shift[i] * math.sin(angle)),
+        )
+        checks.append(
+            GraspCheck(
+                clearance_m=finger_gap,
+                neighbour_clearance_m=near,
+                width_m=float(width[i]),
+                antipodal_deg=antipodal,
+                centre_offset_m=None if offset is None else float(offset[i]),
+                vetoed=vetoed,
+                recentred=(*moved, *(float(v) for v in params[i, 2:])),  # type: ignore[arg-type]
+            )
+        )
+    return checks
+
+
+class GraspChecker:
+    """The checks of one object's rectangles (see the module docstring), for as many batches of them as a ranking
+    needs: the support plane and the object's top are found once, on the first batch."""
+
+    def __init__(
+        self,
+        frame: RGBDFrame,
+        shape: ObjectShape,
+        objects: NDArray[np.bool_],
+        gripper: Gripper | None,
+        config: CheckConfig | None = None,
+    ) -> None:
+        self.frame, self.shape, self.gripper = frame, shape, gripper
+        self.config = config or CheckConfig()
+        self.objects = objects
+        self.neighbours = objects & ~shape.mask
+        self.skipped: dict[str, str] = {}
+        if not self.neighbours.any():
+            self.neighbours = None
+            self.skipped["neighbour_clearance_m"] = "one object in the frame"
+        self.metric = frame.depth_m is not None and frame.intrinsics is not None
+        if not self.metric:
+            reason = "no depth" if frame.depth_m is None else "no intrinsics"
+            for name in CHECK_NAMES:
+                if name != "antipodal_deg":
+                    self.skipped.setdefault(name, f"{reason}: the checks in metres need depth and intrinsics")
+        elif gripper is None:
+            self.skipped["clearance_m"] = "no gripper given: the fingers' clearance needs its opening and fingers"
+            self.skipped.setdefault("neighbour_clearance_m", self.skipped["clearance_m"])
+        self._scene: _Scene | None = None
+        self._reach_px = 0.0
+
+    @property
+    def approach(self) -> str | None:
+        """The direction the gripper comes in along, once a batch was checked in metres (else ``None``)."""
+        return None if self._scene is None else self._scene.approach
+
+    def _prepare(self) -> _Scene:
+        if self._scene is None:
+            frame, mask = self.frame, self.shape.mask
+            assert frame.depth_m is not None and frame.intrinsics is not None
+            flat = np.flatnonzero(mask.ravel())
+            depths = frame.depth_m.ravel()[flat[:: max(1, flat.size // PLANE_SAMPLES)]]
+            depths = depths[np.isfinite(depths)]
+            depth = float(np.median(depths)) if depths.size else math.nan
+            if self.gripper is not None and math.isfinite(depth):
+                k = frame.intrinsics
+                reach_m = self.gripper.max_opening_m / 2 + self.config.finger_thickness_m + 0.01
+                self._reach_px = reach_m * math.sqrt(k.fx * k.fy) / depth
+            self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config)
+        return self._scene
+
+    def check(self, params: NDArray[np.float64]) -> GraspChecks:
+        """The checks of rectangles ``params`` (m, 5), frame pixels, already re-centred on the object
+        (:meth:`app.core.strip_profile.StripProfiles.recentred`)."""
+        params = np.asarray(params, dtype=np.float64).reshape(-1, 5)
+        if not self.metric:
+            profile = strip_profiles(self.shape, params)
+            checks = [
+                GraspCheck(
+                    None, None, None, None if np.isnan(a) else float(a), None, None, tuple(float(v) for v in row)
+                )  # type: ignore[arg-type]
+                for a, row in zip(profile.antipodal_deg, params, strict=True)
+            ]
+            return GraspChecks(checks, dict(self.skipped), None)
+        scene = self._prepare()
+        reach = np.maximum(params[:, 3], self._reach_px)
+        profile = strip_profiles(self.shape, params, reach, self.objects)
+        checks = _check_many(scene, profile, self.frame, self.neighbours, self.gripper, self.config)
+        return GraspChecks(checks, dict(self.skipped), scene.approach)
+
+
+def check_grasps(
+    frame: RGBDFrame,
+    shape: ObjectShape,
+    objects: NDArray[np.bool_],
+    params: NDArray[np.float64],
+    gripper: Gripper | None,
+    config: CheckConfig | None = None,
+) -> GraspChecks:
+    """The checks of rectangles ``params`` (m, 5), frame pixels, already re-centred on the object shown in
+    ``shape``, among ``objects`` (every object's pixels, its own included): :class:`GraspChecker` for one batch."""
+    return GraspChecker(frame, shape, objects, gripper, config).check(params)
