@@ -47,7 +47,10 @@ class Pose:
 
 @dataclass(frozen=True, eq=False)
 class Grasp:
-    """An oriented grasp rectangle in image pixels (x right, y down); ``corners`` (4, 2), Cornell order."""
+    """An oriented grasp rectangle in image pixels (x right, y down); ``corners`` (4, 2), Cornell order;
+    ``recentred`` the same rectangle moved onto the object's middle along its closing axis (what the service
+    would execute; ``None`` from a service that does not say) and ``checks`` the service's geometric checks of it
+    (the API's ``checks`` object: clearance_m, width_m, antipodal_deg, centre_offset_m, vetoed, skipped, …)."""
 
     x: float
     y: float
@@ -56,12 +59,21 @@ class Grasp:
     jaw_px: float
     corners: NDArray[np.float64]
     probability: float
+    recentred: Grasp | None = None
+    checks: Mapping[str, Any] | None = None
+
+    @property
+    def executed(self) -> Grasp:
+        """The rectangle to execute: the re-centred one when the service gave it."""
+        return self if self.recentred is None else self.recentred
 
     @classmethod
     def from_json(cls, body: Mapping[str, Any]) -> Grasp:
         corners = np.asarray(body["corners"], dtype=np.float64)
         if corners.shape != (4, 2):
             raise ValueError(f"corners have shape {corners.shape}, not (4, 2)")
+        probability = float(body["probability"])
+        recentred = body.get("recentred")
         return cls(
             x=float(body["x"]),
             y=float(body["y"]),
@@ -69,7 +81,9 @@ class Grasp:
             opening_px=float(body["opening_px"]),
             jaw_px=float(body["jaw_px"]),
             corners=corners,
-            probability=float(body["probability"]),
+            probability=probability,
+            recentred=None if recentred is None else cls.from_json({**recentred, "probability": probability}),
+            checks=None if body.get("checks") is None else dict(body["checks"]),
         )
 
 

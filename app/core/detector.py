@@ -187,15 +187,17 @@ class GraspDetector:
             raise NoObjectFound(f"no grasp rectangle fits the foreground ({foreground.source}) of this frame")
         return maps, candidates, timings
 
-    def scored_candidates(self, frame: RGBDFrame) -> tuple[Candidates, NDArray[np.float64]]:
-        """Every first-step candidate of the primary object (frame pixels, best first by the first step) and the
-        forest's probability of each: what a ranking weighs (for choosing the ranking in training)."""
+    def scored_candidates(self, frame: RGBDFrame) -> tuple[Candidates, NDArray[np.float64], Foreground]:
+        """Every first-step candidate of the primary object (frame pixels, best first by the first step), the
+        forest's probability of each, and the frame's foreground: what a ranking weighs (for choosing the ranking
+        in training)."""
         foreground = find_foreground(frame, config=self.foreground_config)
         _, view, viewed, plan = self._view(frame, foreground, None)
         maps, candidates, _ = self._first_step(view, viewed, plan, self.config.search)
         features = extract(view.frame, candidates.params, feature_set_name=self.model.feature_set_name, maps=maps)
         params = candidates.params if view.identity else view.to_frame(candidates.params)
-        return Candidates(params, candidates.scores, candidates.evaluated), self.model.probability(features)
+        scored = Candidates(params, candidates.scores, candidates.evaluated)
+        return scored, self.model.probability(features), foreground
 
     def candidates(
         self, frame: RGBDFrame, *, mask: NDArray[np.bool_] | None = None, foreground: Foreground | None = None
@@ -320,6 +322,17 @@ class GraspDetector:
             params[parent], forest[parent], score[parent] = moved[index], moved_forest[index], moved_score[index]
         return Candidates(params, candidates.scores, candidates.evaluated), forest, score
 
+    def ranking_shape(
+        self, frame: RGBDFrame, foreground: Foreground, gripper: Gripper | None = None
+    ) -> tuple[ObjectShape, ObjectShape, GraspChecker]:
+        """``(outline, shape, checker)`` of ``foreground``'s primary object: its :class:`ObjectShape`, the same
+        centred on its top where depth places it (what the ranking's geometry is measured from), and the
+        :class:`GraspChecker` of its grasps."""
+        outline = ObjectShape.of(foreground.mask)
+        _ = outline.outline_normals  # (found once, for the ranking's profiles and the checks alike)
+        checker = GraspChecker(frame, outline, foreground.objects, gripper, self.config.checks)
+        return outline, outline.centred_at(checker.top_centre_px()), checker
+
     def _detect_object(
         self,
         frame: RGBDFrame,
@@ -347,7 +360,7 @@ class GraspDetector:
         score = ranking_probability(forest, candidates.scores, self.first_step_weight)
         if self.config.nudge.top:
             candidates, forest, score = self._nudged(view.frame, maps, candidates, forest, score, plan.sizes_px)
-        shape = ObjectShape.of(target.mask)
+        _, shape, checker = self.ranking_shape(frame, target, gripper)
         frame_params = candidates.params if view.identity else view.to_frame(candidates.params)
         ranker = self.model.geometric_ranker if self.config.geometric_ranking else None
         profiles = strip_profiles(shape, frame_params)
@@ -365,12 +378,7 @@ class GraspDetector:
         params = shown if view.identity else view.to_frame(shown)
         timings["step2"] = timings.get("step2", 0.0) + time.perf_counter() - mark
         mark = time.perf_counter()
-        recentred = params.copy()
-        recentred[:, 0] += profiles.shift_px * np.cos(params[:, 2])
-        recentred[:, 1] += profiles.shift_px * np.sin(params[:, 2])
-        kept, checks, skipped, approach, all_vetoed = self._executable(
-            frame, shape, target.objects, candidates.params, order, recentred, top_k, gripper
-        )
+        kept, checks, skipped, approach, all_vetoed = self._executable(checker, candidates.params, order, params, top_k)
         executed = np.array([checks[i].recentred for i in kept])
         if plan.source == "gripper" and gripper is not None and frame.intrinsics is not None:
             assert frame.depth_m is not None
@@ -411,28 +419,25 @@ class GraspDetector:
 
     def _executable(
         self,
-        frame: RGBDFrame,
-        shape: ObjectShape,
-        objects: NDArray[np.bool_],
+        checker: GraspChecker,
         view_params: NDArray[np.float64],
         order: NDArray[np.intp],
-        recentred: NDArray[np.float64],
+        frame_params: NDArray[np.float64],
         top_k: int,
-        gripper: Gripper | None,
     ) -> tuple[list[int], dict[int, GraspCheck], dict[str, str], str | None, bool]:
         """The candidates to return, best first: the first ``top_k`` after thinning (``view_params``, in
-        ``order``) that no check vetoes, their checks (of the ``recentred`` frame rectangles), what was skipped,
+        ``order``) that no check vetoes, their checks (of the same rectangles in the frame, ``frame_params``; each
+        check re-centres its rectangle), what was skipped,
         the checks' approach, and whether every candidate was vetoed (then the best ``top_k`` are returned as they
         are, each saying why). Candidates are checked a batch at a time, as far down the ranking as it takes."""
         checks: dict[int, GraspCheck] = {}
-        checker = GraspChecker(frame, shape, objects, gripper, self.config.checks)
         limit = top_k
         distance, angle = self.config.nms_distance_px, self.config.nms_angle_deg
         while True:
             survivors = thin(view_params, order, distance, angle, limit)
             new = [i for i in survivors if i not in checks]
             if new:
-                checks.update(zip(new, checker.check(recentred[new]).checks, strict=True))
+                checks.update(zip(new, checker.check(frame_params[new]).checks, strict=True))
             executable = [i for i in survivors if checks[i].vetoed is None]
             if len(executable) >= top_k or len(survivors) < limit:
                 break

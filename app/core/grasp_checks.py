@@ -71,7 +71,7 @@ class CheckConfig:
     tip_clearance_m: float = 0.005
     finger_thickness_m: float = 0.01
     width_margin_m: float = 0.003
-    top_band_m: float = 0.015
+    top_band_m: float = 0.008
     obstacle_height_m: float = 0.003
 
 
@@ -212,8 +212,7 @@ def _check_many(
     gripper: Gripper | None,
     config: CheckConfig,
 ) -> list[GraspCheck]:
-    """The checks of every row of ``profile`` (rectangles already re-centred: each centre is its run's middle),
-    all rows at once."""
+    """The checks of every row of ``profile``, all rows at once."""
     params = profile.params
     m = params.shape[0]
     k = frame.intrinsics
@@ -251,7 +250,16 @@ def _check_many(
     low, high = np.where(has_slab, low, 0.0), np.where(has_slab, high, 0.0)
     width = high - low + step_m
     middle = (low + high) / 2
-    centre = origin + middle[:, None] * axis
+    # The grasp's centre in 3-D: the slab's middle along the axis, its median across it, at the top's height; its
+    # pixel is the re-centred rectangle's (seen obliquely, an object's visible side is part of its mask, so a
+    # middle found along the image's axis would lie down its side).
+    across_axis = np.cross(scene.up, axis)
+    across = np.nan_to_num(np.einsum("maln,mn->mal", points - origin[:, None, None, :], across_axis))
+    across_middle = np.nan_to_num(_row_percentile(across, slab, 50.0))
+    origin_height = origin @ scene.up - scene.origin_height - np.where(enough, np.nan_to_num(local), 0.0)
+    lift = np.where(np.isfinite(top), top, 0.0) - origin_height
+    centre = origin + middle[:, None] * axis + across_middle[:, None] * across_axis + lift[:, None] * scene.up
+    centre_px = np.stack([k.fx * centre[:, 0] / centre[:, 2] + k.cx, k.fy * centre[:, 1] / centre[:, 2] + k.cy], 1)
     offset = None
     if scene.top_centroid is not None:
         lateral = centre - scene.top_centroid
@@ -270,7 +278,6 @@ def _check_many(
             theirs = neighbours.ravel()[np.maximum(pixels, 0)] & valid & obstacles
             neighbour = np.where(theirs, distances, np.inf).min(axis=(1, 2))
     checks = []
-    px_shift = middle / metres_per_px  # the slab's middle: a further shift along the rectangle's own axis
     for i in range(m):
         antipodal = None if not np.isfinite(profile.antipodal_deg[i]) else float(profile.antipodal_deg[i])
         if not profile.has_run[i] or not own[i].any():
@@ -290,11 +297,7 @@ def _check_many(
             elif finger_gap is not None and finger_gap < 0:
                 who = "a neighbouring object" if near is not None and near < 0 else "the scene"
                 vetoed = f"a finger meets {who} on the way down ({finger_gap * 100:.1f} cm)"
-        angle = params[i, 2]
-        moved = (
-            float(params[i, 0] + px_shift[i] * math.cos(angle)),
-            float(params[i, 1] + px_shift[i] * math.sin(angle)),
-        )
+        moved = (float(centre_px[i, 0]), float(centre_px[i, 1]))
         checks.append(
             GraspCheck(
                 clearance_m=finger_gap,
@@ -340,6 +343,17 @@ class GraspChecker:
             self.skipped.setdefault("neighbour_clearance_m", self.skipped["clearance_m"])
         self._scene: _Scene | None = None
         self._reach_px = 0.0
+
+    def top_centre_px(self) -> NDArray[np.float64] | None:
+        """The pixel (x, y) of the object's top centroid (see the module docstring), ``None`` without depth and
+        intrinsics or without depth on the object."""
+        if not self.metric:
+            return None
+        centroid = self._prepare().top_centroid
+        k = self.frame.intrinsics
+        if centroid is None or k is None or centroid[2] <= 0:
+            return None
+        return np.array([k.fx * centroid[0] / centroid[2] + k.cx, k.fy * centroid[1] / centroid[2] + k.cy])
 
     @property
     def approach(self) -> str | None:
@@ -389,6 +403,6 @@ def check_grasps(
     gripper: Gripper | None,
     config: CheckConfig | None = None,
 ) -> GraspChecks:
-    """The checks of rectangles ``params`` (m, 5), frame pixels, already re-centred on the object shown in
-    ``shape``, among ``objects`` (every object's pixels, its own included): :class:`GraspChecker` for one batch."""
+    """The checks of rectangles ``params`` (m, 5), frame pixels, on the object shown in ``shape``, among
+    ``objects`` (every object's pixels, its own included): :class:`GraspChecker` for one batch."""
     return GraspChecker(frame, shape, objects, gripper, config).check(params)

@@ -50,8 +50,11 @@ FEATURE_NAMES = ("span_ratio", "shift_ratio", "antipodal", "offset_major", "offs
 
 @dataclass(frozen=True, eq=False)
 class ObjectShape:
-    """An object's mask (H, W) bool and its centroid (x, y) and principal axes in pixels: ``axes`` (2, 2), rows the
-    unit major and minor axis; ``half_lengths`` (2,) twice the standard deviation along each (≥ 1 px)."""
+    """An object's mask (H, W) bool, its centre (x, y) and principal axes in pixels: ``axes`` (2, 2), rows the
+    unit major and minor axis; ``half_lengths`` (2,) twice the standard deviation along each (≥ 1 px). The centre
+    is the mask's centroid, or the pixel of the object's top centroid where depth places it
+    (:meth:`app.core.grasp_checks.GraspChecker.top_centre_px`: seen obliquely, a tall object's mask holds its
+    side, and a centroid of the mask lies down that side)."""
 
     mask: NDArray[np.bool_]
     centroid: NDArray[np.float64]
@@ -59,16 +62,28 @@ class ObjectShape:
     half_lengths: NDArray[np.float64]
 
     @classmethod
-    def of(cls, mask: NDArray[np.bool_]) -> ObjectShape:
+    def of(cls, mask: NDArray[np.bool_], centre_px: NDArray[np.float64] | None = None) -> ObjectShape:
         moments = cv2.moments(mask.view(np.uint8), binaryImage=True)
         if moments["m00"] <= 0:
             raise ValueError("the object's mask is empty")
         centroid = np.array([moments["m10"], moments["m01"]]) / moments["m00"]
+        if centre_px is not None:
+            centroid = np.asarray(centre_px, dtype=np.float64)
         covariance = np.array([[moments["mu20"], moments["mu11"]], [moments["mu11"], moments["mu02"]]]) / moments["m00"]
         variances, vectors = np.linalg.eigh(covariance)  # ascending
         order = [1, 0]
         half = 2.0 * np.sqrt(np.maximum(variances[order], 0.0))
         return cls(mask=mask, centroid=centroid, axes=vectors[:, order].T, half_lengths=np.maximum(half, 1.0))
+
+    def centred_at(self, centre_px: NDArray[np.float64] | None) -> ObjectShape:
+        """This shape with another centre (``None``: itself), its principal axes and cached outline kept."""
+        if centre_px is None:
+            return self
+        moved = ObjectShape(self.mask, np.asarray(centre_px, dtype=np.float64), self.axes, self.half_lengths)
+        for name in ("box", "outline_normals"):
+            if name in self.__dict__:
+                moved.__dict__[name] = self.__dict__[name]
+        return moved
 
     @cached_property
     def box(self) -> tuple[int, int, int, int]:

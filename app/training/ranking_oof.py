@@ -15,9 +15,17 @@ each is right (the rectangle metric against the image's positives). On those out
   that blended score over the grasps a detection would return — each image's top ``CALIBRATION_TOP_K`` after
   thinning — so that the reported probability is a frequency over the grasps a robot is handed.
 
-Images whose labels are a robot's trials (:attr:`GraspSample.trial_labels`) are left out of the study: they
-label only the rectangles tried, so a right grasp that was never tried would count as wrong. Their rows still
-train every fold's model.
+* **second stage** (``TrainingConfig.geometric_ranking``, :mod:`app.core.geometric_ranking`): a logistic model of
+  "right" on the blended score (at the chosen weight) and each candidate's pad-band geometry against the object
+  (:mod:`app.core.strip_profile`), over every out-of-fold candidate whose outcome is known; the calibration is then
+  fitted on the second stage's scores instead of the blend's.
+
+Images whose labels are a robot's trials (:attr:`GraspSample.trial_labels`) label only the rectangles tried, so a
+right grasp that was never tried would count as wrong: they are left out of the blend weight and the calibration.
+The second stage takes them, but only their candidates that match a tried rectangle (a lifted try: right; a failed
+one: wrong; the rectangle metric): what a robot's trials teach about geometry (a grasp off the middle slips, one
+wider than the object misses) is what it is for. Without the second stage they are left out of the study
+altogether, as before it; their rows train every fold's model either way.
 
 The candidates are the held-out model's own: an earlier version scored the training rows' search candidates, which
 the full model's search had produced with those images in its training set, and its probabilities came out too high
@@ -44,8 +52,10 @@ from sklearn.model_selection import GroupKFold
 from app.core.calibration import ProbabilityCalibration, fit_calibration
 from app.core.detection import ranking_probability, thin
 from app.core.detector import DetectorConfig, GraspDetector
+from app.core.geometric_ranking import GeometricRanker, fit_geometric_ranker
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import rectangles_to_array
+from app.core.strip_profile import strip_profiles
 from app.datasets.sample import GraspSample
 from app.errors import NoObjectFound
 from app.training.labelled_features import LabelledFeatures
@@ -61,7 +71,10 @@ CALIBRATION_TOP_K = 5
 @dataclass(frozen=True, eq=False)
 class ImageCandidates:
     """One held-out image's candidates under the model that did not see it: rectangles (n, 5), first-step
-    log-odds, forest probability, whether each is right, and the fold that scored them."""
+    log-odds, forest probability, whether each is right, and the fold that scored them; ``geometry`` (n, k) their
+    pad-band features (:mod:`app.core.strip_profile`) when the second stage is studied; ``known`` (n,) whether each
+    one's outcome is known (every candidate of a human-labelled image; of a robot's trials, those matching a try);
+    ``trials`` whether the image's labels are a robot's trials."""
 
     sample_id: str
     params: NDArray[np.float64]
@@ -69,6 +82,9 @@ class ImageCandidates:
     forest: NDArray[np.float64]
     correct: NDArray[np.bool_]
     fold: int
+    geometry: NDArray[np.float64] | None = None
+    known: NDArray[np.bool_] | None = None
+    trials: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +98,7 @@ class RankingChoice:
         mrr_by_weight: mean reciprocal rank of the first right candidate, per weight (what chooses it).
         images: held-out images scored; grasps: returned grasps the calibration was fitted on.
         folds: folds used; grouped_by: ``object`` or ``image``; seconds: wall time of the study.
+        geometric_ranker: the second stage, when studied; second_stage: its evidence (plain data).
     """
 
     first_step_weight: float
@@ -93,6 +110,8 @@ class RankingChoice:
     folds: int
     grouped_by: str
     seconds: float
+    geometric_ranker: GeometricRanker | None = None
+    second_stage: dict | None = None
 
     def summary(self) -> dict:
         """Plain data for the model's metadata."""
@@ -106,6 +125,7 @@ class RankingChoice:
             "grouped_by": self.grouped_by,
             "calibration_breakpoints": int(self.calibration.scores.size),
             "seconds": round(self.seconds, 1),
+            **({} if self.second_stage is None else {"second_stage": self.second_stage}),
         }
 
 
@@ -115,11 +135,13 @@ def out_of_fold(
     config: TrainingConfig,
     folds: int,
     columns: NDArray[np.intp] | None = None,
+    geometry: bool = False,
 ) -> tuple[list[ImageCandidates], int, str]:
     """Each sample's candidates scored by a model fitted without its fold (see the module docstring); also returns
     the folds used and how images were grouped. ``rows`` are the training rows of ``samples`` (and of their
     augmented copies, which share their sample ids); ``columns``, when given, are the features every fold's forest
-    reads (the full model's selection), instead of a selection per fold."""
+    reads (the full model's selection), instead of a selection per fold; ``geometry``: with each candidate's
+    pad-band features."""
     from app.training.train import fit_model, training_detector_config  # train imports this module
 
     by_object = all(s.object_id for s in samples)
@@ -137,22 +159,43 @@ def out_of_fold(
         detector = GraspDetector(model, training_detector_config(config, "ranking study"))
         # The held-out images side by side on this machine's threads, each on its own: the same as one at a time.
         found = Parallel(n_jobs=config.n_jobs, require="sharedmem")(
-            delayed(_held_out_candidates)(detector, samples[index], fold) for index in test
+            delayed(_held_out_candidates)(detector, samples[index], fold, geometry) for index in test
         )
         scored += [image for image in found if image is not None]
     return scored, folds, "object" if by_object else "image"
 
 
-def _held_out_candidates(detector: GraspDetector, sample: GraspSample, fold: int) -> ImageCandidates | None:
+def _held_out_candidates(
+    detector: GraspDetector, sample: GraspSample, fold: int, geometry: bool = False
+) -> ImageCandidates | None:
     """``sample``'s candidates under ``detector`` (a model that did not see it), or ``None`` when it finds no
-    object."""
+    object; ``geometry``: with their pad-band features and which outcomes are known."""
     try:
-        candidates, forest = detector.scored_candidates(sample.frame)
+        candidates, forest, foreground = detector.scored_candidates(sample.frame)
     except NoObjectFound:
         return None
     truths = rectangles_to_array(sample.positives)
     correct = CORNELL_METRIC.match_matrix(candidates.params, truths).any(axis=1)
-    return ImageCandidates(sample.sample_id, candidates.params, candidates.scores, forest, correct, fold)
+    if not geometry:
+        return ImageCandidates(sample.sample_id, candidates.params, candidates.scores, forest, correct, fold)
+    shape = detector.ranking_shape(sample.frame, foreground)[1]
+    features = strip_profiles(shape, candidates.params).features
+    known = np.ones(correct.shape, bool)
+    if sample.trial_labels:
+        failed = rectangles_to_array(sample.negatives)
+        tried_and_failed = CORNELL_METRIC.match_matrix(candidates.params, failed).any(axis=1) if len(failed) else False
+        known = correct | tried_and_failed
+    return ImageCandidates(
+        sample.sample_id,
+        candidates.params,
+        candidates.scores,
+        forest,
+        correct,
+        fold,
+        geometry=features,
+        known=known,
+        trials=sample.trial_labels,
+    )
 
 
 def _ranked_correct(image: ImageCandidates, weight: float) -> NDArray[np.bool_]:
@@ -174,14 +217,26 @@ def reciprocal_rank(images: Sequence[ImageCandidates], weight: float) -> float:
     return float(np.mean(ranks)) if ranks else 0.0
 
 
+def ranking_scores(image: ImageCandidates, weight: float, ranker: GeometricRanker | None = None) -> NDArray[np.float64]:
+    """(n,) the image's ranking scores: the blend at ``weight``, through the second stage when given."""
+    score = ranking_probability(image.forest, image.first_step, weight)
+    if ranker is None:
+        return score
+    assert image.geometry is not None
+    return ranker.score(score, image.geometry)
+
+
 def returned_grasps(
-    images: Sequence[ImageCandidates], weight: float, top_k: int = CALIBRATION_TOP_K
+    images: Sequence[ImageCandidates],
+    weight: float,
+    top_k: int = CALIBRATION_TOP_K,
+    ranker: GeometricRanker | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """The blended scores and outcomes of each image's top ``top_k`` candidates after the detector's thinning."""
+    """The ranking scores and outcomes of each image's top ``top_k`` candidates after the detector's thinning."""
     config = DetectorConfig()
     scores, outcomes = [], []
     for image in images:
-        score = ranking_probability(image.forest, image.first_step, weight)
+        score = ranking_scores(image, weight, ranker)
         order = np.lexsort((-image.first_step, -score))
         kept = thin(image.params, order, config.nms_distance_px, config.nms_angle_deg, top_k)
         scores.append(score[kept])
@@ -201,22 +256,31 @@ def choose_ranking(
     module docstring; ``columns`` as :func:`out_of_fold` takes them); ``None`` when nothing could be scored (too few
     images or groups)."""
     start = time.perf_counter()
-    # A robot's trials label only what it tried: there, a right grasp it never tried would count as wrong.
-    samples = [s for s in samples if not s.trial_labels]
-    if not samples:
+    geometry = config.geometric_ranking
+    # A robot's trials label only what it tried: there, a right grasp it never tried would count as wrong (they
+    # teach the second stage through the tries alone).
+    if not geometry:
+        samples = [s for s in samples if not s.trial_labels]
+    if not any(not s.trial_labels for s in samples):
         return None
-    images, used_folds, grouped_by = out_of_fold(rows, samples, config, folds, columns)
+    scored, used_folds, grouped_by = out_of_fold(rows, samples, config, folds, columns, geometry=geometry)
+    images = [i for i in scored if not i.trials]
     if not images:
         return None
     grid = WEIGHT_GRID if fixed_weight is None else (fixed_weight,)
     rates = {w: top1_rate(images, w) for w in grid}
     mrr = {w: reciprocal_rank(images, w) for w in grid}
     weight = max(grid, key=lambda w: (mrr[w], -w))
-    scores, outcomes = returned_grasps(images, weight)
+    ranker, second_stage = None, None
+    if geometry:
+        ranker, second_stage = _second_stage(scored, weight)
+    scores, outcomes = returned_grasps(images, weight, ranker=ranker)
     if scores.size < 2:
         return None
     choice = RankingChoice(
         first_step_weight=weight,
+        geometric_ranker=ranker,
+        second_stage=second_stage,
         calibration=fit_calibration(scores, outcomes, config.calibration),
         top1_by_weight=rates,
         mrr_by_weight=mrr,
@@ -228,3 +292,46 @@ def choose_ranking(
     )
     logger.info("ranking study: %s", choice.summary())
     return choice
+
+
+def _second_stage(images: Sequence[ImageCandidates], weight: float) -> tuple[GeometricRanker | None, dict]:
+    """The second stage fitted on every known out-of-fold candidate of ``images`` (blend at ``weight``), and its
+    evidence: how many candidates of how many images, and the top-1 of the human-labelled images and the share of
+    trial images whose top known candidate lifted, with and without it. Those figures are in-sample for the second
+    stage's few weights; the outer cross-validation measures it honestly."""
+    blended, geometry, correct = [], [], []
+    for image in images:
+        assert image.geometry is not None and image.known is not None
+        keep = image.known
+        blended.append(ranking_probability(image.forest, image.first_step, weight)[keep])
+        geometry.append(image.geometry[keep])
+        correct.append(image.correct[keep])
+    labels = np.concatenate(correct)
+    evidence: dict = {"candidates": int(labels.size), "right": int(labels.sum()), "images": len(images)}
+    try:
+        ranker = fit_geometric_ranker(np.concatenate(blended), np.concatenate(geometry), labels)
+    except ValueError as error:
+        return None, {**evidence, "fitted": False, "why": str(error)}
+
+    def top1(subset: list[ImageCandidates], with_ranker: bool) -> float | None:
+        firsts = []
+        for image in subset:
+            known = np.flatnonzero(image.known)
+            if known.size == 0:
+                continue
+            score = ranking_scores(image, weight, ranker if with_ranker else None)[known]
+            first = known[np.lexsort((-image.first_step[known], -score))[0]]
+            firsts.append(bool(image.correct[first]))
+        return round(float(np.mean(firsts)), 4) if firsts else None
+
+    labelled = [i for i in images if not i.trials]
+    trials = [i for i in images if i.trials]
+    evidence.update(
+        fitted=True,
+        weights=dict(zip(("log_odds", *ranker.feature_names), np.round(ranker.weights, 4).tolist(), strict=True)),
+        bias=round(ranker.bias, 4),
+        labelled_top1={"blend": top1(labelled, False), "second_stage": top1(labelled, True)},
+        trials_top1_known={"blend": top1(trials, False), "second_stage": top1(trials, True)},
+        trial_images=len(trials),
+    )
+    return ranker, evidence

@@ -148,6 +148,10 @@ class TrainingConfig:
     first_step_weight: float | None = None
     ranking_folds: int = 3
     calibration: CalibrationMethod = "platt"
+    # The ranking's learnt second stage over the blend and each rectangle's geometry against the object
+    # (app.core.geometric_ranking), fitted in the ranking study (ranking_folds ≥ 2) on out-of-fold candidates, the
+    # robot's trials' tried rectangles included; false: the recipe of v0006 and before.
+    geometric_ranking: bool = True
 
     def __post_init__(self) -> None:
         """Values a run could only fail on later (a job minutes in), refused when the config is made."""
@@ -176,7 +180,14 @@ class TrainingConfig:
         _check_choice("scorer_solver", self.scorer_solver, ("lbfgs", "lbfgs-float32", "newton-cholesky"))
         if self.scorer_blas_threads is not None:
             _check_int("scorer_blas_threads", self.scorer_blas_threads, 1, 1024)
-        for key in ("mirror", "mirror_trials", "select_features", "search_per_opening", "ranking_per_opening"):
+        for key in (
+            "mirror",
+            "mirror_trials",
+            "select_features",
+            "search_per_opening",
+            "ranking_per_opening",
+            "geometric_ranking",
+        ):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"{key} must be true or false, got {getattr(self, key)!r}")
         _check_choice("size_weighting", self.size_weighting, ("image", "positive"))
@@ -540,6 +551,7 @@ def choose_and_calibrate(
         return model
     model.first_step_weight = choice.first_step_weight
     model.calibration = choice.calibration
+    model.geometric_ranker = choice.geometric_ranker
     model.ranking_study = choice.summary()
     return model
 

@@ -3,9 +3,11 @@
 ``python -m clients.baxter_sim.collect --spawn-service --seed 2000 --episodes 60 --tries 5 --out DIR`` (or
 ``--service URL``). Per seed: reset, capture, ``POST /grasp`` for the top :data:`ASKED` rectangles, then up to
 ``--tries`` of them, the best first and each unlike those before it (:func:`distinct`), are executed one at a
-time, each from the same freshly reset scene, *as drawn*: centred where the rectangle is, closing along its axis,
-the gripper fully open (:func:`clients.grasp_selection.as_drawn`), not the robot's recentred choice, so the label
-belongs to the rectangle. What the simulator judged (:mod:`clients.baxter_sim.grasping`) labels it: lifted and
+time, each from the same freshly reset scene, *as the service would execute it*: at the re-centred rectangle the
+service answers beside it (its ``recentred``: moved along its closing axis onto the object's middle; the rectangle
+itself from a service that gives none), closing along its axis, the gripper fully open
+(:func:`clients.grasp_selection.as_drawn`), not the robot's own choice, so the label belongs to the rectangle the
+service ranked. What the simulator judged (:mod:`clients.baxter_sim.grasping`) labels that rectangle: lifted and
 held → ``cpos``, anything else → ``cneg``.
 
 The folder is in the project's Cornell layout, which ``python -m app.training --dataset DIR`` reads as it is:
@@ -127,7 +129,7 @@ def try_rectangles(scene: Any, seed: int, capture: Any, result: GraspResult, tri
     trials = []
     for rank in distinct(result.grasps, tries):
         grasp = result.grasps[rank]
-        pose = as_drawn(view, grasp)
+        pose = as_drawn(view, grasp.executed)
         if pose is None:
             trials.append(Trial(rank, grasp, "no_depth", {"detail": "no depth at the rectangle's centre"}))
             continue

@@ -207,7 +207,9 @@ def test_without_a_description_a_folder_is_cornell_with_its_kinect(tmp_path: Pat
         pytest.param({"intrinsics": {"fx": 1, "fy": 1, "cx": 0}}, "'intrinsics'", id="intrinsics-missing-cy"),
         pytest.param({"intrinsics": {"fx": "1", "fy": 1, "cx": 0, "cy": 0}}, "finite numbers", id="fx-text"),
         pytest.param({"intrinsics": {"fx": True, "fy": 1, "cx": 0, "cy": 0}}, "finite numbers", id="fx-bool"),
-        pytest.param({"intrinsics": {"fx": -5, "fy": 1, "cx": 0, "cy": 0}}, "focal lengths must be in", id="fx-negative"),
+        pytest.param(
+            {"intrinsics": {"fx": -5, "fy": 1, "cx": 0, "cy": 0}}, "focal lengths must be in", id="fx-negative"
+        ),
     ],
 )
 def test_a_bad_description_names_the_file_and_field(tmp_path: Path, small_scenes, description, message) -> None:

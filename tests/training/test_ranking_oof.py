@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from app.core.rectangles import rectangles_to_array
 from app.training import ranking_oof
 from app.training import train as train_module
 from app.training.labelled_features import LabelledFeatures, training_rows
@@ -91,7 +92,9 @@ def test_every_image_is_scored_by_a_model_that_never_saw_its_object(samples, row
         assert ((image.forest >= 0) & (image.forest <= 1)).all()
 
 
-def test_images_labelled_by_a_robots_trials_stay_out_of_the_study(samples, rows, monkeypatch) -> None:
+def test_images_labelled_by_a_robots_trials_stay_out_of_the_study_without_a_second_stage(
+    samples, rows, monkeypatch
+) -> None:
     """They label only what was tried: the study scores the labellers' images alone (their rows still train)."""
     trials = [dataclasses.replace(s, trial_labels=k < 2) for k, s in enumerate(samples)]
     scored: list[str] = []
@@ -102,10 +105,43 @@ def test_images_labelled_by_a_robots_trials_stay_out_of_the_study(samples, rows,
         return real(rows_, samples_, *args, **kwargs)
 
     monkeypatch.setattr(ranking_oof, "out_of_fold", recording)
-    assert choose_ranking(rows, trials, SMALL, 2) is not None
+    plain = dataclasses.replace(SMALL, geometric_ranking=False)
+    choice = choose_ranking(rows, trials, plain, 2)
+    assert choice is not None and choice.geometric_ranker is None
     assert sorted(scored) == ["s2", "s3", "s4", "s5"]
     every = [dataclasses.replace(s, trial_labels=True) for s in samples]
-    assert choose_ranking(rows, every, SMALL, 2) is None
+    assert choose_ranking(rows, every, plain, 2) is None
+
+
+def test_the_second_stage_learns_from_the_tries_alone_of_a_robots_trials(samples, rows, monkeypatch) -> None:
+    """With the second stage the trial images are scored too, but only their candidates matching a try are known,
+    and the blend weight and the calibration still come from the labellers' images alone."""
+    trials = [dataclasses.replace(s, trial_labels=k < 2) for k, s in enumerate(samples)]
+    found: list = []
+    real = ranking_oof.out_of_fold
+
+    def recording(*args, **kwargs):
+        result = real(*args, **kwargs)
+        found.extend(result[0])
+        return result
+
+    monkeypatch.setattr(ranking_oof, "out_of_fold", recording)
+    choice = choose_ranking(rows, trials, SMALL, 2)
+    assert choice is not None and choice.geometric_ranker is not None
+    assert sorted(i.sample_id for i in found) == ["s0", "s1", "s2", "s3", "s4", "s5"]
+    assert choice.images == 4  # the weight and the calibration: the labellers' images
+    assert choice.second_stage is not None and choice.second_stage["trial_images"] == 2
+    for image in found:
+        assert image.geometry is not None and image.known is not None
+        assert image.geometry.shape == (image.params.shape[0], len(choice.geometric_ranker.feature_names))
+        if image.trials:  # known: exactly the candidates that match a try, lifted or not
+            sample = trials[int(image.sample_id[1])]
+            tried = list(sample.positives) + list(sample.negatives)
+            expected = ranking_oof.CORNELL_METRIC.match_matrix(image.params, rectangles_to_array(tried)).any(axis=1)
+            np.testing.assert_array_equal(image.known, expected)
+        else:
+            assert image.known.all()
+    assert choice.summary()["second_stage"]["candidates"] == sum(int(i.known.sum()) for i in found)
 
 
 def test_the_choice_is_a_weight_of_the_grid_and_a_monotone_calibration(samples, rows) -> None:

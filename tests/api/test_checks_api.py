@@ -1,0 +1,78 @@
+"""``POST /grasp`` answers each grasp's geometric checks and its re-centred rectangle (issue #32): every field
+present and typed, and the checks that could not be made named with the reason."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.datasets.synthetic import SyntheticScene
+from app.main import create_app
+
+CHECK_FIELDS = ("clearance_m", "neighbour_clearance_m", "width_m", "antipodal_deg", "centre_offset_m")
+
+
+@pytest.fixture(scope="module")
+def client(served_store: Path):
+    with TestClient(create_app(Settings(model_store_dir=served_store))) as test_client:
+        yield test_client
+
+
+def _files(scene: SyntheticScene) -> dict:
+    rgb = cv2.imencode(".png", cv2.cvtColor(scene.sample.frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    depth = cv2.imencode(".png", np.nan_to_num(scene.sample.frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+    return {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
+
+
+def _assert_typed(grasp: dict) -> None:
+    checks = grasp["checks"]
+    assert set(checks) == {*CHECK_FIELDS, "vetoed", "approach", "skipped"}
+    for name in CHECK_FIELDS:
+        assert checks[name] is None or isinstance(checks[name], float), (name, checks[name])
+        assert (checks[name] is None) == (name in checks["skipped"]) or name == "neighbour_clearance_m"
+    assert checks["vetoed"] is None or isinstance(checks["vetoed"], str)
+    assert all(isinstance(k, str) and isinstance(v, str) and v for k, v in checks["skipped"].items())
+    recentred = grasp["recentred"]
+    assert set(recentred) == {"x", "y", "angle_rad", "opening_px", "jaw_px", "corners"}
+    assert np.asarray(recentred["corners"]).shape == (4, 2)
+    assert recentred["angle_rad"] == pytest.approx(grasp["angle_rad"])
+
+
+def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, served_scene: SyntheticScene) -> None:
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "4"}
+    body = client.post("/grasp", files=_files(served_scene), data=data).json()
+    for grasp in [body["best"], *body["grasps"]]:
+        _assert_typed(grasp)
+        checks = grasp["checks"]
+        assert checks["approach"] in ("support_normal", "optical_axis")
+        assert set(checks["skipped"]) <= {"neighbour_clearance_m"}
+        assert checks["width_m"] is not None and 0 < checks["width_m"] < 0.3
+        assert checks["clearance_m"] is not None and checks["centre_offset_m"] is not None
+    # The pose is the re-centred rectangle's: its pixel is where the pose projects.
+    pose, best = body["pose"], body["best"]["recentred"]
+    x, y, z = pose["position_m"]
+    assert 525.0 * x / z + 319.5 == pytest.approx(best["x"], abs=0.5)
+    assert 525.0 * y / z + 239.5 == pytest.approx(best["y"], abs=0.5)
+
+
+@pytest.mark.parametrize(
+    ("data", "skipped", "reason"),
+    [
+        pytest.param({}, {"clearance_m", "width_m", "centre_offset_m"}, "no intrinsics", id="no-intrinsics"),
+        pytest.param({"intrinsics": "kinect_v1"}, {"clearance_m"}, "no gripper", id="no-gripper"),
+    ],
+)
+def test_skipped_checks_are_named_with_their_reason(
+    client: TestClient, served_scene: SyntheticScene, data: dict, skipped: set, reason: str
+) -> None:
+    body = client.post("/grasp", files=_files(served_scene), data=data).json()
+    for grasp in body["grasps"]:
+        _assert_typed(grasp)
+        named = grasp["checks"]["skipped"]
+        assert skipped <= set(named) and all(reason in named[name] for name in skipped)
+        assert grasp["checks"]["vetoed"] is None  # nothing is vetoed without a gripper

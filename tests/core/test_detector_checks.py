@@ -1,0 +1,66 @@
+"""The detector's use of the geometric checks: every returned grasp carries its checks and its re-centred rectangle,
+a vetoed candidate gives its place to the next one ranked, and a frame whose every candidate is vetoed says so."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app.core import detector as detector_module
+from app.core.detector import GraspDetector
+from app.core.grasp_checks import GraspChecker, GraspChecks
+from app.core.gripper import Gripper
+from app.core.rectangles import GraspRectangle
+from tests.factories import make_grasp_model
+from tests.scene_geometry import Box, box_scene
+
+RETHINK = Gripper.preset("rethink_electric")
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)])[0]
+
+
+@pytest.fixture(scope="module")
+def detector() -> GraspDetector:
+    return GraspDetector(make_grasp_model(3, n_trees=8))
+
+
+def test_every_grasp_carries_its_checks_and_recentred_rectangle(detector, scene) -> None:
+    detection = detector.detect(scene, top_k=4, gripper=RETHINK)
+    assert detection.objects[0].checks_approach == "support_normal" and not detection.objects[0].all_vetoed
+    for grasp in detection.grasps:
+        assert grasp.check is not None and grasp.check.vetoed is None
+        assert isinstance(grasp.recentred, GraspRectangle) and grasp.executed is grasp.recentred
+        assert grasp.recentred.angle == pytest.approx(grasp.rectangle.angle)
+        assert grasp.check.width_m is not None and grasp.check.width_m < RETHINK.max_opening_m
+
+
+def test_a_vetoed_candidate_gives_its_place_to_the_next_one(detector, scene, monkeypatch) -> None:
+    plain = detector.detect(scene, top_k=3, gripper=RETHINK)
+    first = plain.grasps[0].rectangle.as_array()
+
+    class VetoingTheFirst(GraspChecker):
+        def check(self, params: np.ndarray) -> GraspChecks:
+            found = super().check(params)
+            vetoed = [
+                dataclasses.replace(c, vetoed="a test's veto") if np.allclose(row, first) else c
+                for c, row in zip(found.checks, params, strict=True)
+            ]
+            return GraspChecks(vetoed, found.skipped, found.approach)
+
+    monkeypatch.setattr(detector_module, "GraspChecker", VetoingTheFirst)
+    vetoed = detector.detect(scene, top_k=3, gripper=RETHINK)
+    before = [g.rectangle for g in plain.grasps]
+    assert [g.rectangle for g in vetoed.grasps[:2]] == before[1:]  # the vetoed one left, the next moved up
+    assert len(vetoed.grasps) == 3 and vetoed.grasps[-1].rectangle not in before  # and one more was taken
+
+
+def test_when_every_candidate_is_vetoed_the_best_come_back_saying_why(detector, scene) -> None:
+    tiny = Gripper(max_opening_m=0.012, plate_width_m=0.004, finger_depth_m=0.02)  # opens 1.2 cm; the box is 5
+    detection = detector.detect(scene, top_k=3, gripper=tiny)
+    assert detection.objects[0].all_vetoed
+    assert all(g.check is not None and g.check.vetoed for g in detection.grasps)

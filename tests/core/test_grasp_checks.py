@@ -1,0 +1,142 @@
+"""The geometric checks (app/core/grasp_checks.py) on scenes of known geometry: boxes of known size on a table,
+ray-cast without noise (tests/scene_geometry.py), seen from above and obliquely."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.core.grasp_checks import GraspChecker, check_grasps
+from app.core.gripper import Gripper
+from app.core.rgbd import RGBDFrame
+from app.core.strip_profile import ObjectShape
+from tests.scene_geometry import Box, box_scene, pixel_of, px_per_m
+
+RETHINK = Gripper.preset("rethink_electric")
+
+
+def _rectangle(centre_m, angle_rad: float, opening_m: float, *, top_m: float, tilt_deg: float = 0.0) -> np.ndarray:
+    """A rectangle at a world point on a box's top, its opening in metres converted at the top's camera z."""
+    x, y = pixel_of((*centre_m, top_m), tilt_deg=tilt_deg)
+    scale = px_per_m(0.7 - top_m)
+    return np.array([x, y, angle_rad, opening_m * scale, RETHINK.plate_width_m * scale])
+
+
+def _checks(frame: RGBDFrame, labels: np.ndarray, rectangles: np.ndarray, gripper: Gripper | None = RETHINK):
+    return check_grasps(frame, ObjectShape.of(labels == 1), labels > 0, rectangles, gripper)
+
+
+@pytest.mark.parametrize("width_m", [0.03, 0.05, 0.065])
+@pytest.mark.parametrize("tilt_deg", [0.0, 25.0])
+def test_a_box_of_known_width_is_measured_within_3_mm(width_m: float, tilt_deg: float) -> None:
+    frame, labels = box_scene([Box((0.0, 0.0), (width_m, 0.12), 0.06)], tilt_deg=tilt_deg)
+    across = _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06, tilt_deg=tilt_deg)
+    found = _checks(frame, labels, across[None])
+    check = found.checks[0]
+    assert check.width_m == pytest.approx(width_m, abs=0.003)
+    assert check.vetoed is None and check.clearance_m is not None
+    assert check.clearance_m == pytest.approx((RETHINK.max_opening_m - width_m) / 2, abs=0.004)
+    assert check.antipodal_deg is not None and check.antipodal_deg < 10  # square on two parallel sides
+    assert found.approach == "support_normal"
+
+
+def test_a_neighbouring_box_in_a_fingers_way_gives_a_negative_clearance_and_a_veto() -> None:
+    # The finger opens to 3.95 cm from the centre and is 1 cm thick: a neighbour 4.4 cm out is in its way.
+    boxes = [Box((0.0, 0.0), (0.05, 0.12), 0.06), Box((0.059, 0.0), (0.03, 0.12), 0.06)]
+    frame, labels = box_scene(boxes)
+    check = _checks(frame, labels, _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06)[None]).checks[0]
+    assert check.clearance_m is not None and check.clearance_m < 0
+    assert check.neighbour_clearance_m is not None and check.neighbour_clearance_m < 0
+    assert check.vetoed is not None and "neighbouring object" in check.vetoed
+    # Along the other axis the neighbour is out of the fingers' way: positive, no veto.
+    along = _rectangle((0.0, 0.0), math.pi / 2 - 1e-6, 0.075, top_m=0.06)
+    far = box_scene([Box((0.0, 0.0), (0.05, 0.05), 0.06), Box((0.059, 0.0), (0.03, 0.12), 0.06)])
+    other = check_grasps(far[0], ObjectShape.of(far[1] == 1), far[1] > 0, along[None], RETHINK).checks[0]
+    assert other.vetoed is None and other.clearance_m is not None and other.clearance_m > 0
+
+
+def test_a_neighbour_low_enough_for_the_fingers_to_pass_over_is_no_obstacle() -> None:
+    boxes = [Box((0.0, 0.0), (0.05, 0.12), 0.06), Box((0.059, 0.0), (0.03, 0.12), 0.01)]  # 1 cm tall
+    frame, labels = box_scene(boxes)
+    check = _checks(frame, labels, _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06)[None]).checks[0]
+    assert check.vetoed is None and check.clearance_m is not None and check.clearance_m > 0
+
+
+@pytest.mark.parametrize("offset_m", [0.0, 0.02, 0.04])
+def test_a_grasp_off_the_centroid_reports_its_offset_in_metres(offset_m: float) -> None:
+    frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.14), 0.06)])
+    off = _rectangle((0.0, offset_m), 0.0, 0.075, top_m=0.06)  # across the box, moved along its length
+    check = _checks(frame, labels, off[None]).checks[0]
+    assert check.centre_offset_m == pytest.approx(offset_m, abs=0.003)
+
+
+def test_a_grasp_is_recentred_on_the_object_along_its_closing_axis() -> None:
+    frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)])
+    shifted = _rectangle((0.012, 0.0), 0.0, 0.075, top_m=0.06)  # 1.2 cm to the side, along the closing axis
+    check = _checks(frame, labels, shifted[None]).checks[0]
+    centre = pixel_of((0.0, 0.0, 0.06))
+    assert check.recentred[0] == pytest.approx(centre[0], abs=1.5)
+    assert check.recentred[1] == pytest.approx(centre[1], abs=1.5)
+    assert check.recentred[2:] == pytest.approx(shifted[2:].tolist())
+
+
+def test_seen_obliquely_a_tall_box_is_recentred_on_its_top_not_down_its_side() -> None:
+    """The mask of a tall box seen at an angle holds its side: re-centring along the image's axis put the grasp
+    halfway down the side (a simulated cereal box, whose fingers then landed on its edge)."""
+    frame, labels = box_scene([Box((0.0, 0.0), (0.06, 0.03), 0.2)], tilt_deg=30.0)
+    across = _rectangle((0.0, 0.0), math.pi / 2 - 1e-6, 0.06, top_m=0.2, tilt_deg=30.0)  # across the 3 cm side
+    check = _checks(frame, labels, across[None]).checks[0]
+    top = pixel_of((0.0, 0.0, 0.2), tilt_deg=30.0)
+    assert math.hypot(check.recentred[0] - top[0], check.recentred[1] - top[1]) < 3.0
+    assert check.width_m == pytest.approx(0.03, abs=0.003)
+
+
+@pytest.mark.parametrize(
+    ("box", "opening_m", "why"),
+    [
+        pytest.param(Box((0.0, 0.0), (0.09, 0.12), 0.06), 0.1, "the gripper opens", id="wider-than-the-opening"),
+        pytest.param(Box((0.0, 0.0), (0.01, 0.12), 0.02), 0.04, "the gripper closes to", id="thinner-than-it-closes"),
+    ],
+)
+def test_what_the_gripper_cannot_span_is_vetoed(box: Box, opening_m: float, why: str) -> None:
+    frame, labels = box_scene([box])
+    check = _checks(frame, labels, _rectangle((0.0, 0.0), 0.0, opening_m, top_m=box.height_m)[None]).checks[0]
+    assert check.vetoed is not None and why in check.vetoed
+
+
+def test_a_rectangle_beside_the_object_is_vetoed_with_a_gripper_only() -> None:
+    frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)])
+    beside = _rectangle((0.12, 0.0), 0.0, 0.06, top_m=0.0)
+    assert _checks(frame, labels, beside[None]).checks[0].vetoed == "no object between the jaws"
+    assert _checks(frame, labels, beside[None], gripper=None).checks[0].vetoed is None
+
+
+def test_skipped_checks_are_named() -> None:
+    frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)])
+    rectangle = _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06)[None]
+    no_gripper = _checks(frame, labels, rectangle, gripper=None)
+    assert set(no_gripper.skipped) == {"clearance_m", "neighbour_clearance_m"}
+    assert "no gripper" in no_gripper.skipped["clearance_m"]
+    assert no_gripper.checks[0].clearance_m is None and no_gripper.checks[0].width_m is not None
+    blind = RGBDFrame(rgb=frame.rgb, depth_m=frame.depth_m)  # no intrinsics
+    found = check_grasps(blind, ObjectShape.of(labels == 1), labels > 0, rectangle, RETHINK)
+    assert found.approach is None
+    assert {"clearance_m", "width_m", "centre_offset_m"} <= set(found.skipped)
+    assert all("intrinsics" in found.skipped[name] for name in ("clearance_m", "width_m", "centre_offset_m"))
+    assert found.skipped["neighbour_clearance_m"] == "one object in the frame"
+    check = found.checks[0]
+    assert (check.width_m, check.clearance_m, check.centre_offset_m, check.vetoed) == (None, None, None, None)
+    assert check.antipodal_deg is not None  # from the mask alone
+
+
+def test_the_object_top_centre_is_its_top_faces_middle_seen_obliquely() -> None:
+    frame, labels = box_scene([Box((0.0, 0.0), (0.06, 0.03), 0.2)], tilt_deg=30.0)
+    checker = GraspChecker(frame, ObjectShape.of(labels == 1), labels > 0, RETHINK)
+    centre = checker.top_centre_px()
+    assert centre is not None
+    top = pixel_of((0.0, 0.0, 0.2), tilt_deg=30.0)
+    assert math.hypot(centre[0] - top[0], centre[1] - top[1]) < 3.0
+    mask_centroid = ObjectShape.of(labels == 1).centroid  # the mask's own lies down the box's side
+    assert math.hypot(mask_centroid[0] - top[0], mask_centroid[1] - top[1]) > 10.0
