@@ -17,8 +17,8 @@ each is right (the rectangle metric against the image's positives). On those out
 
 * **second stage** (``TrainingConfig.geometric_ranking``, :mod:`app.core.geometric_ranking`): a logistic model of
   "right" on the blended score (at the chosen weight) and each candidate's pad-band geometry against the object
-  (:mod:`app.core.strip_profile`), over every out-of-fold candidate whose outcome is known; the calibration is then
-  fitted on the second stage's scores instead of the blend's.
+  (:mod:`app.core.strip_profile`), over each image's best ``SECOND_STAGE_TOP`` out-of-fold candidates by the blend
+  whose outcome is known; the calibration is then fitted on the second stage's scores instead of the blend's.
 
 Images whose labels are a robot's trials (:attr:`GraspSample.trial_labels`) label only the rectangles tried, so a
 right grasp that was never tried would count as wrong: they are left out of the blend weight and the calibration.
@@ -66,6 +66,9 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 WEIGHT_GRID: tuple[float, ...] = (0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
 CALIBRATION_TOP_K = 5
+#: The second stage learns from each image's best candidates by the blend: it re-ranks the top, where the choice
+#: is made, and the many plainly wrong candidates below would teach it little but how to tell those apart.
+SECOND_STAGE_TOP = 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -295,15 +298,18 @@ def choose_ranking(
 
 
 def _second_stage(images: Sequence[ImageCandidates], weight: float) -> tuple[GeometricRanker | None, dict]:
-    """The second stage fitted on every known out-of-fold candidate of ``images`` (blend at ``weight``), and its
-    evidence: how many candidates of how many images, and the top-1 of the human-labelled images and the share of
+    """The second stage fitted on the known out-of-fold candidates among each image's best ``SECOND_STAGE_TOP`` by
+    the blend at ``weight``, and its evidence: how many candidates of how many images, and the top-1 of the human-labelled images and the share of
     trial images whose top known candidate lifted, with and without it. Those figures are in-sample for the second
     stage's few weights; the outer cross-validation measures it honestly."""
     blended, geometry, correct = [], [], []
     for image in images:
         assert image.geometry is not None and image.known is not None
-        keep = image.known
-        blended.append(ranking_probability(image.forest, image.first_step, weight)[keep])
+        score = ranking_probability(image.forest, image.first_step, weight)
+        top = np.zeros(score.shape, bool)
+        top[np.lexsort((-image.first_step, -score))[:SECOND_STAGE_TOP]] = True
+        keep = image.known & top
+        blended.append(score[keep])
         geometry.append(image.geometry[keep])
         correct.append(image.correct[keep])
     labels = np.concatenate(correct)

@@ -141,7 +141,12 @@ def test_the_second_stage_learns_from_the_tries_alone_of_a_robots_trials(samples
             np.testing.assert_array_equal(image.known, expected)
         else:
             assert image.known.all()
-    assert choice.summary()["second_stage"]["candidates"] == sum(int(i.known.sum()) for i in found)
+    expected = 0
+    for image in found:  # the known among each image's best SECOND_STAGE_TOP by the blend
+        blend = ranking_oof.ranking_probability(image.forest, image.first_step, choice.first_step_weight)
+        top = np.lexsort((-image.first_step, -blend))[: ranking_oof.SECOND_STAGE_TOP]
+        expected += int(image.known[top].sum())
+    assert choice.summary()["second_stage"]["candidates"] == expected
 
 
 def test_the_choice_is_a_weight_of_the_grid_and_a_monotone_calibration(samples, rows) -> None:
