@@ -47,11 +47,13 @@ logger = logging.getLogger(__name__)
 #: The camera the Cornell images were taken with, as a named preset (the dataset ships no intrinsics).
 CORNELL_CAMERA_PRESET = "kinect_v1"
 MIN_PLAUSIBLE_RANGE_M = 0.3
-SAMPLE_RE = re.compile(r"^pcd(\d{4})r\.png$")
+SAMPLE_RE = re.compile(r"^pcd(\d{4,8})r\.png$")
 DESCRIPTION_FILE = "dataset.json"
 NAME_RE = re.compile(r"^[a-z][a-z0-9_-]{0,39}$")
 DEPTH_KINDS = ("range", "z")
-BACKGROUND_RE = re.compile(r"^pcdb(\d{4})r\.png$")
+BACKGROUND_RE = re.compile(r"^pcdb(\d{4,8})r\.png$")
+#: Per-frame cameras of a folder whose frames were taken with different ones (a synthetic engine's).
+INTRINSICS_FILE = "intrinsics.csv"
 
 
 def read_rectangles(path: Path) -> tuple[list[GraspRectangle], int]:
@@ -97,6 +99,7 @@ class FolderDescription:
     intrinsics: CameraIntrinsics | None = None
     depth_kind: str = "range"
     trial_labels: bool = False
+    synthetic: bool = False
 
 
 def read_description(root: Path) -> FolderDescription:
@@ -104,7 +107,8 @@ def read_description(root: Path) -> FolderDescription:
     Cornell's defaults when there is none. Keys: ``name`` (lower case, digits, ``-``/``_``, at most 40),
     ``intrinsics`` (``{"fx", "fy", "cx", "cy"}`` in pixels), ``depth_kind`` (``"range"`` or ``"z"``),
     ``trial_labels`` (``true``: the rectangles are a robot's trials labelled by outcome, see
-    :class:`GraspSample`); others are kept for people (provenance) and ignored here."""
+    :class:`GraspSample`), ``synthetic`` (``true``: rendered and labelled by a synthetic data engine); others are
+    kept for people (provenance) and ignored here."""
     path = Path(root) / DESCRIPTION_FILE
     if not path.is_file():
         return FolderDescription()
@@ -120,9 +124,11 @@ def read_description(root: Path) -> FolderDescription:
     depth_kind = body.get("depth_kind", "range")
     if depth_kind not in DEPTH_KINDS:
         raise AnnotationFormatError(f"{path}: 'depth_kind' must be one of {DEPTH_KINDS}, got {depth_kind!r}")
-    trial_labels = body.get("trial_labels", False)
-    if not isinstance(trial_labels, bool):
-        raise AnnotationFormatError(f"{path}: 'trial_labels' must be true or false, got {trial_labels!r}")
+    flags = {}
+    for key in ("trial_labels", "synthetic"):
+        flags[key] = body.get(key, False)
+        if not isinstance(flags[key], bool):
+            raise AnnotationFormatError(f"{path}: {key!r} must be true or false, got {flags[key]!r}")
     intrinsics = None
     if "intrinsics" in body:
         given = body["intrinsics"]
@@ -136,7 +142,28 @@ def read_description(root: Path) -> FolderDescription:
             intrinsics = CameraIntrinsics(*(float(v) for v in values))
         except ValueError as error:
             raise AnnotationFormatError(f"{path}: {error}") from None
-    return FolderDescription(name=name, intrinsics=intrinsics, depth_kind=depth_kind, trial_labels=trial_labels)
+    return FolderDescription(name=name, intrinsics=intrinsics, depth_kind=depth_kind, **flags)
+
+
+def read_frame_intrinsics(root: Path) -> dict[str, CameraIntrinsics]:
+    """The folder's ``intrinsics.csv`` (columns ``sample,fx,fy,cx,cy``, pixels): each frame's own camera, where the
+    frames were taken with different ones; ``{}`` without the file. :class:`AnnotationFormatError` names the file
+    and line of a malformed row."""
+    path = Path(root) / INTRINSICS_FILE
+    if not path.is_file():
+        return {}
+    cameras: dict[str, CameraIntrinsics] = {}
+    with path.open(newline="", encoding="utf-8") as handle:
+        reader = csv.DictReader(handle)
+        if reader.fieldnames is None or not {"sample", "fx", "fy", "cx", "cy"} <= set(reader.fieldnames):
+            raise AnnotationFormatError(f"{path}: needs the columns 'sample,fx,fy,cx,cy'")
+        for line, row in enumerate(reader, start=2):
+            try:
+                values = [float(row[key]) for key in ("fx", "fy", "cx", "cy")]
+                cameras[row["sample"].strip()] = CameraIntrinsics(*values)
+            except (TypeError, ValueError) as error:
+                raise AnnotationFormatError(f"{path}:{line}: {error}") from None
+    return cameras
 
 
 def _read_object_ids(root: Path) -> dict[str, str]:
@@ -166,7 +193,8 @@ class CornellDataset:
     """Lazy reader over a Cornell folder; iterate for :class:`GraspSample` objects in sample order.
 
     ``intrinsics``: the ``dataset.json``'s when the folder has one (:func:`read_description`), else the
-    ``kinect_v1`` preset *because that is the camera Cornell was taken with*; passing them overrides both.
+    ``kinect_v1`` preset *because that is the camera Cornell was taken with*; passing them overrides both. A frame
+    listed in the folder's ``intrinsics.csv`` (:func:`read_frame_intrinsics`) has its own camera, whatever these.
     """
 
     root: Path
@@ -174,6 +202,7 @@ class CornellDataset:
     description: FolderDescription = field(init=False)
     _rgb_paths: dict[str, Path] = field(init=False, repr=False)
     _object_ids: dict[str, str] = field(init=False, repr=False)
+    _cameras: dict[str, CameraIntrinsics] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.root = Path(self.root)
@@ -190,6 +219,7 @@ class CornellDataset:
             raise DatasetNotFoundError(f"no Cornell samples (pcdXXXXr.png) under {self.root}")
         self._rgb_paths = dict(sorted(found.items()))
         self._object_ids = _read_object_ids(self.root)
+        self._cameras = read_frame_intrinsics(self.root)
 
     @property
     def sample_ids(self) -> list[str]:
@@ -218,7 +248,7 @@ class CornellDataset:
             raise DatasetNotFoundError(f"no sample {sample_id!r} under {self.root}") from None
         folder = rgb_path.parent
         rgb = decode_rgb(rgb_path.read_bytes())
-        intrinsics = self.intrinsics
+        intrinsics = self._cameras.get(sample_id, self.intrinsics)
         assert intrinsics is not None  # set in __post_init__
         stored_m = self._read_range(folder, sample_id, rgb.shape[:2])  # range, or z where the description says
         stored_m[stored_m < MIN_PLAUSIBLE_RANGE_M] = np.nan
@@ -236,6 +266,7 @@ class CornellDataset:
             skipped_negatives=skipped_neg,
             dataset=self.description.name,
             trial_labels=self.description.trial_labels,
+            synthetic=self.description.synthetic,
         )
 
     def check_annotations(self) -> int:

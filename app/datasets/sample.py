@@ -30,6 +30,10 @@ class GraspSample:
             ``clients/baxter_sim/collect.py``), not a labeller's: only what was tried is labelled (an untried good
             grasp is no negative) and their sizes are what the service drew for a gripper. The forest learns from
             them; the search's sizes and the ranking study (blend weight, calibration) use the labellers' images.
+        synthetic: the frame and its labels were made by a synthetic data engine (``synth/``): rendered, labelled from
+            geometry. Its labels are partial as a robot's trials are (only the sampled contacts are labelled), and
+            it is training data only: a synthetic frame never counts in a real figure (evaluation leaves it out of
+            every test set).
     """
 
     sample_id: str
@@ -42,6 +46,13 @@ class GraspSample:
     skipped_negatives: int = 0
     dataset: str = ""
     trial_labels: bool = False
+    synthetic: bool = False
+
+    @property
+    def partial_labels(self) -> bool:
+        """Whether only some rectangles are labelled (a robot's trials, a synthetic engine's samples): the forest
+        learns from them, but not the search's sizes nor the ranking's blend weight and calibration."""
+        return self.trial_labels or self.synthetic
 
     def __post_init__(self) -> None:
         if not self.sample_id:

@@ -49,4 +49,5 @@ def mirror_sample(sample: GraspSample) -> GraspSample:
         mask=None if sample.mask is None else np.ascontiguousarray(sample.mask[:, ::-1]),
         dataset=sample.dataset,
         trial_labels=sample.trial_labels,
+        synthetic=sample.synthetic,
     )

@@ -59,6 +59,7 @@ def resample_sample(sample: GraspSample, crop: Region, factor: float) -> GraspSa
         skipped_negatives=sample.skipped_negatives,
         dataset=sample.dataset,
         trial_labels=sample.trial_labels,
+        synthetic=sample.synthetic,
     )
 
 

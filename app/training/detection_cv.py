@@ -45,7 +45,9 @@ def train_and_test(
     test_scales: Sequence[float] = (1.0,),
 ) -> list[dict]:
     """Train the recipe on ``train``, detect on every ``test`` image at each of ``test_scales`` (the frame resized,
-    :func:`rescaled`); one outcome row each, with ``fold`` and ``test_scale``."""
+    :func:`rescaled`); one outcome row each, with ``fold`` and ``test_scale``. A synthetic frame
+    (:attr:`GraspSample.synthetic`) is never tested: it never counts in a real figure."""
+    test = [sample for sample in test if not sample.synthetic]
     start = time.perf_counter()
     model, _ = train_model(list(train), config)
     logger.info("fold %d: trained on %d images in %.0f s", fold, len(train), time.perf_counter() - start)
@@ -69,7 +71,7 @@ def cross_validated_rows(
 ) -> list[dict]:
     """Grouped k-fold CV (:func:`app.training.samples.fold_of_samples`): each fold's model is trained on the other
     folds' images only (the whole recipe, its own nested choices included), then run on the fold's images (at each
-    of ``test_scales``)."""
+    of ``test_scales``), synthetic frames left out of the testing (:func:`train_and_test`)."""
     assignment = fold_of_samples(samples, folds, split)
     rows: list[dict] = []
     for fold in sorted(set(assignment)):

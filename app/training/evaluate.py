@@ -92,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                 {**evaluate_image(run, rescaled(s, scale), args.top_k), "fold": "", "test_scale": scale}
                 for scale in scales
                 for s in test
+                if not s.synthetic  # a synthetic frame never counts in a real figure
             ]
             model_text, mode = f"{stored.name} {stored.version}", "stored model"
         else:

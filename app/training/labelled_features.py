@@ -33,8 +33,8 @@ class LabelledFeatures:
         kinds: (n,) where each row comes from (see :data:`app.training.examples.KINDS`), ``"labelled"`` for labels.
         mirrored: (n,) bool, whether the row comes from a mirrored copy of its image.
         rescaled: (n,) bool, whether the row comes from a rescaled copy of its image (scale augmentation).
-        trial_labels: (n,) bool, whether its image's labels are a robot's trials (:attr:`GraspSample.trial_labels`):
-            those never set the search's sizes.
+        trial_labels: (n,) bool, whether its image's labels are partial (:attr:`GraspSample.partial_labels`: a
+            robot's trials, or a synthetic engine's): those never set the search's sizes.
     """
 
     features: NDArray[np.float32]
@@ -80,7 +80,7 @@ def _rows(
         "kinds": kinds,
         "mirrored": np.full(n, mirrored),
         "rescaled": np.full(n, rescaled),
-        "trial_labels": np.full(n, sample.trial_labels),
+        "trial_labels": np.full(n, sample.partial_labels),
     }
 
 
@@ -129,7 +129,7 @@ def training_rows(
         for index, sample in enumerate(samples)
         if sample.positives
         for copy_index, mirrored in enumerate(
-            (False, True) if mirror and (mirror_trials or not sample.trial_labels) else (False,)
+            (False, True) if mirror and (mirror_trials or not sample.partial_labels) else (False,)
         )
     ]
 

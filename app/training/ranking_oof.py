@@ -21,7 +21,8 @@ each is right (the rectangle metric against the image's positives). On those out
   whose outcome is known; the calibration is then fitted on the second stage's scores instead of the blend's.
 
 Images whose labels are a robot's trials (:attr:`GraspSample.trial_labels`) label only the rectangles tried, so a
-right grasp that was never tried would count as wrong: they are left out of the blend weight and the calibration.
+right grasp that was never tried would count as wrong: they are left out of the blend weight and the calibration,
+and so are a synthetic engine's frames (:attr:`GraspSample.synthetic`, labelled only where contacts were sampled).
 The second stage takes them, but only their candidates that match a tried rectangle (a lifted try: right; a failed
 one: wrong; the rectangle metric): what a robot's trials teach about geometry (a grasp off the middle slips, one
 wider than the object misses) is what it is for. Without the second stage they are left out of the study
@@ -184,7 +185,7 @@ def _held_out_candidates(
     shape = detector.ranking_shape(sample.frame, foreground)[1]
     features = strip_profiles(shape, candidates.params).features
     known = np.ones(correct.shape, bool)
-    if sample.trial_labels:
+    if sample.partial_labels:
         failed = rectangles_to_array(sample.negatives)
         tried_and_failed = CORNELL_METRIC.match_matrix(candidates.params, failed).any(axis=1) if len(failed) else False
         known = correct | tried_and_failed
@@ -197,7 +198,7 @@ def _held_out_candidates(
         fold,
         geometry=features,
         known=known,
-        trials=sample.trial_labels,
+        trials=sample.partial_labels,
     )
 
 
@@ -263,8 +264,8 @@ def choose_ranking(
     # A robot's trials label only what it tried: there, a right grasp it never tried would count as wrong (they
     # teach the second stage through the tries alone).
     if not geometry:
-        samples = [s for s in samples if not s.trial_labels]
-    if not any(not s.trial_labels for s in samples):
+        samples = [s for s in samples if not s.partial_labels]
+    if not any(not s.partial_labels for s in samples):
         return None
     scored, used_folds, grouped_by = out_of_fold(rows, samples, config, folds, columns, geometry=geometry)
     images = [i for i in scored if not i.trials]
@@ -299,9 +300,10 @@ def choose_ranking(
 
 def _second_stage(images: Sequence[ImageCandidates], weight: float) -> tuple[GeometricRanker | None, dict]:
     """The second stage fitted on the known out-of-fold candidates among each image's best ``SECOND_STAGE_TOP`` by
-    the blend at ``weight``, and its evidence: how many candidates of how many images, and the top-1 of the human-labelled images and the share of
-    trial images whose top known candidate lifted, with and without it. Those figures are in-sample for the second
-    stage's few weights; the outer cross-validation measures it honestly."""
+    the blend at ``weight``, and its evidence: how many candidates of how many images, and the top-1 of the
+    human-labelled images and the share of partially labelled images whose top known candidate is right, with and
+    without it. Those figures are in-sample for the second stage's few weights; the outer cross-validation measures
+    it honestly."""
     blended, geometry, correct = [], [], []
     for image in images:
         assert image.geometry is not None and image.known is not None
