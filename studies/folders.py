@@ -1,4 +1,4 @@
-"""The dataset folders the probes of this folder read: Cornell and Jacquard, and any folders named in the
+"""The dataset folders the studies of this folder read: Cornell and Jacquard, and any folders named in the
 environment variable ``REFINE_EXTRA_DATASETS`` (``:``-separated, e.g. the simulated Baxter's trials)."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-DATA = Path("../shared/data")
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def dataset_folders() -> list[Path]:

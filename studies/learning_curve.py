@@ -1,13 +1,14 @@
-"""Study (plan: ``learning_curve_plan.md``): held-out Cornell top-1 against the number of Cornell training objects.
+"""Held-out Cornell top-1 against the number of Cornell training objects (plan:
+``reports/studies/refine/learning_curve_plan.md``).
 
-    .venv/bin/python reports/studies/refine/learning_curve.py subsample SEED K   # 5-fold CV, K Cornell objects
-    .venv/bin/python reports/studies/refine/learning_curve.py leave-one-out SEED  # one Cornell object out a fold
+    .venv/bin/python studies/learning_curve.py subsample SEED K   # 5-fold CV, K Cornell objects
+    .venv/bin/python studies/learning_curve.py leave-one-out SEED  # one Cornell object out a fold
 
 The Cornell + Jacquard development images (locked objects out), the shipped recipe with ``seed`` SEED, detection as
 served. ``subsample`` keeps K of each 5-fold training set's Cornell objects (drawn by a generator seeded by SEED,
 the fold and K) and all its Jacquard images; ``leave-one-out`` holds out one Cornell object a fold and trains on every
 other image. Each held-out Cornell image's outcome goes to ``learning_curve/{mode}_k{K}_s{SEED}.json``, written after
-every fold so that a stopped run resumes where it stopped. Models are not kept.
+every fold (under ``reports/studies/refine/``) so that a stopped run resumes where it stopped. Models are not kept.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from folders import dataset_folders  # this folder's, on sys.path as the script's own
+from folders import dataset_folders  # studies/folders.py, on sys.path as the script's own folder
 
 from app.core.detector import GraspDetector
 from app.core.metrics import CORNELL_METRIC
@@ -27,7 +28,7 @@ from app.datasets.sample import GraspSample
 from app.training.samples import fold_of_samples, load_samples
 from app.training.train import TrainingConfig, train_model
 
-OUT = Path(__file__).parent / "learning_curve"
+OUT = Path(__file__).resolve().parents[1] / "reports" / "studies" / "refine" / "learning_curve"
 FOLDS = 5
 Folds = list[tuple[list[GraspSample], list[GraspSample]]]
 

@@ -1,6 +1,7 @@
-"""The learning curve's table and fit (plan: ``learning_curve_plan.md``), from the outcomes ``learning_curve.py`` wrote.
+"""The learning curve's table and fit (plan: ``reports/studies/refine/learning_curve_plan.md``), from the outcomes
+``studies/learning_curve.py`` wrote under ``reports/studies/refine/``.
 
-    .venv/bin/python reports/studies/refine/learning_curve_fit.py [--plot PNG]
+    .venv/bin/python studies/learning_curve_fit.py [--plot PNG]
 
 k = 12 is the caches c0–c2 (``outcomes/c{0,1,2}_per_opening.json``, their Cornell images); a ``subsample_k12``
 run, when present, is printed as a check of the script against them and not fitted. Prints held-out Cornell top-1
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).resolve().parents[1] / "reports" / "studies" / "refine"
 TARGET_ERROR = 0.05
 CORNELL_IMAGES = 57  # the development images of the 15 Cornell objects not locked away
 

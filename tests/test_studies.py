@@ -1,0 +1,25 @@
+"""The study scripts kept in ``studies/`` still run: the learning curve's fit reproduces its committed output."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_learning_curve_fit_reproduces_its_committed_output() -> None:
+    expected = ROOT / "reports" / "studies" / "refine" / "learning_curve_output.txt"
+    done = subprocess.run(
+        [sys.executable, "studies/learning_curve_fit.py"], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert done.stdout == expected.read_text()
+
+
+@pytest.mark.parametrize("script", ["learning_curve.py", "executable_cv.py"])
+def test_a_study_without_arguments_says_how_to_run_it(script: str) -> None:
+    done = subprocess.run([sys.executable, f"studies/{script}"], cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode != 0 and "studies/" in (done.stdout + done.stderr)
