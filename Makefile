@@ -136,7 +136,7 @@ SIM_SEED ?= 0
 # robot: the robot chooses among the service's top 20 from its own depth frame; service: the service's own best.
 SIM_SELECTION ?= robot
 
-.PHONY: sim-venv demo sim-report sim-collect
+.PHONY: sim-venv demo sim-report sim-collect sim-clutter
 # sim-collect: where the simulated trials go (a dataset folder, outside the repository), which seeds, how many tries
 # (the defaults make the shipped model's trials, seeds 2000–2119, 6 tries each).
 SIM_DATA ?= ../sim-data/baxter-sim
@@ -165,6 +165,13 @@ demo: $(BIN)/.installed $(SIM_VENV)/.installed
 sim-report: $(BIN)/.installed $(SIM_VENV)/.installed
 	$(SIM_BIN)/python -m clients.robot_client --spawn-service --episodes $(SIM_EPISODES) --seed $(SIM_SEED) \
 	  --selection $(SIM_SELECTION) --out reports/sim
+# Cluttered tables to clear (clients/baxter_sim/clutter.py): $(SIM_EPISODES) tables of $(SIM_OBJECTS) objects from
+# seed $(SIM_SEED), the service's own pose, summary_clutter.json and a PNG per table in $(SIM_CLUTTER_OUT).
+SIM_OBJECTS ?= 3
+SIM_CLUTTER_OUT ?= build/sim-clutter-$(SIM_OBJECTS)
+sim-clutter: $(BIN)/.installed $(SIM_VENV)/.installed
+	$(SIM_BIN)/python -m clients.robot_client --spawn-service --objects-per-scene $(SIM_OBJECTS) \
+	  --episodes $(SIM_EPISODES) --seed $(SIM_SEED) --selection service --out $(SIM_CLUTTER_OUT)
 # Simulated trials as a training dataset (clients/baxter_sim/collect.py): then
 # `python -m app.training --dataset $(D)/cornell … --dataset $(SIM_DATA)`.
 sim-collect: $(BIN)/.installed $(SIM_VENV)/.installed
@@ -193,3 +200,36 @@ model: $(BIN)/.installed $(SIM_VENV)/.installed
 	  --episodes $(SIM_COLLECT_EPISODES) --tries $(SIM_TRIES) --out $(MODEL_BUILD)/baxter-sim
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim --store $(MODEL_STORE) \
 	  --seed $(MODEL_SEED) --no-cv --quiet
+
+# --- The synthetic data engine (synth/, issue #33): labelled RGB-D grasp datasets rendered with MuJoCo ---
+# Its own venv, beside the service's (it never imports app): MuJoCo renders headless with MUJOCO_GL=egl (exported
+# above); pybullet is installed for the ~1000 meshes under pybullet_data/random_urdfs (bullet never runs) and
+# robosuite, with --no-deps, for its objects' meshes and textures (read as files, never imported). The pins that
+# decide a dataset's bytes are mujoco, pybullet and robosuite; dataset.json records the rest.
+# `make synth SYNTH_FRAMES=N SYNTH_OUT=DIR [SYNTH_SEED=S]`; SYNTH_ARGS passes more (`python -m synth --help`).
+SYNTH_VENV := .venv-synth
+SYNTH_BIN  := $(SYNTH_VENV)/bin
+SYNTH_PINS := mujoco==3.3.7 "numpy>=1.26,<3" pybullet==3.2.7 tqdm tifffile opencv-python-headless pillow distributed \
+  threadpoolctl
+SYNTH_FRAMES ?= 100
+SYNTH_OUT ?= ../synth-data/synth
+SYNTH_SEED ?= 0
+SYNTH_ARGS ?=
+
+.PHONY: synth synth-venv
+$(SYNTH_VENV)/.installed: | system-deps
+	test -x $(SYNTH_BIN)/python || $(PYTHON) -m venv $(SYNTH_VENV)
+	$(SYNTH_BIN)/python -m pip install -q --upgrade pip
+	$(SYNTH_BIN)/python -m pip install -q $(SYNTH_PINS)
+	$(SYNTH_BIN)/python -m pip install -q --no-deps robosuite==1.5.2
+	$(SYNTH_BIN)/python -c "import mujoco, pybullet_data, tqdm, tifffile, cv2, distributed, threadpoolctl"
+	touch $@
+
+# `make test` tries this first; when it fails (no network) the engine's MuJoCo tests skip and say why.
+synth-venv:
+	-$(MAKE) $(SYNTH_VENV)/.installed
+
+synth: $(SYNTH_VENV)/.installed
+	$(SYNTH_BIN)/python -m synth --frames $(SYNTH_FRAMES) --out $(SYNTH_OUT) --seed $(SYNTH_SEED) $(SYNTH_ARGS)
+# An added prerequisite of the `test` rule (make merges them): the engine's venv, best effort.
+test: synth-venv

@@ -18,6 +18,11 @@ after the last poll the episode is a ``no_detection``. No service error ends the
 PNG of the camera frame with the chosen rectangle and one after the lift; at the end ``summary.json`` (success
 rate with a 95 % Wilson interval, failures by cause and by object kind, p50 grasp latency, the selection used, the
 process's resident memory per episode).
+
+``--objects-per-scene N`` (2..4; 1, the default, is the episode above) makes each seed a cluttered table to clear:
+N objects, each beside another, tried one grasp at a time with the service's own pose until the table is empty or
+2 N attempts are used (:mod:`clients.baxter_sim.clutter`); the run writes ``summary_clutter.json`` (success per
+attempt, tables cleared, attempts per object, failures by cause, a record per table) and a PNG per table.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
 from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
 from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
 from clients.grasp_selection import ChosenGrasp, choose
@@ -110,9 +116,59 @@ class Episode:
         )
 
 
-def ask(client: GraspClient, capture: Any, top_k: int = 1) -> GraspResult:
+def ask(client: GraspClient, capture: Any, top_k: int = 1, max_objects: int | None = None) -> GraspResult:
+    """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most) is sent only when given."""
     rgb, depth_m, intrinsics, camera_to_base = capture
-    return client.grasp(rgb, depth_m, intrinsics, camera_to_base=camera_to_base, gripper=GRIPPER, top_k=top_k)
+    return client.grasp(
+        rgb,
+        depth_m,
+        intrinsics,
+        camera_to_base=camera_to_base,
+        gripper=GRIPPER,
+        top_k=top_k,
+        max_objects=max_objects,
+    )
+
+
+def poll(
+    scene: Any,
+    client: GraspClient,
+    capture: Any,
+    policy: PollPolicy,
+    *,
+    sleep: Callable[[float], None] = time.sleep,
+    top_k: int = 1,
+    max_objects: int | None = None,
+) -> tuple[GraspResult | None, Any, int, list[str]]:
+    """Ask the service about ``capture`` until it gives a usable grasp or ``policy``'s polls run out, capturing
+    anew before each later poll; returns ``(result or None, the capture it answered, polls, why each poll
+    waited)``."""
+    waits: list[str] = []
+    polls = 0
+    for attempt in range(policy.polls):
+        polls = attempt + 1
+        try:
+            answer = ask(client, capture, top_k, max_objects)
+        except ServiceUnavailable as error:
+            waits.append(f"service unavailable ({error})")
+        except NoGraspFound:
+            waits.append("no object found")
+        except RequestRejected as error:
+            waits.append(f"request rejected: {error}")  # the same frame would be rejected again
+            break
+        except GraspClientError as error:  # a 5xx or a malformed answer: the next poll may do better
+            waits.append(f"service error: {error}")
+        else:
+            if answer.pose_base is None:
+                waits.append(f"no pose ({answer.pose_unavailable_reason})")
+            elif answer.best.probability < policy.min_probability:
+                waits.append(f"probability {answer.best.probability:.3f} < {policy.min_probability}")
+            else:
+                return answer, capture, polls, waits
+        if attempt + 1 < policy.polls:
+            sleep(policy.wait_s(attempt))
+            capture = scene.capture()
+    return None, capture, polls, waits
 
 
 def select(capture: Any, result: GraspResult, selection: str) -> ChosenGrasp:
@@ -160,32 +216,9 @@ def run_episode(
     start = time.perf_counter()
     spec = scene.reset(seed)
     episode = Episode(seed=seed, kind=str(getattr(spec, "kind", "unknown")), selection=selection)
-    capture = scene.capture()
-    result: GraspResult | None = None
-    for poll in range(policy.polls):
-        episode.polls = poll + 1
-        try:
-            answer = ask(client, capture, top_k)
-        except ServiceUnavailable as error:
-            episode.waits.append(f"service unavailable ({error})")
-        except NoGraspFound:
-            episode.waits.append("no object found")
-        except RequestRejected as error:
-            episode.waits.append(f"request rejected: {error}")  # the same frame would be rejected again
-            break
-        except GraspClientError as error:  # a 5xx or a malformed answer: the next poll may do better
-            episode.waits.append(f"service error: {error}")
-        else:
-            if answer.pose_base is None:
-                episode.waits.append(f"no pose ({answer.pose_unavailable_reason})")
-            elif answer.best.probability < policy.min_probability:
-                episode.waits.append(f"probability {answer.best.probability:.3f} < {policy.min_probability}")
-            else:
-                result = answer
-                break
-        if poll + 1 < policy.polls:
-            sleep(policy.wait_s(poll))
-            capture = scene.capture()
+    result, capture, episode.polls, episode.waits = poll(
+        scene, client, scene.capture(), policy, sleep=sleep, top_k=top_k
+    )
     corners = None
     if result is not None:
         chosen = select(capture, result, selection)
@@ -346,22 +379,40 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--selection",
         choices=SELECTIONS,
-        default="robot",
-        help="robot: choose among the top-k from the robot's own depth frame; service: the service's best pose",
+        default=None,
+        help="robot: choose among the top-k from the robot's own depth frame; service: the service's best pose "
+        "(default robot with one object per scene, service with several: the only one a cluttered table takes)",
     )
     parser.add_argument("--top-k", type=int, default=None, help="rectangles asked for (default 20 robot, 1 service)")
+    parser.add_argument(
+        "--objects-per-scene",
+        type=int,
+        default=1,
+        choices=range(1, MAX_OBJECTS_PER_SCENE + 1),
+        metavar="N",
+        help=f"1 (default): one object per episode; 2..{MAX_OBJECTS_PER_SCENE}: each episode is a table of N "
+        "objects to clear (clients/baxter_sim/clutter.py; summary_clutter.json)",
+    )
     args = parser.parse_args(argv)
+    clutter = args.objects_per_scene > 1
+    if clutter and args.selection == "robot":
+        parser.error("a table of several objects executes the service's own pose: --selection service")
+    args.selection = args.selection or ("service" if clutter else "robot")
     policy = PollPolicy(polls=args.polls, min_probability=args.min_probability)
     seeds = list(range(args.seed, args.seed + args.episodes))
     top_k = args.top_k or (ROBOT_TOP_K if args.selection == "robot" else 1)
 
+    from clients.baxter_sim.clutter import ATTEMPTS_PER_OBJECT, run_tables, summarise_tables  # (it imports this module)
     from clients.baxter_sim.scene import BaxterScene  # robosuite: only in the sim's venv
 
     with spawned_service() if args.spawn_service else _given(args.service) as url:
         client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
-        scene = BaxterScene(seeds[0])
+        scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene)
         try:
-            episodes = run(scene, client, seeds, policy, args.out, selection=args.selection, top_k=top_k)
+            if clutter:
+                tables = run_tables(scene, client, seeds, policy, args.out, top_k=top_k)
+            else:
+                episodes = run(scene, client, seeds, policy, args.out, selection=args.selection, top_k=top_k)
         finally:
             scene.close()
             client.close()
@@ -369,15 +420,23 @@ def main(argv: list[str] | None = None) -> int:
             model = client_model(url, args.api_key)
         except GraspClientError:
             model = None
-    summary = summarise(
-        episodes,
-        service=url if not args.spawn_service else "spawned",
-        model=model,
-        gripper=GRIPPER,
-        selection=args.selection,
-        top_k=top_k,
-        poll_policy=policy.__dict__,
-    )
+    context = {
+        "service": url if not args.spawn_service else "spawned",
+        "model": model,
+        "gripper": GRIPPER,
+        "selection": args.selection,
+        "top_k": top_k,
+        "poll_policy": policy.__dict__,
+    }
+    if clutter:
+        n = args.objects_per_scene
+        summary = summarise_tables(
+            tables, **context, objects_per_scene=n, max_objects=n, attempts_per_table=ATTEMPTS_PER_OBJECT * n
+        )
+        print(clutter_line(summary))
+        _write(args.out, "summary_clutter.json", summary)
+        return 0
+    summary = summarise(episodes, **context)
     line = (
         f"{summary['successes']}/{summary['episodes']} lifted ({summary['success_rate']:.0%}, 95 % CI "
         f"{summary['success_rate_95ci_wilson'][0]:.0%}–{summary['success_rate_95ci_wilson'][1]:.0%}); failures "
@@ -385,10 +444,27 @@ def main(argv: list[str] | None = None) -> int:
         f"selection {args.selection} (top-{top_k}); RSS {summary['rss_mb']} MiB"
     )
     print(line)
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    _write(args.out, "summary.json", summary)
     return 0
+
+
+def clutter_line(summary: dict[str, Any]) -> str:
+    """A run of tables in one line (:func:`clients.baxter_sim.clutter.summarise_tables`' figures)."""
+    low, high = summary["success_per_attempt_95ci_wilson"]
+    rate = summary["success_per_attempt"]
+    return (
+        f"{summary['successes']}/{summary['attempts']} attempts lifted an object "
+        f"({'-' if rate is None else f'{rate:.0%}'}, 95 % CI {low:.0%}–{high:.0%}); "
+        f"{summary['tables_cleared']}/{summary['tables']} tables cleared; "
+        f"{summary['attempts_per_object_removed']} attempts per object removed; failures "
+        f"{summary['failures_by_cause']}; p50 grasp latency {summary['grasp_latency_ms_p50']} ms"
+    )
+
+
+def _write(out: Path | None, name: str, summary: dict[str, Any]) -> None:
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
 
 
 def client_model(url: str, api_key: str | None) -> dict[str, Any]:

@@ -20,6 +20,13 @@ cartons carried well past the lift, wedged between the fingers above the pads, s
 Both judgements are recorded in every outcome (``between_fingers``, ``held_by_pads``); the reports say which seeds
 were run with which.
 
+**On a table of several objects** (a scene whose ``objects`` hold more than one) the same judgement is made of each:
+the object lifted is the one between the fingers that rose at least :data:`MIN_LIFT_M` (``Outcome.lifted``, with
+``Outcome.judged`` the one judged: lifted, else held after the close, else the one aimed at, the nearest to the
+grasp centre). On the way down, a neighbour (any object but the one aimed at) pushed more than
+:data:`PUSH_TOLERANCE_M` or knocked over (tilted past :data:`KNOCKED_OVER_DEG`) is a collision, as the aimed
+object pushed is. A scene of one object is judged exactly as before (the same steps, reads and decisions).
+
 The opening: the gripper opens fully (robosuite's Rethink gripper is driven open / closed, not to a width); the
 service's ``opening_m`` is recorded and refused only when it exceeds what the gripper spans.
 """
@@ -52,6 +59,8 @@ MIN_LIFT_M = 0.10
 REACH_TOLERANCE_M = 0.02
 #: How far (metres) the object may be pushed before the fingers close without it counting as a collision.
 PUSH_TOLERANCE_M = 0.02
+#: A neighbour whose up axis tilts more than this (degrees) on the way down was knocked over: a collision.
+KNOCKED_OVER_DEG = 30.0
 MAX_OPENING_M = 0.079
 OTHER_ARM = {"right": "left", "left": "right"}
 
@@ -60,7 +69,9 @@ OTHER_ARM = {"right": "left", "left": "right"}
 class Outcome:
     """What one executed grasp did. ``cause`` is one of :data:`CAUSES`; ``arm`` the arm that tried; ``lift_m``
     the object's rise (metres) after the hold; ``target_world`` the grip site's grasp position; ``detail`` says
-    why, in words."""
+    why, in words. On a table of several objects (``None`` with one): ``aimed`` the index (in the scene's
+    ``objects``) of the one nearest the grasp centre, ``lifted`` those lifted and held, ``judged`` the one judged
+    (lifted, else held after the close, else aimed at), whose rise ``lift_m`` is."""
 
     cause: str
     arm: str = ""
@@ -71,12 +82,19 @@ class Outcome:
     detail: str = ""
     target_world: list[float] = field(default_factory=list)
     steps: int = 0
+    aimed: int | None = None
+    lifted: tuple[int, ...] | None = None
+    judged: int | None = None
 
     @property
     def success(self) -> bool:
         return self.cause == "success"
 
     def to_json(self) -> dict[str, object]:
+        # A one-object outcome keeps its record as it was; the clutter fields come only where they mean something.
+        clutter = {}
+        if self.lifted is not None:
+            clutter = {"aimed": self.aimed, "lifted": list(self.lifted), "judged": self.judged}
         return {
             "cause": self.cause,
             "arm": self.arm,
@@ -87,6 +105,7 @@ class Outcome:
             "detail": self.detail,
             "target_world": [round(v, 4) for v in self.target_world],
             "steps": self.steps,
+            **clutter,
         }
 
 
@@ -95,6 +114,54 @@ def between_fingers(env, gripper, object_model) -> bool:
     ``right_finger`` groups (finger, fingertip, pad) in contact with one of the object's."""
     groups = [gripper.important_geoms["left_finger"], gripper.important_geoms["right_finger"]]
     return bool(env._check_grasp(gripper=groups, object_geoms=object_model))
+
+
+@dataclass(frozen=True)
+class _Before:
+    """The scene's objects before a grasp: body origins (N, 3) world metres, up axes (N, 3) (``None`` with one
+    object: nothing reads them), the one aimed at, and the object models (the scene's ``objects``)."""
+
+    positions: NDArray[np.float64]
+    up: NDArray[np.float64] | None
+    aimed: int
+    models: list
+
+    @property
+    def several(self) -> bool:
+        return len(self.models) > 1
+
+
+def _positions(scene, before: _Before) -> NDArray[np.float64]:
+    """Every object's body origin now, (N, 3) world metres (a one-object scene's ``object_position()``)."""
+    return scene.object_positions() if before.several else scene.object_position()[None]
+
+
+def _before(scene, target_xy: NDArray[np.float64]) -> _Before:
+    """The objects' state before the grasp whose grip site goes to ``target_xy`` (world metres)."""
+    models = list(getattr(scene, "objects", None) or [scene.object])
+    if len(models) == 1:
+        return _Before(scene.object_position()[None], None, 0, models)
+    positions = scene.object_positions()
+    aimed = int(np.argmin(np.linalg.norm(positions[:, :2] - target_xy[:2], axis=1)))
+    return _Before(positions, scene.object_up_axes(), aimed, models)
+
+
+def _disturbed(scene, before: _Before) -> str | None:
+    """Which neighbour (any object but the one aimed at) was pushed past :data:`PUSH_TOLERANCE_M` or knocked over
+    since ``before``, in words; ``None`` when none was, or the scene has one object."""
+    if not before.several:
+        return None
+    moved = np.linalg.norm((scene.object_positions() - before.positions)[:, :2], axis=1)
+    cosines = np.clip(np.sum(scene.object_up_axes() * before.up, axis=1), -1.0, 1.0)
+    tilts = np.degrees(np.arccos(cosines))
+    for k in range(len(before.models)):
+        if k == before.aimed:
+            continue
+        if tilts[k] > KNOCKED_OVER_DEG:
+            return f"the fingers knocked neighbour {k} over (tilted {tilts[k]:.0f}°)"
+        if moved[k] > PUSH_TOLERANCE_M:
+            return f"the fingers pushed neighbour {k} {moved[k] * 100:.1f} cm"
+    return None
 
 
 def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArray[np.float64], arm: str | None = None):
@@ -149,8 +216,8 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
     if not np.isfinite(opening_m) or opening_m > MAX_OPENING_M + 1e-3:
         return Outcome("unreachable", detail=f"opening {opening_m:.3f} m is wider than the gripper's {MAX_OPENING_M}")
     position_base, closing_base = np.asarray(pose_base.position_m), np.asarray(pose_base.closing_axis)
-    start_object = scene.object_position()
-    first_arm, _, _ = grasp_target(scene, position_base, closing_base)
+    first_arm, first_position, _ = grasp_target(scene, position_base, closing_base)
+    before = _before(scene, first_position)
     misses: list[str] = []
     for arm in (first_arm, OTHER_ARM[first_arm]):
         arm, position, rotation = grasp_target(scene, position_base, closing_base, arm)
@@ -158,7 +225,7 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
         scene.gripper_action[arm] = -1.0
         error = _move(scene, arm, position + np.array([0.0, 0.0, PRE_GRASP_M]), rotation, steps=30, settle=30)
         if error <= REACH_TOLERANCE_M:
-            outcome = _grasp_from_above(scene, arm, position, rotation, start_object)
+            outcome = _grasp_from_above(scene, arm, position, rotation, before)
             if misses:
                 outcome.detail = f"{misses[0]}; the {arm} arm: {outcome.detail}"
             return outcome
@@ -166,15 +233,19 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
         _move(scene, arm, parked[0], parked[1], steps=30, settle=0)
     outcome = Outcome("unreachable", arm=first_arm, target_world=[float(v) for v in position], detail="; ".join(misses))
     outcome.steps = int(scene.env.timestep)
+    if before.several:
+        outcome.aimed, outcome.lifted, outcome.judged = before.aimed, (), before.aimed
     return outcome
 
 
-def _grasp_from_above(scene, arm: str, position, rotation, start_object) -> Outcome:
+def _grasp_from_above(scene, arm: str, position, rotation, before: _Before) -> Outcome:
     """From the pre-grasp: descend to ``position`` (the grip site's, world), close, lift, hold, and judge."""
     env = scene.env
     gripper = scene.gripper_models[arm]
     table_geoms = ["table_collision"]
     outcome = Outcome("miss", arm=arm, target_world=[float(v) for v in position])
+    if before.several:
+        outcome.aimed, outcome.lifted, outcome.judged = before.aimed, (), before.aimed
     touched_table = []
 
     def watch() -> None:
@@ -182,12 +253,17 @@ def _grasp_from_above(scene, arm: str, position, rotation, start_object) -> Outc
             touched_table.append(True)
 
     error = _move(scene, arm, position, rotation, steps=20, settle=60, watch=watch)
-    pushed = float(np.linalg.norm((scene.object_position() - start_object)[:2]))
+    aimed = before.aimed
+    pushed = float(np.linalg.norm((_positions(scene, before)[aimed] - before.positions[aimed])[:2]))
     if touched_table:
         outcome.cause, outcome.detail = "collision", "the gripper touched the table on the way down"
         return outcome
     if pushed > PUSH_TOLERANCE_M:
         outcome.cause, outcome.detail = "collision", f"the fingers pushed the object {pushed * 100:.1f} cm"
+        return outcome
+    disturbed = _disturbed(scene, before)
+    if disturbed is not None:
+        outcome.cause, outcome.detail = "collision", disturbed
         return outcome
     if error > REACH_TOLERANCE_M:
         outcome.cause, outcome.detail = "unreachable", f"grasp pose missed by {error * 100:.1f} cm"
@@ -195,14 +271,26 @@ def _grasp_from_above(scene, arm: str, position, rotation, start_object) -> Outc
 
     scene.gripper_action[arm] = 1.0
     scene.hold(int(CLOSE_STEPS))
-    outcome.grasped_after_close = between_fingers(env, gripper, scene.object)
+    held = [between_fingers(env, gripper, model) for model in before.models]
+    outcome.grasped_after_close = any(held)
     _move(scene, arm, position + np.array([0.0, 0.0, LIFT_M]), rotation, steps=int(LIFT_STEPS), settle=10)
     scene.hold(20)
-    outcome.lift_m = float(scene.object_position()[2] - start_object[2])
-    outcome.between_fingers = between_fingers(env, gripper, scene.object)
-    outcome.held_by_pads = bool(env._check_grasp(gripper=gripper, object_geoms=scene.object))
+    rises = _positions(scene, before)[:, 2] - before.positions[:, 2]
+    between = [between_fingers(env, gripper, model) for model in before.models]
+    lifted = [k for k in range(len(before.models)) if between[k] and rises[k] >= MIN_LIFT_M]
+    if lifted:
+        judged = max(lifted, key=lambda k: rises[k])
+    elif any(held):
+        judged = max((k for k in range(len(held)) if held[k]), key=lambda k: rises[k])
+    else:
+        judged = aimed
+    outcome.lift_m = float(rises[judged])
+    outcome.between_fingers = between[judged]
+    outcome.held_by_pads = bool(env._check_grasp(gripper=gripper, object_geoms=before.models[judged]))
     outcome.steps = int(env.timestep)
-    if outcome.between_fingers and outcome.lift_m >= MIN_LIFT_M:
+    if before.several:
+        outcome.lifted, outcome.judged = tuple(lifted), judged
+    if lifted:
         pads = "" if outcome.held_by_pads else " (above the pads)"
         outcome.cause, outcome.detail = "success", f"lifted {outcome.lift_m * 100:.1f} cm and held{pads}"
     elif outcome.grasped_after_close or outcome.lift_m > 0.02:
@@ -211,3 +299,26 @@ def _grasp_from_above(scene, arm: str, position, rotation, start_object) -> Outc
     else:
         outcome.detail = "the fingers closed without the object between them"
     return outcome
+
+
+#: How high (world z, metres) an arm rises, at least, before it swings back to its park after an attempt: above
+#: the tallest object (the cereal box, ~0.13 m) with room for the fingers.
+RETREAT_Z = TABLE_TOP_Z + 0.25
+
+
+def retreat(scene) -> None:
+    """After an attempt on a cluttered table: both grippers open, and each arm away from its park (the scene's
+    ``parked``: grip site position and rotation at the reset) rises straight up to :data:`RETREAT_Z` (or stays
+    higher), then goes back to its park; the objects settle meanwhile."""
+    for arm in ("right", "left"):
+        scene.gripper_action[arm] = -1.0
+    scene.hold(int(CLOSE_STEPS))
+    for arm in ("right", "left"):
+        park_position, park_rotation = scene.parked[arm]
+        position, _ = scene.eef_pose(arm)
+        if np.linalg.norm(position - park_position) < REACH_TOLERANCE_M:
+            continue
+        rotation = scene.targets[arm][1]
+        above = np.array([position[0], position[1], max(position[2], RETREAT_Z)])
+        _move(scene, arm, above, rotation, steps=15, settle=10)
+        _move(scene, arm, park_position, park_rotation, steps=30, settle=30)

@@ -1,18 +1,35 @@
 """The seeded set of objects the simulated Baxter is asked to grasp: robosuite's primitives with a random size and
-colour, and its scanned household objects (fixed meshes) with a random pose only.
+colour, and its scanned household objects (fixed meshes) with a random pose only; and, on a cluttered table, where
+each object after the first stands (:func:`place_beside`).
 
 Every size here is what Baxter's electric gripper (0.0145–0.079 m between the pads) can close on along at least
 one horizontal axis; the mesh objects' sizes are robosuite's own (``robosuite/models/assets/objects/*.xml``).
+
+On a table of several objects the first is placed as a lone object is (uniformly in the scene's placement range,
+a uniform yaw); every later one beside an earlier one, :data:`NEIGHBOUR_GAP_M` from it, measured between their
+collision geoms by MuJoCo itself (``mj_geomDistance``: a mesh's convex hull, not a bounding circle, which would
+leave a box's faces centimetres apart), so that every object has a neighbour it touches or nearly touches.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 #: Every kind an episode may draw, with equal probability.
 KINDS = ("box", "cylinder", "can", "bottle", "cereal", "milk", "lemon", "bread")
+
+#: The most objects one table holds (``--objects-per-scene``).
+MAX_OBJECTS_PER_SCENE = 4
+#: The gap (metres, between collision geoms) that a later object of a cluttered table is placed at from the earlier
+#: one it stands beside: drawn uniformly, so neighbours touch or nearly touch and a finger rarely fits between them.
+NEIGHBOUR_GAP_M = (0.001, 0.005)
+#: Draws (anchor, heading, yaw, gap) tried for one later object before the table is refused as too crowded.
+PLACEMENT_TRIES = 200
 
 #: Half-extents of a box, metres: x, y in [0.015, 0.03] (a 3–6 cm footprint), z in [0.02, 0.045].
 BOX_HALF_MIN = (0.015, 0.015, 0.02)
@@ -83,3 +100,89 @@ def make_object(spec: ObjectSpec, name: str = "target"):
         "bread": BreadObject,
     }
     return meshes[spec.kind](name=name)
+
+
+def object_name(index: int) -> str:
+    """The MuJoCo name of a table's ``index``-th object: ``target`` for the first (a lone object's name, which
+    robosuite's ``Lift`` references), ``object1``, ``object2``, … after it."""
+    return "target" if index == 0 else f"object{index}"
+
+
+def _geom_ids(sim, obj) -> list[int]:
+    return [sim.model.geom_name2id(name) for name in obj.contact_geoms]
+
+
+def distance_m(sim, first, second) -> float:
+    """The signed distance (metres; negative where they overlap) between two objects' collision geoms at the sim's
+    current kinematics, as far as 0.5 m (beyond that, 0.5)."""
+    import mujoco
+
+    fromto = np.zeros(6)
+    model, data = sim.model._model, sim.data._data
+    return min(
+        mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto)
+        for a in _geom_ids(sim, first)
+        for b in _geom_ids(sim, second)
+    )
+
+
+def nearest_gaps_m(sim, objects: Sequence[Any]) -> list[float]:
+    """Each object's distance (metres, between collision geoms) to its nearest other object; ``[]`` for one."""
+    if len(objects) < 2:
+        return []
+    return [min(distance_m(sim, a, b) for b in objects if b is not a) for a in objects]
+
+
+def _put(sim, obj, xy: NDArray[np.float64], yaw_rad: float, bottom_z: float) -> None:
+    """Stand ``obj`` upright at world ``xy``, turned ``yaw_rad`` about z, its bottom at ``bottom_z``."""
+    import mujoco
+
+    z = bottom_z - obj.bottom_offset[-1]
+    pose = [xy[0], xy[1], z, np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]  # (x, y, z, w, x, y, z)
+    sim.data.set_joint_qpos(obj.joints[0], np.array(pose))
+    mujoco.mj_kinematics(sim.model._model, sim.data._data)
+
+
+def place_beside(
+    sim,
+    objects: Sequence[Any],
+    rng: np.random.Generator,
+    *,
+    x_range: tuple[float, float],
+    y_range: tuple[float, float],
+    bottom_z: float,
+) -> None:
+    """Place ``objects[1:]`` (``objects[0]`` is placed already), each beside an earlier one.
+
+    For each: an earlier object (the anchor), a heading (from the anchor's centre), a yaw and a gap from
+    :data:`NEIGHBOUR_GAP_M` are drawn from ``rng``; the object slides out along the heading (bisection) to the
+    point where it is that gap from the anchor. The place is kept when its centre lies in ``x_range`` × ``y_range``
+    (world metres: where both arms reach) and it keeps that gap's lower bound from every other placed object;
+    else the next draw is tried. ``bottom_z`` is the world height of each object's bottom (the table top plus the
+    drop robosuite's sampler leaves). Raises ``RuntimeError`` after :data:`PLACEMENT_TRIES` draws.
+    """
+    import mujoco
+
+    mujoco.mj_kinematics(sim.model._model, sim.data._data)  # the bodies where their joints were just set
+    for index in range(1, len(objects)):
+        obj, placed = objects[index], objects[:index]
+        for _ in range(PLACEMENT_TRIES):
+            anchor = placed[int(rng.integers(index))]
+            heading = rng.uniform(0.0, 2 * np.pi)
+            yaw = float(rng.uniform(0.0, 2 * np.pi))
+            gap = float(rng.uniform(*NEIGHBOUR_GAP_M))
+            origin = np.array(sim.data.get_body_xpos(anchor.root_body)[:2])
+            direction = np.array([np.cos(heading), np.sin(heading)])
+            low, high = 0.0, anchor.horizontal_radius + obj.horizontal_radius + gap + 0.01
+            for _ in range(30):  # the distance grows with the slide: convex hulls, sliding apart
+                middle = (low + high) / 2
+                _put(sim, obj, origin + middle * direction, yaw, bottom_z)
+                low, high = (middle, high) if distance_m(sim, obj, anchor) < gap else (low, middle)
+            centre = origin + high * direction
+            _put(sim, obj, centre, yaw, bottom_z)
+            inside = x_range[0] <= centre[0] <= x_range[1] and y_range[0] <= centre[1] <= y_range[1]
+            beside = abs(distance_m(sim, obj, anchor) - gap) < 5e-4  # not so where a slide never met the anchor
+            if inside and beside and min(distance_m(sim, obj, other) for other in placed) >= NEIGHBOUR_GAP_M[0] * 0.99:
+                break
+        else:
+            raise RuntimeError(f"no place beside the others for object {index} in {PLACEMENT_TRIES} draws")

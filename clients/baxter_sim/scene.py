@@ -1,4 +1,5 @@
-"""A simulated Baxter at a table with one seeded object, seen by a head camera: ``BaxterScene(seed)``.
+"""A simulated Baxter at a table with seeded objects, seen by a head camera: ``BaxterScene(seed)`` (one object),
+``BaxterScene(seed, objects_per_scene=n)`` (a cluttered table of n, each beside another: :mod:`.objects`).
 
 Frames (all right-handed, metres):
 
@@ -9,7 +10,12 @@ Frames (all right-handed, metres):
 
 The head camera is added to the arena (Baxter's model has none): at :data:`CAMERA_POS`, looking at
 :data:`CAMERA_TARGET`, so its optical axis is ~24° off vertical. Before a capture both arms are parked out of its
-view, so the detector sees only the table and the object.
+view, so the detector sees only the table and the objects.
+
+On a cluttered table an object the robot lifted and held is **teleported off the table** after the judgement
+(:meth:`BaxterScene.put_aside`: onto the floor beyond the camera's view, :data:`ASIDE_WORLD`), not carried: the
+grasp has been judged by then, and a carried object swung through the scene would only add collisions that are no
+part of the grasp. The arm then opens and goes back to its park (:meth:`BaxterScene.park`).
 """
 
 from __future__ import annotations
@@ -22,7 +28,15 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from clients.baxter_sim.objects import ObjectSpec, draw_object, make_object
+from clients.baxter_sim.objects import (
+    MAX_OBJECTS_PER_SCENE,
+    ObjectSpec,
+    draw_object,
+    make_object,
+    nearest_gaps_m,
+    object_name,
+    place_beside,
+)
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless (Mesa EGL, no GPU); osmesa did not work here
 
@@ -44,6 +58,15 @@ PARK_SWING_RAD = 0.8
 #: robot than x = −0.06 the top-down wrist runs into Baxter's body (measured: 3 of 12 reaches missed at x = −0.1).
 OBJECT_X_RANGE = (-0.06, 0.10)
 OBJECT_Y_RANGE = (-0.10, 0.10)
+#: The drop (metres) above the table that objects are placed at, and settle from (robosuite's sampler's z_offset).
+DROP_M = 0.01
+#: Where a put-aside object goes (world metres): on the floor, 1.5 m to the table's left, far outside the head
+#: camera's view (~29° either side of its axis) and both arms' reach; the k-th object 0.3 m further along x.
+ASIDE_WORLD = np.array([-0.3, 1.5, 0.0])
+#: The table's half extents (world x, y metres, robosuite's Lift: 0.8 × 0.8 m): an object whose centre is outside,
+#: or lower than the table top less :data:`OFF_TABLE_DROP_M`, has left the table.
+TABLE_HALF_M = 0.4
+OFF_TABLE_DROP_M = 0.03
 
 
 def look_at_quat_wxyz(position: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -80,9 +103,9 @@ class Capture(NamedTuple):
     camera_to_base: NDArray[np.float64]
 
 
-def _lift_class():
-    """robosuite's ``Lift`` with its cube swapped for a seeded object and a head camera added (built lazily:
-    robosuite is importable only in the sim's venv)."""
+def _lift_class(objects_per_scene: int = 1):
+    """robosuite's ``Lift`` with its cube swapped for ``objects_per_scene`` seeded objects and a head camera added
+    (built lazily: robosuite is importable only in the sim's venv)."""
     logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
     from robosuite.environments.manipulation.lift import Lift
     from robosuite.models.arenas import TableArena
@@ -90,10 +113,12 @@ def _lift_class():
     from robosuite.utils.placement_samplers import UniformRandomSampler
 
     class BaxterLift(Lift):
-        """``Lift`` for Baxter whose object is drawn from ``self.rng`` at every model (re)load. Keeping Lift's
-        attribute name ``cube`` keeps its observables and references working."""
+        """``Lift`` for Baxter whose objects are drawn from ``self.rng`` at every model (re)load. Keeping Lift's
+        attribute name ``cube`` (the first object) keeps its observables and references working; ``clutter`` holds
+        them all, the first first."""
 
         object_spec: ObjectSpec
+        object_specs: tuple[ObjectSpec, ...]
 
         def _load_model(self):
             # Lift's own _load_model would build its cube; go to ManipulationEnv's (the robots) and do the rest here.
@@ -111,7 +136,10 @@ def _lift_class():
                 camera_attribs={"fovy": str(CAMERA_FOVY_DEG)},
             )
             self.object_spec = draw_object(self.rng)
+            self.object_specs = (self.object_spec, *(draw_object(self.rng) for _ in range(objects_per_scene - 1)))
             self.cube = make_object(self.object_spec)
+            later = enumerate(self.object_specs[1:], start=1)
+            self.clutter = [self.cube, *(make_object(spec, object_name(k)) for k, spec in later)]
             self.placement_initializer = UniformRandomSampler(
                 name="ObjectSampler",
                 mujoco_objects=self.cube,
@@ -121,12 +149,26 @@ def _lift_class():
                 ensure_object_boundary_in_range=False,
                 ensure_valid_placement=True,
                 reference_pos=self.table_offset,
-                z_offset=0.01,
+                z_offset=DROP_M,
                 rng=self.rng,
             )
             self.model = ManipulationTask(
-                mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots], mujoco_objects=self.cube
+                mujoco_arena=arena,
+                mujoco_robots=[r.robot_model for r in self.robots],
+                mujoco_objects=self.cube if objects_per_scene == 1 else self.clutter,
             )
+
+        def _reset_internal(self):
+            super()._reset_internal()  # places the first object (Lift's sampler holds only it)
+            if len(self.clutter) > 1:
+                place_beside(
+                    self.sim,
+                    self.clutter,
+                    self.rng,
+                    x_range=(OBJECT_X_RANGE[0] + self.table_offset[0], OBJECT_X_RANGE[1] + self.table_offset[0]),
+                    y_range=(OBJECT_Y_RANGE[0] + self.table_offset[1], OBJECT_Y_RANGE[1] + self.table_offset[1]),
+                    bottom_z=self.table_offset[2] + DROP_M,
+                )
 
     return BaxterLift
 
@@ -150,23 +192,31 @@ def nearest_symmetric(closing_xy: NDArray[np.float64], current: NDArray[np.float
 
 
 class BaxterScene:
-    """Baxter (both arms, Rethink electric grippers) at robosuite's table, with one object drawn from ``seed``.
+    """Baxter (both arms, Rethink electric grippers) at robosuite's table, with ``objects_per_scene`` objects
+    drawn from ``seed`` (one by default).
 
-    ``reset(seed)`` draws the next episode's object and pose (the model is rebuilt: the kind may change);
+    ``reset(seed)`` draws the next episode's objects and poses (the model is rebuilt: the kinds may change);
     ``capture()`` renders the head camera; ``execute(pose_base, opening_m)`` runs a grasp
-    (:mod:`clients.baxter_sim.grasping`). Actions are 14 numbers: the right arm's absolute world pose 0:6
-    (position, rotation vector), the left arm's 6:12, then the right and left grippers (−1 open, +1 closed).
+    (:mod:`clients.baxter_sim.grasping`); on a cluttered table ``put_aside(indices)`` and ``park()`` clear up after
+    it and ``on_table()`` says which objects are left. Actions are 14 numbers: the right arm's absolute world pose
+    0:6 (position, rotation vector), the left arm's 6:12, then the right and left grippers (−1 open, +1 closed).
     """
 
-    def __init__(self, seed: int, *, width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT) -> None:
+    def __init__(
+        self, seed: int, *, objects_per_scene: int = 1, width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT
+    ) -> None:
         from robosuite.controllers import load_composite_controller_config
+
+        if not 1 <= objects_per_scene <= MAX_OBJECTS_PER_SCENE:
+            raise ValueError(f"objects_per_scene must be in 1..{MAX_OBJECTS_PER_SCENE}, got {objects_per_scene}")
 
         config = load_composite_controller_config(robot="Baxter")
         for arm in ("right", "left"):
             # Absolute world-frame targets: the grasp pose is a place, not a velocity. kp 300 tracks within ~7 mm.
             config["body_parts"][arm].update(input_type="absolute", input_ref_frame="world", kp=300)
         self.width, self.height = width, height
-        self.env = _lift_class()(
+        self.objects_per_scene = objects_per_scene
+        self.env = _lift_class(objects_per_scene)(
             robots="Baxter",
             controller_configs=config,
             has_renderer=False,
@@ -183,7 +233,8 @@ class BaxterScene:
     # --- the episode ---------------------------------------------------------------------------------------
 
     def reset(self, seed: int) -> ObjectSpec:
-        """A new episode: the object drawn from ``seed``, both arms parked out of view, the object settled."""
+        """A new episode: the objects drawn from ``seed``, both arms parked out of view, the objects settled;
+        returns the first object's spec (all: :attr:`object_specs`)."""
         self.seed = seed
         self.env.rng = np.random.default_rng(seed)
         self._free_render_context()
@@ -196,6 +247,9 @@ class BaxterScene:
         self.gripper_models = robot.gripper
         self.object = self.env.cube
         self.object_body_id = self.env.cube_body_id
+        self.objects = list(self.env.clutter)
+        self.object_body_ids = [self.env.sim.model.body_name2id(o.root_body) for o in self.objects]
+        self.put_aside_indices: list[int] = []
         park_right = READY_RIGHT + np.array([-PARK_SWING_RAD, 0, 0, 0, 0, 0, 0])
         sim = self.env.sim
         # The robot starts parked (robosuite itself starts each episode by setting the joints to a posture).
@@ -205,6 +259,7 @@ class BaxterScene:
         for arm, ready in (("right", READY_RIGHT), ("left", READY_RIGHT * MIRROR)):
             robot.composite_controller.part_controllers[arm].update_initial_joints(ready)
         self.targets = {arm: self.eef_pose(arm) for arm in ("right", "left")}
+        self.parked = dict(self.targets)
         self.gripper_action = {"right": -1.0, "left": -1.0}
         self.hold(10)  # the object settles on the table
         self.last_capture: Capture | None = None
@@ -213,6 +268,47 @@ class BaxterScene:
     @property
     def object_spec(self) -> ObjectSpec:
         return self.env.object_spec
+
+    @property
+    def object_specs(self) -> tuple[ObjectSpec, ...]:
+        """Every object's spec, in the order of :attr:`objects` (the first is :attr:`object_spec`)."""
+        return self.env.object_specs
+
+    def put_aside(self, indices: list[int]) -> None:
+        """Teleport the objects ``indices`` (of :attr:`objects`) off the table, at rest on the floor beside it
+        (:data:`ASIDE_WORLD`); for a lifted object, once its grasp has been judged."""
+        sim = self.env.sim
+        for index in indices:
+            obj = self.objects[index]
+            where = ASIDE_WORLD + np.array([0.3 * index, 0.0, 0.005 - obj.bottom_offset[-1]])
+            sim.data.set_joint_qpos(obj.joints[0], np.concatenate([where, [1.0, 0.0, 0.0, 0.0]]))
+            sim.data.set_joint_qvel(obj.joints[0], np.zeros(6))
+            self.put_aside_indices.append(int(index))
+        sim.forward()
+
+    def park(self) -> None:
+        """Both grippers open and both arms back at their parked pose, out of the camera's view
+        (:func:`clients.baxter_sim.grasping.retreat`)."""
+        from clients.baxter_sim.grasping import retreat
+
+        retreat(self)
+
+    def on_table(self) -> list[int]:
+        """The indices of the objects still on the table: not put aside, centre over the table, not dropped below
+        its top by more than :data:`OFF_TABLE_DROP_M`."""
+        positions = self.object_positions()
+        return [
+            k
+            for k, (x, y, z) in enumerate(positions)
+            if k not in self.put_aside_indices
+            and max(abs(x), abs(y)) < TABLE_HALF_M
+            and z > TABLE_TOP_Z - OFF_TABLE_DROP_M
+        ]
+
+    def neighbour_gaps_m(self) -> list[float]:
+        """Each object's distance (metres, between collision geoms; ≤ 0 touching) to its nearest other object;
+        ``[]`` with one object."""
+        return nearest_gaps_m(self.env.sim, self.objects)
 
     def step(self) -> None:
         """One control step (50 ms at 20 Hz) towards ``self.targets`` with ``self.gripper_action``."""
@@ -238,8 +334,16 @@ class BaxterScene:
         return np.array(data.site_xpos[site]), np.array(data.site_xmat[site]).reshape(3, 3)
 
     def object_position(self) -> NDArray[np.float64]:
-        """The object's body origin in world, metres."""
+        """The (first) object's body origin in world, metres."""
         return np.array(self.env.sim.data.body_xpos[self.object_body_id])
+
+    def object_positions(self) -> NDArray[np.float64]:
+        """Every object's body origin in world, metres, (N, 3) in the order of :attr:`objects`."""
+        return np.array(self.env.sim.data.body_xpos[self.object_body_ids])
+
+    def object_up_axes(self) -> NDArray[np.float64]:
+        """Every object's body z axis in world (unit vectors, (N, 3)): upright objects start with (0, 0, 1)."""
+        return np.array(self.env.sim.data.body_xmat[self.object_body_ids]).reshape(-1, 3, 3)[:, :, 2]
 
     def base_to_world(self) -> NDArray[np.float64]:
         """4 × 4 pose of the robot's base body in world (measured: translation (−0.66, 0, 0.924), no rotation)."""

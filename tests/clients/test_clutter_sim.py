@@ -1,0 +1,145 @@
+"""Cluttered tables in the simulator, run in its own venv (``.venv-sim``) through a subprocess: a seeded table of
+three objects (placed beside each other, in reach, the same for the same seed; one put aside and the arms parked
+out of view), the lone object of a few seeds exactly where it was before tables of several existed, and one table
+cleared against the service on its default model (``clients.robot_client --objects-per-scene 2``, ~40 s). Skipped,
+with the reason, where the sim venv is missing or cannot render."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+#: The outcome causes (clients/baxter_sim/grasping.py, which imports robosuite's scene: not importable here).
+CAUSES = {"success", "no_detection", "unreachable", "collision", "slip", "miss"}
+REPO = Path(__file__).resolve().parents[2]
+SIM_PYTHON = REPO / ".venv-sim" / "bin" / "python"
+
+#: A lone object per seed as the scene placed it before ``objects_per_scene`` (kind, settled world position in
+#: metres), measured with the code of commit 95bb5ed: a table of one must keep them.
+LONE_OBJECTS = {
+    1000: ("cylinder", [0.044439165021211674, 0.07979295058720115, 0.8323308841159329]),
+    1003: ("can", [-0.041626128217345584, 0.007037168253665361, 0.8400712949599556]),
+    1007: ("box", [-0.0062203740350645345, 0.026850840722472142, 0.8246766287964633]),
+}
+
+ROBOT_PIXELS = """
+def robot_pixels(scene):
+    seg, model = scene.segmentation(), scene.env.sim.model
+    bodies = [b for b in range(model.nbody) if (model.body_id2name(b) or "").startswith(("robot0_", "gripper0_"))]
+    return int(sum((seg == b).sum() for b in bodies))
+"""
+
+TABLE_FACTS = (
+    ROBOT_PIXELS
+    + """
+import json
+from clients.baxter_sim.scene import BaxterScene, OBJECT_X_RANGE, OBJECT_Y_RANGE
+facts = []
+with BaxterScene(1003, objects_per_scene=3) as scene:
+    for seed in (1003, 1003, 1010):
+        scene.reset(seed)
+        facts.append({
+            "kinds": [s.kind for s in scene.object_specs],
+            "positions": scene.object_positions().tolist(),
+            "gaps_m": scene.neighbour_gaps_m(),
+            "on_table": scene.on_table(),
+            "robot_pixels": robot_pixels(scene),
+            "ranges": [OBJECT_X_RANGE, OBJECT_Y_RANGE],
+        })
+    scene.put_aside([1])
+    scene.park()
+    facts.append({"on_table": scene.on_table(), "robot_pixels": robot_pixels(scene)})
+print(json.dumps(facts))
+"""
+)
+
+LONE_FACTS = """
+import json
+from clients.baxter_sim.scene import BaxterScene
+facts = {}
+with BaxterScene(1000) as scene:
+    for seed in (1000, 1003, 1007):
+        spec = scene.reset(seed)
+        facts[seed] = [spec.kind, scene.object_position().tolist(), [s.kind for s in scene.object_specs]]
+print(json.dumps(facts))
+"""
+
+
+def _in_sim_venv(*args: str, timeout_s: float = 120) -> subprocess.CompletedProcess:
+    """``python args…`` in the sim's venv; skips (with the reason) where there is none or it cannot render."""
+    if not (REPO / ".venv-sim" / ".installed").exists():
+        pytest.skip(f"no sim venv at {SIM_PYTHON.parent.parent} (make .venv-sim/.installed builds it; it needs PyPI)")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["MUJOCO_GL"] = "egl"
+    command = [str(SIM_PYTHON), *args]
+    done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout_s, check=False)
+    if done.returncode != 0 and "EGL" in done.stderr:
+        pytest.skip(f"the sim venv cannot render headless here: {done.stderr.strip().splitlines()[-1]}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done
+
+
+def _last_json(done: subprocess.CompletedProcess):
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def tables() -> list[dict]:
+    return _last_json(_in_sim_venv("-c", TABLE_FACTS))
+
+
+def test_a_table_of_three_in_reach_with_touching_neighbours(tables: list[dict]) -> None:
+    for table in tables[:3]:
+        assert len(table["kinds"]) == 3 and table["on_table"] == [0, 1, 2]
+        (x_low, x_high), (y_low, y_high) = table["ranges"]
+        # Placed in the reachable range; the drop to the table may move an object a few millimetres.
+        assert all(
+            x_low - 0.005 <= x <= x_high + 0.005 and y_low - 0.005 <= y <= y_high + 0.005
+            for x, y, _ in table["positions"]
+        )
+        # Every object stands beside another: a few millimetres apart or touching, and none inside another.
+        assert all(-0.002 <= gap <= 0.008 for gap in table["gaps_m"]), table["gaps_m"]
+        assert table["robot_pixels"] == 0
+
+
+def test_the_same_seed_makes_the_same_table(tables: list[dict]) -> None:
+    first, again, other = tables[:3]
+    assert (first["kinds"], first["positions"]) == (again["kinds"], again["positions"])
+    assert first["positions"] != other["positions"]
+
+
+def test_an_object_put_aside_leaves_the_table_and_the_arms_park_out_of_view(tables: list[dict]) -> None:
+    assert tables[3] == {"on_table": [0, 2], "robot_pixels": 0}
+
+
+def test_a_lone_object_is_where_it_always_was() -> None:
+    facts = _last_json(_in_sim_venv("-c", LONE_FACTS))
+    for seed, (kind, position) in LONE_OBJECTS.items():
+        got_kind, got_position, kinds = facts[str(seed)]
+        assert (got_kind, kinds) == (kind, [kind])
+        assert got_position == pytest.approx(position, abs=1e-6)
+
+
+def test_one_table_cleared_against_the_service(tmp_path: Path) -> None:
+    if not (REPO / ".venv" / "bin" / "uvicorn").exists():
+        pytest.skip("--spawn-service needs the service's venv (.venv)")
+    _in_sim_venv(
+        "-m", "clients.robot_client", "--spawn-service", "--objects-per-scene", "2", "--episodes", "1",
+        "--seed", "1001", "--out", str(tmp_path), timeout_s=300,
+    )  # fmt: skip
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary_clutter.json", "table_1001.png"]
+    summary = json.loads((tmp_path / "summary_clutter.json").read_text())
+    assert (summary["objects_per_scene"], summary["max_objects"], summary["selection"]) == (2, 2, "service")
+    assert summary["tables"] == 1 and 1 <= summary["attempts"] <= 4
+    (table,) = summary["per_table"]
+    assert table["seed"] == 1001 and len(table["kinds"]) == 2
+    assert sorted(table["removed"] + table["left"] + table["fell"]) == [0, 1]
+    for attempt in table["attempts"]:
+        assert attempt["cause"] in CAUSES
+        assert attempt["object"] in ({None} if attempt["cause"] == "no_detection" else {0, 1})
+    assert summary["successes"] == sum(a["cause"] == "success" for a in table["attempts"])
+    assert summary["grasp_latency_ms_p50"] is not None
