@@ -19,7 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "reports" / "studies" / "executable"
 DATA = ROOT.parent / "shared" / "data"
-RECIPES = {"v0006": {"geometric_ranking": False}, "second_stage": {}}
+RECIPES = {"v0006": {"geometric_ranking": False}, "second_stage": {"geometric_ranking": True}}
 SEEDS = (0, 1, 2)
 REAL = ("cornell", "jacquard")
 

@@ -360,12 +360,13 @@ class GraspDetector:
         score = ranking_probability(forest, candidates.scores, self.first_step_weight)
         if self.config.nudge.top:
             candidates, forest, score = self._nudged(view.frame, maps, candidates, forest, score, plan.sizes_px)
-        _, shape, checker = self.ranking_shape(frame, target, gripper)
-        frame_params = candidates.params if view.identity else view.to_frame(candidates.params)
         ranker = self.model.geometric_ranker if self.config.geometric_ranking else None
-        profiles = strip_profiles(shape, frame_params)
-        if ranker is not None:
-            score = ranker.score(score, profiles.features)
+        if ranker is None:  # (the profiles and the object's top are the second stage's inputs alone)
+            checker = GraspChecker(frame, ObjectShape.of(target.mask), target.objects, gripper, self.config.checks)
+        else:
+            _, shape, checker = self.ranking_shape(frame, target, gripper)
+            frame_params = candidates.params if view.identity else view.to_frame(candidates.params)
+            score = ranker.score(score, strip_profiles(shape, frame_params).features)
         probability = score if self.calibration is None else self.calibration(score)
         order = np.lexsort((-candidates.scores, -score))
         shown = candidates.params

@@ -150,8 +150,10 @@ class TrainingConfig:
     calibration: CalibrationMethod = "platt"
     # The ranking's learnt second stage over the blend and each rectangle's geometry against the object
     # (app.core.geometric_ranking), fitted in the ranking study (ranking_folds ≥ 2) on out-of-fold candidates, the
-    # robot's trials' tried rectangles included; false: the recipe of v0006 and before.
-    geometric_ranking: bool = True
+    # robot's trials' tried rectangles included. Off by default: on the shipped data it ranked the study's own
+    # out-of-fold candidates worse at top-1 than the blend (0.828 against 0.860 of 93 labelled images), and the
+    # simulator's service top-1 was 54 against 55 of 60 tuning seeds (reports/studies/executable/).
+    geometric_ranking: bool = False
 
     def __post_init__(self) -> None:
         """Values a run could only fail on later (a job minutes in), refused when the config is made."""

@@ -64,3 +64,26 @@ def test_when_every_candidate_is_vetoed_the_best_come_back_saying_why(detector, 
     detection = detector.detect(scene, top_k=3, gripper=tiny)
     assert detection.objects[0].all_vetoed
     assert all(g.check is not None and g.check.vetoed for g in detection.grasps)
+
+
+def test_a_model_with_a_second_stage_ranks_by_it(scene) -> None:
+    """The learnt second stage (off by default in training) replaces the blend as the ranking score; the config's
+    ``geometric_ranking=False`` ranks by the blend as models without one do."""
+    from app.core.detection import ranking_probability
+    from app.core.detector import DetectorConfig
+    from app.core.geometric_ranking import GeometricRanker
+    from app.core.strip_profile import FEATURE_NAMES
+
+    model = make_grasp_model(5, n_trees=8)
+    weights = np.zeros(1 + len(FEATURE_NAMES))
+    weights[1 + FEATURE_NAMES.index("offset_major")] = -8.0  # a stage that wants grasps through the middle
+    model.geometric_ranker = GeometricRanker(weights=weights, bias=2.0)
+    ranked = GraspDetector(model).detect(scene, top_k=4)
+    plain = GraspDetector(model, DetectorConfig(geometric_ranking=False)).detect(scene, top_k=4)
+    for grasp in plain.grasps:
+        blend = ranking_probability(np.array([grasp.forest_probability]), np.array([grasp.first_step_score]), 0.075)
+        assert grasp.ranking_score == pytest.approx(float(blend[0]))
+    scores = [g.ranking_score for g in ranked.grasps]
+    assert scores == sorted(scores, reverse=True)
+    assert [g.ranking_score for g in ranked.grasps] != [g.ranking_score for g in plain.grasps]
+    assert all(0 < s < 1 for s in scores)

@@ -126,7 +126,7 @@ def test_the_second_stage_learns_from_the_tries_alone_of_a_robots_trials(samples
         return result
 
     monkeypatch.setattr(ranking_oof, "out_of_fold", recording)
-    choice = choose_ranking(rows, trials, SMALL, 2)
+    choice = choose_ranking(rows, trials, dataclasses.replace(SMALL, geometric_ranking=True), 2)
     assert choice is not None and choice.geometric_ranker is not None
     assert sorted(i.sample_id for i in found) == ["s0", "s1", "s2", "s3", "s4", "s5"]
     assert choice.images == 4  # the weight and the calibration: the labellers' images
