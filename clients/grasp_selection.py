@@ -1,30 +1,17 @@
-"""The robot's own choice among the service's top-k rectangles, from its own depth frame: ``choose(capture, result)``.
+"""The robot's side of choosing a grasp: what only a robot knows, on top of the service's own ranking.
 
-Why this is legitimate: every input is what a real robot has at the moment it asks — the frame it sent (depth in
-metres, the intrinsics), its own ``camera_to_base``, its gripper's widest opening and finger size, and the
-service's answer. Nothing is read from a simulator: no object pose, size, kind or segmentation. The table is found
-in the frame itself (the most common height in the base frame), the object as what stands above it.
+``choose(capture, result)`` walks the service's grasps in its order (it re-centres them on the object, checks them
+against the gripper in metres and vetoes what the gripper cannot execute: ``app/core/grasp_checks.py``) and takes
+the first the robot can reach: its grasp centre in the robot's base frame within :data:`REACH_BASE_M` (a box of the
+table both of Baxter's arms reach top-down; nearer the body the wrist runs into the torso). The best grasp's pose is
+the service's own (``pose_base``); another's is built here from the robot's own depth frame
+(:func:`as_drawn` of its re-centred rectangle). When none is reachable the service's best is used as it came.
 
-Why it is needed: the service ranks rectangles by how much they look like a grasp in Cornell's images; its top
-probabilities on one object differ by a percent or two, and its top-1 often sits on a corner or a tip, or spans a
-side wider than the gripper opens. The robot knows what the service cannot: where its fingers go. For each of the
-top-k rectangles, in the table plane (base frame, metres):
+Also here, because the trial collection (:mod:`clients.baxter_sim.collect`) executes rectangles as the service
+would: :class:`TableView` (the frame as the robot sees its table, base frame) and :func:`as_drawn`.
 
-* the **strip** is the object's points within :data:`STRIP_HALF_M` of the rectangle's centre line (the closing
-  axis through its centre) — the part of the object the pads would close on; with fewer than
-  :data:`MIN_STRIP_POINTS` of them between the open fingers the rectangle is beside the object (it grasps air);
-* the grasp is **recentred** along its closing axis on the strip's middle (a parallel gripper closing off-centre
-  pushes the object before it holds it), and kept only when the strip's width leaves :data:`CLEARANCE_M` between
-  each side and a fully open finger — i.e. the fingers can descend beside the object onto free table;
-* the kept grasps are ranked by the distance of their recentred centre to the object's centroid (a grasp through
-  the middle neither slips off a tip nor tips the object on lifting), plus :data:`WIDTH_WEIGHT` times the strip's
-  width (of two grasps through the middle, the narrower closes across the object's short axis, where a rounded
-  loaf is squeezed out of the pads less often: see :data:`WIDTH_WEIGHT`), with the service's probability breaking
-  near-ties (:data:`PROBABILITY_WEIGHT_M` metres per unit of probability).
-
-When no rectangle passes, the service's best is used as it came (``fallback``). The chosen grasp becomes a
-base-frame pose here (the service gives a pose for its best rectangle only): its centre, its closing axis in the
-table plane, and the strip's top.
+The demo client's earlier re-ranking of the top-k by its own centring rule is :mod:`clients.legacy_selection`,
+kept as the baseline the service's ranking is compared with.
 """
 
 from __future__ import annotations
@@ -40,20 +27,10 @@ from numpy.typing import NDArray
 MAX_OPENING_M = 0.079
 #: Half the width (metres, along the jaw) of the object strip the pads close on: a pad is ~2 cm wide.
 STRIP_HALF_M = 0.012
-#: Free table (metres) wanted between each side of the strip and a fully open pad.
-CLEARANCE_M = 0.006
 #: A point this far (metres) above the table is the object's.
 OBJECT_HEIGHT_M = 0.006
-#: The band (metres below the object's highest point) whose points give its centre.
-TOP_BAND_M = 0.015
 #: Fewer object points than this in the strip: the rectangle is beside the object.
 MIN_STRIP_POINTS = 15
-#: How many metres of distance to the centroid one unit of the service's probability is worth.
-PROBABILITY_WEIGHT_M = 0.02
-#: Metres of distance to the centroid that one metre of strip width costs: 1 cm wider weighs as 5 mm further out.
-#: Chosen on the tuning seeds 1000–1099 only (their loaves of bread; the runs are in reports/sim/tuning/README.md):
-#: a larger weight starts to prefer thin strips across an object's corner.
-WIDTH_WEIGHT = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,34 +121,6 @@ def strip_of(
     return along, strip, strip & (np.abs(along) < MAX_OPENING_M / 2)
 
 
-def assess(view: TableView, grasp: Any, points: NDArray[np.float64], centroid: NDArray[np.float64]):
-    """One rectangle in the table plane: ``(chosen grasp or None, why not)``."""
-    centre = view.point_at(grasp.x, grasp.y)
-    axis = closing_axis_base(view, grasp)
-    if centre is None or axis is None:
-        return None, "no depth at the rectangle"
-    along, strip, between = strip_of(points, centre, axis)
-    if np.count_nonzero(between) < MIN_STRIP_POINTS:
-        return None, "beside the object"
-    low, high = np.percentile(along[strip], [1, 99])
-    width = float(high - low)
-    if width > MAX_OPENING_M - 2 * CLEARANCE_M:
-        return None, f"the object is {width * 100:.1f} cm across the closing axis"
-    middle = centre[:2] + axis[:2] * (low + high) / 2
-    top = float(np.percentile(points[strip, 2], 95))
-    distance = float(np.linalg.norm(middle - centroid[:2]))
-    chosen = ChosenGrasp(
-        position_m=np.array([middle[0], middle[1], top]),
-        closing_axis=axis,
-        opening_m=width,
-        index=None,
-        probability=float(grasp.probability),
-        reason="robot",
-        centroid_distance_m=distance,
-    )
-    return chosen, ""
-
-
 def as_drawn(view: TableView, grasp: Any) -> ChosenGrasp | None:
     """The rectangle executed as the service drew it, for labelling it by its outcome
     (:mod:`clients.baxter_sim.collect`): centred where it is, closing along its axis, the gripper fully open, at
@@ -197,46 +146,48 @@ def as_drawn(view: TableView, grasp: Any) -> ChosenGrasp | None:
     )
 
 
-def top_centroid(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The mean of the object's points within :data:`TOP_BAND_M` of its highest (the 99th percentile): seen
-    obliquely, a tall object's side facing the camera holds as many points as its top, all on one edge of its
-    footprint, and would pull a plain mean off the middle."""
-    top = np.percentile(points[:, 2], 99)
-    return points[points[:, 2] > top - TOP_BAND_M].mean(axis=0)
+#: Where the robot reaches a top-down grasp, base frame, metres: (x min, x max), (y min, y max), (z min, z max).
+#: The simulated Baxter's objects stand at base x 0.60–0.76, y −0.10–0.10 (``clients/baxter_sim/scene.py``); nearer
+#: than base x 0.55 the top-down wrist runs into its body, and both arms reach ±0.35 m across.
+REACH_BASE_M = ((0.55, 0.95), (-0.35, 0.35), (-0.3, 0.4))
+
+
+def reachable(position_base: NDArray[np.float64]) -> bool:
+    """Whether a grasp centre (base frame, metres) lies in :data:`REACH_BASE_M`."""
+    return all(low <= float(v) <= high for v, (low, high) in zip(position_base, REACH_BASE_M, strict=True))
 
 
 def choose(capture: Any, result: Any) -> ChosenGrasp:
-    """The grasp the robot executes, from the service's ``result.grasps`` and the robot's own ``capture`` (rgb,
-    depth_m, intrinsics, camera_to_base); the service's best pose when no rectangle passes (see the module)."""
+    """The grasp the robot executes: the first of the service's ``result.grasps``, in its order, that is not vetoed
+    and whose centre the robot can reach (see the module docstring), from the robot's ``capture`` (rgb, depth_m,
+    intrinsics, camera_to_base)."""
     _, depth_m, intrinsics, camera_to_base = capture
-    view = TableView.from_capture(depth_m, intrinsics, camera_to_base)
-    points = view.object_points()
-    fallback = _service_best(result, "fallback: " + ("no object above the table" if len(points) == 0 else "none fits"))
-    if len(points) == 0:
-        return fallback
-    centroid = top_centroid(points)
-    best: tuple[float, ChosenGrasp] | None = None
+    view = None
     for index, grasp in enumerate(result.grasps):
-        chosen, _ = assess(view, grasp, points, centroid)
-        if chosen is None:
+        checks = getattr(grasp, "checks", None) or {}
+        if checks.get("vetoed"):
             continue
-        score = chosen.centroid_distance_m - PROBABILITY_WEIGHT_M * chosen.probability + WIDTH_WEIGHT * chosen.opening_m
-        if best is None or score < best[0]:
-            best = (score, _with_index(chosen, index))
-    return fallback if best is None else best[1]
+        if index == 0 and result.pose_base is not None:
+            pose = service_best(result, "robot: the service's best, reachable", index=0)
+        else:
+            view = view or TableView.from_capture(depth_m, intrinsics, camera_to_base)
+            drawn = as_drawn(view, grasp.executed if hasattr(grasp, "executed") else grasp)
+            if drawn is None:
+                continue
+            pose = ChosenGrasp(**{**drawn.__dict__, "index": index, "reason": f"robot: the service's rank {index}"})
+        if reachable(pose.position_m):
+            return pose
+    return service_best(result, "fallback: no grasp the robot can reach")
 
 
-def _with_index(chosen: ChosenGrasp, index: int) -> ChosenGrasp:
-    return ChosenGrasp(**{**chosen.__dict__, "index": index, "reason": f"robot: rectangle {index} of the top-k"})
-
-
-def _service_best(result: Any, reason: str) -> ChosenGrasp:
+def service_best(result: Any, reason: str, index: int | None = None) -> ChosenGrasp:
+    """The service's best grasp as it came: its base-frame pose (``result.pose_base``) and probability."""
     pose = result.pose_base
     return ChosenGrasp(
         position_m=np.asarray(pose.position_m, dtype=np.float64),
         closing_axis=np.asarray(pose.closing_axis, dtype=np.float64),
         opening_m=float(pose.opening_m),
-        index=None,
+        index=index,
         probability=float(result.best.probability),
         reason=reason,
     )

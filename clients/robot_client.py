@@ -7,10 +7,12 @@ runs episodes on the simulated Baxter (:mod:`clients.baxter_sim`, in the sim's v
 Each episode: reset, capture, ``POST /grasp`` (intrinsics, ``camera_to_base``, ``gripper=rethink_electric``),
 choose the grasp (``--selection``), execute it, record the outcome.
 
-``--selection robot`` (the default) asks for the top ``--top-k`` rectangles and lets the robot choose among them
-from its own depth frame (:mod:`clients.grasp_selection`: centred on the object, narrow enough for the open
-gripper with room for the fingers beside it) and builds the base-frame pose itself; ``--selection service``
-executes the service's own best pose (``pose_base``) as it comes.
+``--selection service`` (the default) executes the service's own best pose (``pose_base``) as it comes: the service
+re-centres its grasps on the object, checks them against the gripper and vetoes what it cannot execute.
+``--selection robot`` asks for the top ``--top-k`` and takes the first the robot can reach
+(:mod:`clients.grasp_selection`: what only a robot knows, its base frame and reach); ``--selection legacy`` is the
+demo client's earlier re-ranking of the top-k by its own centring rule (:mod:`clients.legacy_selection`), kept as
+the baseline the service's ranking is compared with.
 
 While the service is down, finds no object, answers without a pose, or gives a probability below
 ``--min-probability``, the client waits and polls again with a bounded exponential backoff (:class:`PollPolicy`);
@@ -51,10 +53,11 @@ from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
 from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
 from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
 from clients.grasp_selection import ChosenGrasp, choose
+from clients.legacy_selection import choose_by_centring
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 GRIPPER = "rethink_electric"
-SELECTIONS = ("robot", "service")
+SELECTIONS = ("robot", "service", "legacy")
 #: Rectangles asked for when the robot chooses: the service's top probabilities on one object differ by a percent
 #: or two, so its top 20 hold several positions and angles to choose from.
 ROBOT_TOP_K = 20
@@ -172,9 +175,13 @@ def poll(
 
 
 def select(capture: Any, result: GraspResult, selection: str) -> ChosenGrasp:
-    """The grasp to execute: the service's own best pose, or the robot's choice among the top-k."""
+    """The grasp to execute: the service's own best pose (``service``); the first of the service's top-k that the
+    robot can reach (``robot``, :mod:`clients.grasp_selection`); or the demo client's earlier re-ranking of the top-k
+    by its own centring rule (``legacy``, :mod:`clients.legacy_selection`, kept as a baseline)."""
     if selection == "robot":
         return choose(capture, result)
+    if selection == "legacy":
+        return choose_by_centring(capture, result)
     pose = result.pose_base
     return ChosenGrasp(
         position_m=np.asarray(pose.position_m),
@@ -380,10 +387,13 @@ def main(argv: list[str] | None = None) -> int:
         "--selection",
         choices=SELECTIONS,
         default=None,
-        help="robot: choose among the top-k from the robot's own depth frame; service: the service's best pose "
-        "(default robot with one object per scene, service with several: the only one a cluttered table takes)",
+        help="service: the service's best pose; robot: the first of the service's top-k the robot can reach; legacy: "
+        "the demo client's earlier re-ranking of the top-k (a baseline) (default service; a cluttered table takes "
+        "service alone)",
     )
-    parser.add_argument("--top-k", type=int, default=None, help="rectangles asked for (default 20 robot, 1 service)")
+    parser.add_argument(
+        "--top-k", type=int, default=None, help="rectangles asked for (default 20 robot and legacy, 1 service)"
+    )
     parser.add_argument(
         "--objects-per-scene",
         type=int,
@@ -395,12 +405,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     clutter = args.objects_per_scene > 1
-    if clutter and args.selection == "robot":
+    if clutter and args.selection not in (None, "service"):
         parser.error("a table of several objects executes the service's own pose: --selection service")
-    args.selection = args.selection or ("service" if clutter else "robot")
+    args.selection = args.selection or "service"
     policy = PollPolicy(polls=args.polls, min_probability=args.min_probability)
     seeds = list(range(args.seed, args.seed + args.episodes))
-    top_k = args.top_k or (ROBOT_TOP_K if args.selection == "robot" else 1)
+    top_k = args.top_k or (ROBOT_TOP_K if args.selection in ("robot", "legacy") else 1)
 
     from clients.baxter_sim.clutter import ATTEMPTS_PER_OBJECT, run_tables, summarise_tables  # (it imports this module)
     from clients.baxter_sim.scene import BaxterScene  # robosuite: only in the sim's venv

@@ -1,5 +1,5 @@
 """The robot side's tuning runs: ``python -m clients.baxter_sim.tune --service URL --seeds 1001,1017,1040-1049
-[--set clients.grasp_selection.WIDTH_WEIGHT=0.5 …] [--out FILE.json]``.
+[--set clients.legacy_selection.WIDTH_WEIGHT=0.5 …] [--out FILE.json]``.
 
 Runs the given seeds as :mod:`clients.robot_client` does (robot selection, top 20), with module constants of the
 robot side replaced for this run only (``--set module.CONSTANT=number``, repeatable), and writes one row per
@@ -17,7 +17,7 @@ from pathlib import Path
 
 TUNING_SEEDS = range(1000, 1100)
 #: The modules whose constants ``--set`` may replace.
-TUNABLE_MODULES = ("clients.grasp_selection", "clients.baxter_sim.grasping")
+TUNABLE_MODULES = ("clients.legacy_selection", "clients.baxter_sim.grasping")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     with BaxterScene(seeds[0]) as scene, GraspClient(args.service) as client:
         for seed in seeds:
-            episode = run_episode(scene, client, seed, PollPolicy(), selection="robot", top_k=20)
+            episode = run_episode(scene, client, seed, PollPolicy(), selection="legacy", top_k=20)
             print(episode.line(), flush=True)
             rows.append(
                 {

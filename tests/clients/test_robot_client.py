@@ -148,13 +148,13 @@ def test_writes_the_episode_frames(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["episode_0003_grasp.png", "episode_0003_lift.png"]
 
 
-def test_robot_selection_asks_for_the_top_k_and_falls_back_to_the_service_pose_on_a_bare_table() -> None:
+def test_the_legacy_selection_asks_for_the_top_k_and_falls_back_to_the_service_pose_on_a_bare_table() -> None:
     client, seen = service([(200, answer())])
     scene = FakeScene()
-    episode = run_episode(scene, client, 0, PollPolicy(), sleep=lambda _: None, selection="robot", top_k=20)
+    episode = run_episode(scene, client, 0, PollPolicy(), sleep=lambda _: None, selection="legacy", top_k=20)
     assert b'name="top_k"\r\n\r\n20' in seen[0].content
     # The fake frame is a bare table (flat depth): nothing stands on it, so the robot takes the service's pose.
-    assert episode.selection == "robot" and episode.chosen.startswith("fallback")
+    assert episode.selection == "legacy" and episode.chosen.startswith("fallback")
     assert scene.executed == [(POSE["position_m"], POSE["opening_m"])]
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from clients import grasp_selection
+from clients import legacy_selection as grasp_selection
 from clients.baxter_sim.tune import apply_setting, main, parse_seeds
 
 
@@ -20,7 +20,10 @@ def test_refuses_seeds_outside_the_tuning_range(text: str) -> None:
 
 def test_sets_a_constant_of_a_tunable_module(monkeypatch) -> None:
     monkeypatch.setattr(grasp_selection, "WIDTH_WEIGHT", grasp_selection.WIDTH_WEIGHT)
-    assert apply_setting("clients.grasp_selection.WIDTH_WEIGHT=0.25") == ("clients.grasp_selection.WIDTH_WEIGHT", 0.25)
+    assert apply_setting("clients.legacy_selection.WIDTH_WEIGHT=0.25") == (
+        "clients.legacy_selection.WIDTH_WEIGHT",
+        0.25,
+    )
     assert grasp_selection.WIDTH_WEIGHT == 0.25
 
 
@@ -28,8 +31,8 @@ def test_sets_a_constant_of_a_tunable_module(monkeypatch) -> None:
     ("text", "why"),
     [
         ("app.config.ANYTHING=1", "MODULE one of"),
-        ("clients.grasp_selection.choose=1", "MODULE one of"),
-        ("clients.grasp_selection.NO_SUCH_CONSTANT=1", "has no constant"),
+        ("clients.legacy_selection.choose_by_centring=1", "MODULE one of"),
+        ("clients.legacy_selection.NO_SUCH_CONSTANT=1", "has no constant"),
         ("clients.baxter_sim.grasping.CAUSES=1", "not a number"),
         ("clients.baxter_sim.grasping.OTHER_ARM=1", "not a number"),
     ],
