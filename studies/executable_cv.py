@@ -10,6 +10,7 @@ Each run is ``python -m app.training.evaluate … --folds 5`` (detection as serv
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -53,10 +54,23 @@ def summary() -> dict:
     pooled = {
         recipe: {name: sum(s[name] for s in seeds.values()) for name in REAL} for recipe, seeds in rows.items() if seeds
     }
+    for recipe in pooled:  # the best grasps' ECE over the real images of every seed
+        from app.training.reliability import reliability
+
+        found = [
+            row
+            for seed in SEEDS
+            if (OUT / f"{recipe}_s{seed}" / "images.csv").is_file()
+            for row in csv.DictReader((OUT / f"{recipe}_s{seed}" / "images.csv").open())
+            if row["dataset"] in REAL and row["found"] == "True"
+        ]
+        calibration = reliability([float(r["probability"]) for r in found], [r["correct"] == "True" for r in found])
+        pooled[recipe]["ece_best_grasp"] = round(calibration["ece"], 4)
+        pooled[recipe]["best_grasps"] = len(found)
     result = {"per_seed": rows, "pooled": pooled, "seeds": list(SEEDS)}
     (OUT / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
-    header = "| recipe | Cornell, seeds 0 / 1 / 2 | Jacquard, seeds 0 / 1 / 2 | pooled real images |"
-    lines = [header, "|---|---|---|---:|"]
+    header = "| recipe | Cornell, seeds 0 / 1 / 2 | Jacquard, seeds 0 / 1 / 2 | pooled real images | ECE, best grasp |"
+    lines = [header, "|---|---|---|---:|---:|"]
     for recipe, seeds in rows.items():
         if not seeds:
             continue
@@ -64,7 +78,8 @@ def summary() -> dict:
         jacquard = " / ".join(str(seeds[s]["jacquard"]) for s in SEEDS if s in seeds)
         total = pooled[recipe]["cornell"] + pooled[recipe]["jacquard"]
         images = sum(sum(seeds[s]["images"].values()) for s in seeds)
-        lines.append(f"| {recipe} | {cornell} | {jacquard} | {total} of {images} |")
+        ece = pooled[recipe]["ece_best_grasp"]
+        lines.append(f"| {recipe} | {cornell} | {jacquard} | {total} of {images} | {ece} |")
     (OUT / "summary.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return result

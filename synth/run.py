@@ -21,8 +21,9 @@ import tempfile
 import threading
 import time
 import zipfile
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import replace
+from itertools import islice
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,10 @@ from synth.writer import DatasetWriter, FrameFiles, encode_frame, sample_id
 
 _process_engine: FrameEngine | None = None
 _thread = threading.local()
+
+
+#: Frames each local worker may have in flight (made, or made and not yet written).
+IN_FLIGHT_PER_WORKER = 4
 
 
 def _init_process(settings: EngineSettings) -> None:
@@ -141,10 +146,18 @@ def generate(
             context = get_context("spawn")
             pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_process, initargs=(settings,))
             with pool:
-                futures = [pool.submit(_process_frame, index) for index in indices]
-                for future in as_completed(futures):
-                    writer.write(future.result())
-                    bar.update()
+                # A bounded window of frames in flight, each dropped once written: all of them submitted at once
+                # kept every finished frame's bytes alive in its future (5,000 frames: a 6.1 GB parent process).
+                pending = iter(indices)
+                window = {
+                    pool.submit(_process_frame, index) for index in islice(pending, IN_FLIGHT_PER_WORKER * workers)
+                }
+                while window:
+                    done, window = wait(window, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        writer.write(future.result())
+                        bar.update()
+                    window |= {pool.submit(_process_frame, index) for index in islice(pending, len(done))}
         else:
             from distributed import Client
             from distributed import as_completed as dask_completed
