@@ -55,6 +55,7 @@ _VERSION_RE = re.compile(r"^v(\d{4,})$")
 TRUSTED_TYPES: tuple[str, ...] = (
     "app.core.boosting.BoostedTrees",
     "app.core.calibration.ProbabilityCalibration",
+    "app.core.execution_ranking.ExecutionRanker",
     "app.core.forest.WeightedRandomForestClassifier",
     "app.core.foreground.ForegroundConfig",
     "app.core.geometric_ranking.GeometricRanker",

@@ -236,6 +236,10 @@ class GraspClient:
     def models(self) -> dict[str, Any]:
         return self._json(self._request("GET", "/models"))
 
+    def model_metadata(self, name: str, version: str) -> dict[str, Any]:
+        """A model version's ``metadata.json`` as the service records it (its ``model_fingerprint`` among it)."""
+        return self._json(self._request("GET", f"/models/{name}/{version}"))
+
     def train(
         self,
         dataset_paths: Sequence[str],

@@ -106,6 +106,13 @@ class GraspOut(BaseModel):
     )
     forest_probability: float = Field(description="The weighted forest's own probability.", examples=[0.93])
     first_step_score: float = Field(description="First-step linear log-odds.", examples=[2.1])
+    execution_probability: float | None = Field(
+        default=None,
+        description="The execution stage's probability that a robot closing there lifts the object (learnt from a "
+        "simulated robot's trials over the checks in metres): with a gripper and intrinsics, on a model that has "
+        "the stage, the grasps are ordered by it; null where it did not rank them (then ranking_score orders).",
+        examples=[0.93],
+    )
     recentred: RectangleOut = Field(
         description="The rectangle moved along its closing axis onto the middle of the object between its jaws: "
         "what a gripper should execute (the poses are computed for it)."

@@ -29,7 +29,8 @@ class Grasp:
     calibration, or the ranking score itself for a model without one); the ranking score (see the module
     docstring); the forest's own probability; the first step's log-odds; the rectangle moved onto the object's
     middle along its closing axis (``recentred``, what a gripper should execute) and its geometric checks
-    (:mod:`app.core.grasp_checks`; ``None`` for a detection that did not check)."""
+    (:mod:`app.core.grasp_checks`; ``None`` for a detection that did not check); ``execution_probability`` the
+    execution stage's P(lifted) (:mod:`app.core.execution_ranking`; ``None`` where it did not rank)."""
 
     rectangle: GraspRectangle
     probability: float
@@ -38,6 +39,13 @@ class Grasp:
     ranking_score: float
     recentred: GraspRectangle | None = None
     check: GraspCheck | None = None
+    execution_probability: float | None = None
+
+    @property
+    def order_score(self) -> float:
+        """What the grasps are ordered by: the execution stage's probability where it ranked them, else the
+        ranking score."""
+        return self.ranking_score if self.execution_probability is None else self.execution_probability
 
     @property
     def executed(self) -> GraspRectangle:
@@ -48,12 +56,17 @@ class Grasp:
         for name in ("probability", "forest_probability", "ranking_score"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.execution_probability is not None and not 0.0 <= self.execution_probability <= 1.0:
+            raise ValueError(f"execution_probability must be in [0, 1], got {self.execution_probability}")
 
 
 def _check_ranked(grasps: tuple[Grasp, ...]) -> None:
     if not grasps:
         raise ValueError("a detection holds at least one grasp")
-    scores = [g.ranking_score for g in grasps]
+    staged = [g.execution_probability is not None for g in grasps]
+    if any(staged) and not all(staged):
+        raise ValueError("the execution stage ranks all of an object's grasps or none")
+    scores = [g.order_score for g in grasps]
     if scores != sorted(scores, reverse=True):
         raise ValueError("grasps must be ordered best first")
 

@@ -37,6 +37,7 @@ from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
 from app.core.depth_cues import DepthCues, depth_cues
 from app.core.detection import DetectedObject, Detection, Grasp, ranking_probability, thin
+from app.core.execution_ranking import POOL, execution_features
 from app.core.features.extract import extract
 from app.core.features.maps import FrameMaps, Region, frame_maps
 from app.core.foreground import Foreground, ForegroundConfig, find_foreground, is_legacy
@@ -64,7 +65,9 @@ class DetectorConfig:
     scale and foreground cues (``None``: the model's); ``nudge``: the local search after the ranking
     (:mod:`app.core.nudge`; off by default; when on, the ranked candidates include the nudges that replaced their
     parents); ``checks``: the geometric checks' constants; ``geometric_ranking``: use the model's learnt second
-    stage when it has one (False ranks by the blended score, as models before it did)."""
+    stage when it has one (False ranks by the blended score, as models before it did); ``execution_ranking``: let
+    the model's execution stage (:mod:`app.core.execution_ranking`) re-order the best executable candidates when
+    there are a gripper and metres (False: the forest's ranking, as models before it)."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
@@ -76,6 +79,7 @@ class DetectorConfig:
     nudge: NudgeConfig = field(default_factory=NudgeConfig)
     checks: CheckConfig = field(default_factory=CheckConfig)
     geometric_ranking: bool = True
+    execution_ranking: bool = True
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:
@@ -278,7 +282,7 @@ class GraspDetector:
             except NoObjectFound:
                 if label == 1:
                     raise  # the primary object must have a grasp; a secondary one without any is left out
-        chosen = max(range(len(results)), key=lambda k: (results[k][0].best.ranking_score, -k))
+        chosen = max(range(len(results)), key=lambda k: (results[k][0].best.order_score, -k))
         best, candidates = results[chosen]
         timings["total"] = time.perf_counter() - start
         detection = Detection(
@@ -379,7 +383,19 @@ class GraspDetector:
         params = shown if view.identity else view.to_frame(shown)
         timings["step2"] = timings.get("step2", 0.0) + time.perf_counter() - mark
         mark = time.perf_counter()
-        kept, checks, skipped, approach, all_vetoed = self._executable(checker, candidates.params, order, params, top_k)
+        stage = self.model.execution_ranker if self.config.execution_ranking and checker.metric else None
+        stage = stage if gripper is not None else None
+        pool = max(top_k, POOL) if stage is not None else top_k
+        kept, checks, skipped, approach, all_vetoed = self._executable(checker, candidates.params, order, params, pool)
+        execution: NDArray[np.float64] | None = None
+        if stage is not None and not all_vetoed:
+            assert gripper is not None
+            lifted = stage.probability(
+                execution_features(score[kept], [checks[i] for i in kept], gripper.max_opening_m)
+            )
+            staged = np.argsort(-lifted, kind="stable")[:top_k]
+            kept, execution = [kept[j] for j in staged], lifted[staged]
+        kept = kept[:top_k]
         executed = np.array([checks[i].recentred for i in kept])
         if plan.source == "gripper" and gripper is not None and frame.intrinsics is not None:
             assert frame.depth_m is not None
@@ -395,6 +411,7 @@ class GraspDetector:
                 ranking_score=float(score[i]),
                 recentred=GraspRectangle(*executed[rank]),
                 check=checks[i],
+                execution_probability=None if execution is None else float(execution[rank]),
             )
             for rank, i in enumerate(kept)
         )

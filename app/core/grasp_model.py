@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from app.core.boosting import BoostedTrees
 from app.core.calibration import ProbabilityCalibration
+from app.core.execution_ranking import ExecutionRanker
 from app.core.features.registry import feature_set
 from app.core.foreground import ForegroundConfig
 from app.core.forest import WeightedRandomForestClassifier
@@ -50,6 +51,8 @@ class GraspModel:
             averaged with the forest's; ``None`` (the default, and every model before it): the forest alone.
         geometric_ranker: the ranking's learnt second stage over the blended score and the rectangle's geometry
             (:mod:`app.core.geometric_ranking`); ``None`` (every model before v0007): the blended score ranks.
+        execution_ranker: the execution stage learnt from a robot's trials (:mod:`app.core.execution_ranking`),
+            which re-orders the best executable candidates when the checks have metres; ``None``: it does not.
     """
 
     feature_set_name: str
@@ -66,6 +69,7 @@ class GraspModel:
     positive_weights: NDArray[np.float64] | None = None
     booster: BoostedTrees | None = None
     geometric_ranker: GeometricRanker | None = None
+    execution_ranker: ExecutionRanker | None = None
 
     def __post_init__(self) -> None:
         size = feature_set(self.feature_set_name).size
@@ -146,6 +150,8 @@ class GraspModel:
             digest.update(self.booster.digest())
         if self.geometric_ranker is not None:  # likewise
             digest.update(self.geometric_ranker.digest())
+        if self.execution_ranker is not None:  # likewise
+            digest.update(self.execution_ranker.digest())
         return digest.hexdigest()
 
     def probability(self, features: NDArray[np.floating]) -> NDArray[np.float64]:

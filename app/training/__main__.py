@@ -30,6 +30,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--dataset", type=Path, action="append", required=True, help="Cornell- or Jacquard-format folder (repeatable)"
     )
+    parser.add_argument(
+        "--execution-trials",
+        type=Path,
+        action="append",
+        default=[],
+        help="a folder of a robot's trials spread over a model's top 20 (python -m clients.baxter_sim.collect "
+        "--pick spread; repeatable): the execution stage is fitted on them, not the forest",
+    )
     parser.add_argument("--development", action="store_true", help="leave the locked-away objects out")
     parser.add_argument("--config", type=Path, help="training config, JSON or TOML (see TrainingConfig)")
     parser.add_argument("--store", type=Path, default=Path("model_store"))
@@ -73,6 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 cv_split=args.cv_split,
                 progress=not args.quiet,
                 extra_metadata={"parallel_backend": f"dask {args.scheduler}" if args.scheduler else "local"},
+                execution_trials=args.execution_trials,
             )
     except GraspError as error:
         print(f"error: {error}", file=sys.stderr)

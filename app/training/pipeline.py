@@ -19,6 +19,7 @@ from app.errors import DatasetError
 from app.store import ModelStore, StoredModel
 from app.training.cross_validation import cross_validate
 from app.training.detection_cv import cross_validated_rows, cv_split_for, detection_summary
+from app.training.execution_trials import fit_from_trials
 from app.training.samples import load_samples
 from app.training.train import TrainingConfig, selected_per_group, train_model, training_stages
 
@@ -82,10 +83,13 @@ def train_and_publish(
     progress: bool = False,
     on_stage: StageCallback | None = None,
     extra_metadata: dict[str, Any] | None = None,
+    execution_trials: Sequence[Path] = (),
 ) -> TrainingResult:
     """Read, train, cross-validate and publish (see ``python -m app.training --help``); ``on_stage`` hears each
     of :func:`job_stages` as it starts. ``cv_split="auto"``: by object when every image names its object, else by
-    image. Raises :class:`DatasetError` (and other :class:`GraspError`) on bad data."""
+    image. ``execution_trials``: folders of a robot's trials spread over a model's top twenty, on which the
+    execution stage is fitted (:mod:`app.training.execution_trials`; none: the model has no such stage). Raises
+    :class:`DatasetError` (and other :class:`GraspError`) on bad data."""
     report = on_stage or (lambda _stage: None)
     start = time.perf_counter()
     report("reading")
@@ -95,6 +99,11 @@ def train_and_publish(
     logger.info("read %d images from %s", len(samples), ", ".join(map(str, dataset_paths)))
     by_path = [(path, set(open_dataset(path).sample_ids)) for path in dataset_paths]
     model, rows = train_model(samples, config, progress=progress, on_stage=report)
+    execution_stage = None
+    if execution_trials:
+        forest_fingerprint = model.fingerprint()  # (before the stage: the fingerprint the trials' model had)
+        model.execution_ranker, execution_stage = fit_from_trials(execution_trials, forest_fingerprint)
+        logger.info("execution stage from %d trials: %s", execution_stage["trials"], execution_stage["cv_auc_by_seed"])
     kinds = {k: int(v) for k, v in Counter(rows.kinds.tolist()).items()}
     logger.info("%d rows (%d graspable): %s", len(rows.labels), int(rows.labels.sum()), kinds)
     train_s = time.perf_counter() - start
@@ -123,6 +132,7 @@ def train_and_publish(
         "tree_weights": np.round(model.forest.tree_weights_, 6).tolist(),
         "cross_validation": scores,
         "ranking_study": model.ranking_study,
+        **({} if execution_stage is None else {"execution_stage": execution_stage}),
         "train_seconds": round(train_s, 1),
         "model_fingerprint": model.fingerprint(),  # equal for equal models, unlike the artefact's bytes
         **(extra_metadata or {}),

@@ -2,8 +2,11 @@
 
 ``python -m clients.baxter_sim.collect --spawn-service --seed 2000 --episodes 60 --tries 5 --out DIR`` (or
 ``--service URL``). Per seed: reset, capture, ``POST /grasp`` for the top :data:`ASKED` rectangles, then up to
-``--tries`` of them, the best first and each unlike those before it (:func:`distinct`), are executed one at a
-time, each from the same freshly reset scene, *as the service would execute it*: at the re-centred rectangle the
+``--tries`` of them, each unlike those before it (:func:`distinct`), are executed one at a time: with ``--pick
+best`` (the default) the best ones, the forest's training data; with ``--pick spread`` the best and the rest drawn
+at random (seeded by the seed) from all 20, centred and off-centre, narrow and wide, which is what the execution
+stage (:mod:`app.core.execution_ranking`) learns from (``execution_trials: true`` in ``dataset.json``). Each is
+executed each from the same freshly reset scene, *as the service would execute it*: at the re-centred rectangle the
 service answers beside it (its ``recentred``: moved along its closing axis onto the object's middle; the rectangle
 itself from a service that gives none), closing along its axis, the gripper fully open
 (:func:`clients.grasp_selection.as_drawn`), not the robot's own choice, so the label belongs to the rectangle the
@@ -73,6 +76,8 @@ class Trial:
     grasp: Grasp
     cause: str
     outcome: dict[str, Any]
+    #: The service's ranking score of the rectangle (its blend of the forest and the first step), when it says.
+    ranking_score: float | None = None
 
     @property
     def lifted(self) -> bool:
@@ -89,6 +94,8 @@ class Trial:
             "jaw_px": g.jaw_px,
             "corners": np.round(g.corners, 3).tolist(),
             "probability": g.probability,
+            "ranking_score": self.ranking_score,
+            "checks": None if g.checks is None else dict(g.checks),
             "cause": self.cause,
             "outcome": self.outcome,
         }
@@ -116,26 +123,47 @@ def distinct(grasps: Sequence[Grasp], tries: int) -> list[int]:
     return taken
 
 
+def spread(grasps: Sequence[Grasp], tries: int, seed: int) -> list[int]:
+    """The best rectangle and ``tries - 1`` more drawn at random from the other distinct ones of all
+    :data:`ASKED` (seeded by ``seed``), in rank order: the tries span the service's top 20, so that what is
+    measured of them (the checks) varies as it does among the candidates a ranking chooses from."""
+    pool = distinct(grasps, len(grasps))
+    if len(pool) <= tries:
+        return pool
+    rng = np.random.default_rng(seed)
+    drawn = rng.choice(np.asarray(pool[1:]), size=tries - 1, replace=False)
+    return sorted([pool[0], *(int(i) for i in drawn)])
+
+
+PICKS = ("best", "spread")
+
+
 def object_id(spec: Any, seed: int) -> str:
     """A mesh object is one object at every seed; a primitive is drawn anew (size, colour) each time."""
     kind = str(getattr(spec, "kind", "unknown"))
     return kind if getattr(spec, "size", None) is None else f"{kind}-{seed}"
 
 
-def try_rectangles(scene: Any, seed: int, capture: Any, result: GraspResult, tries: int) -> list[Trial]:
-    """Execute the chosen rectangles (:func:`distinct`) one by one, each from the scene reset to ``seed``."""
+def try_rectangles(
+    scene: Any, seed: int, capture: Any, result: GraspResult, tries: int, pick: str = "best"
+) -> list[Trial]:
+    """Execute the chosen rectangles (:func:`distinct` or :func:`spread`, by ``pick``) one by one, each from the
+    scene reset to ``seed``."""
     _, depth_m, intrinsics, camera_to_base = capture
     view = TableView.from_capture(depth_m, intrinsics, camera_to_base)
+    ranks = spread(result.grasps, tries, seed) if pick == "spread" else distinct(result.grasps, tries)
+    answered = result.raw.get("grasps", []) if isinstance(result.raw, dict) else []
     trials = []
-    for rank in distinct(result.grasps, tries):
+    for rank in ranks:
         grasp = result.grasps[rank]
+        score = answered[rank].get("ranking_score") if rank < len(answered) else None
         pose = as_drawn(view, grasp.executed)
         if pose is None:
-            trials.append(Trial(rank, grasp, "no_depth", {"detail": "no depth at the rectangle's centre"}))
+            trials.append(Trial(rank, grasp, "no_depth", {"detail": "no depth at the rectangle's centre"}, score))
             continue
         scene.reset(seed)
         outcome = scene.execute(pose, pose.opening_m)
-        trials.append(Trial(rank, grasp, str(outcome.cause), outcome.to_json()))
+        trials.append(Trial(rank, grasp, str(outcome.cause), outcome.to_json(), score))
     return trials
 
 
@@ -176,7 +204,9 @@ def done_seeds(out: Path) -> set[int]:
     return {int(p.stem[3:]) for p in out.glob("pcd[0-9][0-9][0-9][0-9].json")}
 
 
-def write_index(out: Path, intrinsics: Sequence[float], provenance: dict[str, Any]) -> dict[str, Any]:
+def write_index(
+    out: Path, intrinsics: Sequence[float], provenance: dict[str, Any], *, execution_trials: bool = False
+) -> dict[str, Any]:
     """``dataset.json`` and ``objects.csv`` from every sidecar in ``out``; returns the counts written."""
     records = [json.loads(p.read_text()) for p in sorted(out.glob("pcd[0-9][0-9][0-9][0-9].json"))]
     rows = io.StringIO()
@@ -207,6 +237,8 @@ def write_index(out: Path, intrinsics: Sequence[float], provenance: dict[str, An
         # Labelled by outcome, only what was tried, sized as the service drew them: the training job learns the
         # forest from them but not the search's sizes or its ranking study (app/datasets/sample.py).
         "trial_labels": True,
+        # Tries spread over the top 20 (--pick spread): the execution stage's data, not the forest's.
+        **({"execution_trials": True} if execution_trials else {}),
         "made_by": "python -m clients.baxter_sim.collect",
         **provenance,
         "seeds": sorted(r["seed"] for r in records),
@@ -217,10 +249,17 @@ def write_index(out: Path, intrinsics: Sequence[float], provenance: dict[str, An
 
 
 def collect(
-    scene: Any, client: GraspClient, seeds: Sequence[int], out: Path, *, tries: int, provenance: dict[str, Any]
+    scene: Any,
+    client: GraspClient,
+    seeds: Sequence[int],
+    out: Path,
+    *,
+    tries: int,
+    provenance: dict[str, Any],
+    pick: str = "best",
 ) -> dict[str, Any]:
-    """Try ``tries`` rectangles per seed (skipping seeds already in ``out``) and write the dataset; returns the
-    folder's counts (:func:`write_index`), ``{}`` when it holds no frame."""
+    """Try ``tries`` rectangles per seed, picked by ``pick`` (skipping seeds already in ``out``) and write the
+    dataset; returns the folder's counts (:func:`write_index`), ``{}`` when it holds no frame."""
     check_seeds(seeds)
     out.mkdir(parents=True, exist_ok=True)
     skipped = done_seeds(out)
@@ -239,10 +278,10 @@ def collect(
             except GraspClientError as error:  # no object, or the service failed: this seed has nothing to label
                 tqdm.write(f"seed {seed}: no rectangles ({error})")
                 continue
-            trials = try_rectangles(scene, seed, capture, result, tries)
+            trials = try_rectangles(scene, seed, capture, result, tries, pick)
             asked = {"top_k": ASKED, "model": result.model, "model_version": result.model_version}
             write_sample(out, seed, capture, spec, trials, asked)
-            counts = write_index(out, intrinsics, provenance)
+            counts = write_index(out, intrinsics, provenance, execution_trials=pick == "spread")
             lifted = sum(t.lifted for t in trials)
             tqdm.write(
                 f"seed {seed} {getattr(spec, 'kind', '?'):8s} {lifted}/{len(trials)} lifted "
@@ -270,6 +309,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=2000, help=f"the first seed (at least {MIN_SEED})")
     parser.add_argument("--episodes", type=int, default=60)
     parser.add_argument("--tries", type=int, default=5, help="rectangles executed per seed")
+    parser.add_argument(
+        "--pick", choices=PICKS, default="best", help="which rectangles to try: the best, or spread over the top 20"
+    )
     parser.add_argument("--out", type=Path, required=True, help="the dataset folder (created, or resumed)")
     parser.add_argument("--api-key", default=None)
     args = parser.parse_args(argv)
@@ -286,11 +328,21 @@ def main(argv: list[str] | None = None) -> int:
 
     with spawned_service() if args.spawn_service else contextlib.nullcontext(args.service) as url:
         model = client_model(url, args.api_key)
-        provenance = {"tries_per_seed": args.tries, "asked_top_k": ASKED, "gripper": GRIPPER, "service": model}
+        if args.pick == "spread" and model.get("serving"):  # the stage is fitted against this model's scores
+            with GraspClient(url, api_key=args.api_key) as asking:
+                name, version = str(model["serving"]).split("/", 1)
+                model["model_fingerprint"] = asking.model_metadata(name, version).get("model_fingerprint")
+        provenance = {
+            "tries_per_seed": args.tries,
+            "pick": args.pick,
+            "asked_top_k": ASKED,
+            "gripper": GRIPPER,
+            "service": model,
+        }
         client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
         scene = BaxterScene(seeds[0])
         try:
-            counts = collect(scene, client, seeds, args.out, tries=args.tries, provenance=provenance)
+            counts = collect(scene, client, seeds, args.out, tries=args.tries, provenance=provenance, pick=args.pick)
         finally:
             scene.close()
             client.close()

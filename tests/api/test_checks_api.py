@@ -76,3 +76,37 @@ def test_skipped_checks_are_named_with_their_reason(
         named = grasp["checks"]["skipped"]
         assert skipped <= set(named) and all(reason in named[name] for name in skipped)
         assert grasp["checks"]["vetoed"] is None  # nothing is vetoed without a gripper
+
+
+@pytest.fixture(scope="module")
+def staged_client(served_store: Path, tmp_path_factory: pytest.TempPathFactory):
+    """The served model with an execution stage that wants central grasps (−4 per centimetre of offset)."""
+    import dataclasses
+
+    from app.core.execution_ranking import FEATURE_NAMES, ExecutionRanker
+    from app.store import ModelStore
+
+    model = ModelStore(served_store).load("grasp-forest").model
+    weights, scales = np.zeros(len(FEATURE_NAMES)), np.ones(len(FEATURE_NAMES))
+    weights[FEATURE_NAMES.index("centre_offset_m")], scales[FEATURE_NAMES.index("centre_offset_m")] = -4.0, 0.01
+    stage = ExecutionRanker(weights=weights, bias=2.0, means=np.zeros(len(FEATURE_NAMES)), scales=scales)
+    root = tmp_path_factory.mktemp("staged-store")
+    ModelStore(root).publish("grasp-forest", dataclasses.replace(model, execution_ranker=stage), {"note": "staged"})
+    with TestClient(create_app(Settings(model_store_dir=root))) as test_client:
+        yield test_client
+
+
+def test_the_execution_stage_orders_the_answer_when_it_has_metres(
+    staged_client: TestClient, client: TestClient, served_scene: SyntheticScene
+) -> None:
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "4"}
+    staged = staged_client.post("/grasp", files=_files(served_scene), data=data).json()
+    lifted = [g["execution_probability"] for g in staged["grasps"]]
+    assert all(isinstance(p, float) and 0.0 <= p <= 1.0 for p in lifted) and lifted == sorted(lifted, reverse=True)
+    assert staged["best"] == staged["grasps"][0]
+    offsets = [g["checks"]["centre_offset_m"] for g in staged["grasps"]]
+    assert offsets == sorted(offsets)
+    plain = client.post("/grasp", files=_files(served_scene), data=data).json()  # the model without a stage
+    assert all(g["execution_probability"] is None for g in plain["grasps"])
+    without_metres = staged_client.post("/grasp", files=_files(served_scene), data={"top_k": "4"}).json()
+    assert all(g["execution_probability"] is None for g in without_metres["grasps"])

@@ -14,7 +14,7 @@ import pytest
 
 from app.datasets.cornell import CornellDataset
 from app.training.samples import load_samples
-from clients.baxter_sim.collect import MIN_SEED, check_seeds, collect, distinct, object_id
+from clients.baxter_sim.collect import MIN_SEED, check_seeds, collect, distinct, object_id, spread
 from clients.grasp_client import GraspClient, RetryPolicy
 from clients.grasp_results import Grasp
 from clients.grasp_selection import MAX_OPENING_M, TableView, as_drawn
@@ -189,3 +189,12 @@ def test_a_frame_the_service_finds_nothing_in_is_skipped(tmp_path: Path) -> None
     scene = BlockScene()
     counts = collect(scene, client, [2000], tmp_path, tries=2, provenance={})
     assert counts == {} and scene.executed == [] and not list(tmp_path.glob("pcd*"))
+
+
+def test_spread_tries_the_best_and_a_seeded_draw_from_the_rest() -> None:
+    grasps = [Grasp.from_json(rectangle(5.0 + 6.0 * i, 24.0, 0.0, 0.9 - 0.01 * i)) for i in range(10)]
+    picked = spread(grasps, tries=4, seed=2000)
+    assert picked[0] == 0 and len(picked) == 4 and picked == sorted(set(picked))
+    assert spread(grasps, tries=4, seed=2000) == picked  # deterministic by seed
+    assert any(spread(grasps, tries=4, seed=s) != picked for s in range(2001, 2011))  # and varies with it
+    assert spread([Grasp.from_json(r) for r in RECTANGLES], tries=5, seed=2000) == [0, 2, 3]  # fewer than tries

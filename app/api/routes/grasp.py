@@ -123,6 +123,7 @@ def _grasp_out(grasp: Grasp, found: DetectedObject) -> GraspOut:
         ranking_score=grasp.ranking_score,
         forest_probability=grasp.forest_probability,
         first_step_score=grasp.first_step_score,
+        execution_probability=grasp.execution_probability,
         recentred=_rectangle_out(grasp.executed),
         checks=_checks_out(grasp, found),
     )

@@ -1,0 +1,111 @@
+"""The execution stage's data (app/training/execution_trials.py): a spread collection's records read back as the
+stage's features and outcomes, the stage fitted on them into a published model, and folders that are not such
+trials refused by name."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from app.core.execution_ranking import FEATURE_NAMES
+from app.errors import DatasetError
+from app.training.execution_trials import fit_from_trials, read_execution_trials
+from clients.baxter_sim.collect import collect
+from clients.grasp_client import GraspClient, RetryPolicy
+from tests.clients.test_collect import RECTANGLES, BlockScene, answer
+
+#: What the service said of each test rectangle: the one beside the block is 4 cm off its centre.
+CHECKS = [
+    {"clearance_m": 0.012, "width_m": 0.04, "antipodal_deg": 5.0, "centre_offset_m": 0.002},
+    {"clearance_m": 0.012, "width_m": 0.04, "antipodal_deg": 6.0, "centre_offset_m": 0.003},
+    {"clearance_m": 0.010, "width_m": 0.045, "antipodal_deg": None, "centre_offset_m": 0.004},
+    {"clearance_m": 0.030, "width_m": 0.01, "antipodal_deg": 40.0, "centre_offset_m": 0.040},
+]
+
+
+def _service() -> GraspClient:
+    body = answer()
+    body["grasps"] = [
+        {**r, "ranking_score": r["probability"], "checks": c} for r, c in zip(RECTANGLES, CHECKS, strict=True)
+    ]
+    http = httpx.Client(transport=httpx.MockTransport(lambda request: httpx.Response(200, json=body)))
+    return GraspClient("http://grasp.test", http=http, retry=RetryPolicy(attempts=1), sleep=lambda _: None)
+
+
+@pytest.fixture
+def trials_dir(tmp_path: Path) -> Path:
+    provenance = {"gripper": "rethink_electric", "service": {"model_fingerprint": "abc"}}
+    collect(BlockScene(), _service(), list(range(2000, 2010)), tmp_path, tries=3, provenance=provenance, pick="spread")
+    return tmp_path
+
+
+def test_a_spread_collection_reads_back_as_the_stages_data(trials_dir: Path) -> None:
+    assert json.loads((trials_dir / "dataset.json").read_text())["execution_trials"] is True
+    trials = read_execution_trials(trials_dir)
+    assert trials.features.shape == (30, len(FEATURE_NAMES)) and trials.skipped == {}
+    assert sorted(set(trials.seeds.tolist())) == list(range(2000, 2010)) and trials.model_fingerprint == "abc"
+    offsets = trials.features[:, FEATURE_NAMES.index("centre_offset_m")]
+    # The block scene lifts what is over the block: every trial 4 cm off (beside it) missed, the rest lifted.
+    np.testing.assert_array_equal(trials.lifted, offsets < 0.01)
+    assert np.isnan(trials.features[:, FEATURE_NAMES.index("antipodal_deg")]).sum() == 10  # rectangle 2's
+
+
+def test_the_stage_fitted_on_them_prefers_the_centred_grasps(trials_dir: Path) -> None:
+    ranker, evidence = fit_from_trials([trials_dir], model_fingerprint="abc")
+    assert evidence["trials"] == 30 and evidence["lifted"] == 20 and evidence["seeds"] == 10
+    assert evidence["trials_model_matches"] is True
+    assert evidence["cv_auc_by_seed"]["stage"] is not None and evidence["cv_auc_by_seed"]["stage"] > 0.9
+    trials = read_execution_trials(trials_dir)
+    p = ranker.probability(trials.features)
+    assert p[trials.lifted].min() > p[~trials.lifted].max()
+    assert fit_from_trials([trials_dir], model_fingerprint="other")[1]["trials_model_matches"] is False
+
+
+def test_a_folder_of_best_tries_or_of_no_trials_is_refused(tmp_path: Path, trials_dir: Path) -> None:
+    best = tmp_path / "best"
+    collect(BlockScene(), _service(), [2000], best, tries=2, provenance={})
+    with pytest.raises(DatasetError, match="not execution trials"):
+        read_execution_trials(best)
+    with pytest.raises(DatasetError, match="not a trials folder"):
+        read_execution_trials(tmp_path / "missing")
+    (trials_dir / "pcd2003.json").write_text("{not json")
+    with pytest.raises(DatasetError, match=r"pcd2003\.json: unreadable trial record"):
+        read_execution_trials(trials_dir)
+
+
+def test_the_training_job_fits_the_stage_into_the_published_model(tmp_path: Path, trials_dir: Path) -> None:
+    from app.datasets.synthetic import write_cornell_folder
+    from app.store import ModelStore
+    from app.training.__main__ import main
+    from tests.factories import make_scene
+
+    write_cornell_folder([make_scene(seed=90 + k) for k in range(4)], tmp_path / "data")
+    config = tmp_path / "small.json"
+    config.write_text(json.dumps({"forest": {"n_estimators": 8}, "n_jobs": 1, "ranking_folds": 2}))
+    argv = ["--dataset", str(tmp_path / "data"), "--store", str(tmp_path / "store"), "--config", str(config)]
+    assert main([*argv, "--no-cv", "--quiet", "--execution-trials", str(trials_dir)]) == 0
+    stored = ModelStore(tmp_path / "store").load("grasp-forest")  # through skops's trusted types
+    assert stored.model.execution_ranker is not None
+    stage = stored.metadata["execution_stage"]
+    assert stage["trials"] == 30 and stage["weights_per_sd"]["centre_offset_m"] < 0
+    assert stage["trials_model_matches"] is False  # the trials came from another model ("abc")
+    assert stored.metadata["model_fingerprint"] == stored.model.fingerprint()
+    assert main([*argv, "--no-cv", "--quiet"]) == 0  # the same recipe without the stage: only the stage differs
+    plain = ModelStore(tmp_path / "store").load("grasp-forest")
+    assert plain.model.execution_ranker is None
+    assert plain.metadata["model_fingerprint"] == stage["model_fingerprint_without_stage"]
+    assert plain.metadata["model_fingerprint"] != stored.metadata["model_fingerprint"]
+
+
+def test_trials_the_arm_could_not_reach_say_nothing_of_the_grasp(trials_dir: Path) -> None:
+    path = trials_dir / "pcd2004.json"
+    record = json.loads(path.read_text())
+    record["trials"][0]["cause"] = "unreachable"
+    record["trials"][1]["checks"] = None
+    path.write_text(json.dumps(record))
+    trials = read_execution_trials(trials_dir)
+    assert trials.features.shape[0] == 28 and trials.skipped == {"no checks": 1, "unreachable": 1}
