@@ -99,9 +99,9 @@ class GraspOut(BaseModel):
         examples=[0.91],
     )
     ranking_score: float = Field(
-        description="The score that ranks the grasps: the forest's probability blended with a little of the first "
-        "step's σ(log-odds), then (models from v0007) with the rectangle's geometry against the object in a learnt "
-        "second stage.",
+        description="The score that ranks the candidates: the forest's probability blended with a little of the first "
+        "step's σ(log-odds) (then, where a model has one, with the rectangle's geometry in a learnt second stage). "
+        "Where execution_probability is given, that orders the answer instead.",
         examples=[0.88],
     )
     forest_probability: float = Field(description="The weighted forest's own probability.", examples=[0.93])
