@@ -180,17 +180,23 @@ sim-collect: $(BIN)/.installed $(SIM_VENV)/.installed
 # An added prerequisite of the `test` rule above (make merges them): the sim venv, best effort.
 test: sim-venv
 
-# --- The shipped default model, from what the repository and ../shared hold (issue #31) ---
-# Three steps, each deterministic on one machine: (1) the recipe on Cornell + Jacquard alone (`grasp-forest-base`,
+# --- The shipped default model, from what the repository and ../shared hold (issues #31, #32) ---
+# Five steps, each deterministic on one machine: (1) the recipe on Cornell + Jacquard alone (`grasp-forest-base`,
 # a scratch store); (2) the simulated Baxter tries that model's grasps (seeds 2000–2119, 6 tries each) into a
-# dataset of trials; (3) the recipe on Cornell + Jacquard + those trials, published as the next version of
-# `grasp-forest` in $(MODEL_STORE). Another processor's BLAS kernels may train another model (README, Models).
+# dataset of trials; (3) the recipe on Cornell + Jacquard + those trials (`grasp-forest-recipe`, the scratch store);
+# (4) the simulated Baxter tries that model's candidates spread over its top 20 (seeds 2200–2319, 8 tries each);
+# (5) the same recipe again, with the execution stage fitted on (4)'s trials (its forest is (3)'s, fingerprint for
+# fingerprint), published as the next version of `grasp-forest` in $(MODEL_STORE). Another processor's BLAS
+# kernels may train another model (README, Models).
 .PHONY: model
 MODEL_DATA ?= ../shared/data
 MODEL_BUILD ?= build/model
 MODEL_STORE ?= model_store
 MODEL_SEED ?= 0
 MODEL_DATASETS = --dataset $(MODEL_DATA)/cornell --dataset $(MODEL_DATA)/jacquard --dataset $(MODEL_DATA)/jacquard-more
+SIM_SPREAD_SEED ?= 2200
+SIM_SPREAD_EPISODES ?= 120
+SIM_SPREAD_TRIES ?= 8
 model: $(BIN)/.installed $(SIM_VENV)/.installed
 	rm -rf $(MODEL_BUILD)
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --store $(MODEL_BUILD)/store --name grasp-forest-base \
@@ -198,8 +204,13 @@ model: $(BIN)/.installed $(SIM_VENV)/.installed
 	GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-base \
 	  $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --seed $(SIM_COLLECT_SEED) \
 	  --episodes $(SIM_COLLECT_EPISODES) --tries $(SIM_TRIES) --out $(MODEL_BUILD)/baxter-sim
-	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim --store $(MODEL_STORE) \
-	  --seed $(MODEL_SEED) --no-cv --quiet
+	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim \
+	  --store $(MODEL_BUILD)/store --name grasp-forest-recipe --seed $(MODEL_SEED) --no-cv --quiet
+	GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-recipe \
+	  $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --pick spread --seed $(SIM_SPREAD_SEED) \
+	  --episodes $(SIM_SPREAD_EPISODES) --tries $(SIM_SPREAD_TRIES) --out $(MODEL_BUILD)/baxter-spread
+	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim \
+	  --execution-trials $(MODEL_BUILD)/baxter-spread --store $(MODEL_STORE) --seed $(MODEL_SEED) --no-cv --quiet
 
 # --- The synthetic data engine (synth/, issue #33): labelled RGB-D grasp datasets rendered with MuJoCo ---
 # Its own venv, beside the service's (it never imports app): MuJoCo renders headless with MUJOCO_GL=egl (exported
