@@ -99,13 +99,20 @@ class GraspOut(BaseModel):
         examples=[0.91],
     )
     ranking_score: float = Field(
-        description="The score that ranks the grasps: the forest's probability blended with a little of the first "
-        "step's σ(log-odds), then (models from v0007) with the rectangle's geometry against the object in a learnt "
-        "second stage.",
+        description="The score that ranks the candidates: the forest's probability blended with a little of the first "
+        "step's σ(log-odds) (then, where a model has one, with the rectangle's geometry in a learnt second stage). "
+        "Where execution_probability is given, that orders the answer instead.",
         examples=[0.88],
     )
     forest_probability: float = Field(description="The weighted forest's own probability.", examples=[0.93])
     first_step_score: float = Field(description="First-step linear log-odds.", examples=[2.1])
+    execution_probability: float | None = Field(
+        default=None,
+        description="The execution stage's probability that a robot closing there lifts the object (learnt from a "
+        "simulated robot's trials over the checks in metres): with a gripper and intrinsics, on a model that has "
+        "the stage, the grasps are ordered by it; null where it did not rank them (then ranking_score orders).",
+        examples=[0.93],
+    )
     recentred: RectangleOut = Field(
         description="The rectangle moved along its closing axis onto the middle of the object between its jaws: "
         "what a gripper should execute (the poses are computed for it)."
