@@ -57,3 +57,22 @@ def test_a_grippers_grasps_never_open_wider_than_it(cornell_dir: Path, gripper: 
         body = client.post("/grasp", files=files, data=data).json()
     assert body["sizes"]["source"] == "gripper"
     assert 0.0 < body["pose"]["opening_m"] <= body["gripper"]["max_opening_m"] * 1.001
+
+
+@pytest.mark.real_data
+def test_the_shipped_default_orders_by_its_execution_stage_with_a_gripper(cornell_dir: Path) -> None:
+    """The default has an execution stage (issue #32): with a gripper and intrinsics its grasps carry the stage's
+    P(lifted), best first; without a gripper the forest's ranking answers and the field is null."""
+    files = {
+        "rgb": ("r.png", (cornell_dir / "pcd0111r.png").read_bytes(), "image/png"),
+        "depth": ("d.tiff", (cornell_dir / "pcd0111d.tiff").read_bytes(), "image/tiff"),
+    }
+    data = {"intrinsics": "kinect_v1", "depth_kind": "range", "top_k": "5"}
+    with TestClient(create_app(Settings(model_store_dir=SHIPPED_STORE))) as client:
+        staged = client.post("/grasp", files=files, data={**data, "gripper": "rethink_electric"}).json()
+        plain = client.post("/grasp", files=files, data=data).json()
+    lifted = [g["execution_probability"] for g in staged["grasps"]]
+    assert all(isinstance(p, float) and 0.0 < p < 1.0 for p in lifted) and lifted == sorted(lifted, reverse=True)
+    assert all(g["execution_probability"] is None for g in plain["grasps"])
+    scores = [g["ranking_score"] for g in plain["grasps"]]
+    assert scores == sorted(scores, reverse=True)
