@@ -85,6 +85,11 @@ class Settings(BaseSettings):
         description="Share the first step's candidates out among the searched openings (app/core/search.py); "
         "false: its plain top candidates, as before (the thesis's search).",
     )
+    execution_ranking: bool = Field(
+        default=True,
+        description="Let a model's execution stage (app/core/execution_ranking.py) order the answer when a request "
+        "has a gripper and intrinsics; false: the forest's ranking, as models without the stage answer.",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

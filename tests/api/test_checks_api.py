@@ -110,3 +110,22 @@ def test_the_execution_stage_orders_the_answer_when_it_has_metres(
     assert all(g["execution_probability"] is None for g in plain["grasps"])
     without_metres = staged_client.post("/grasp", files=_files(served_scene), data={"top_k": "4"}).json()
     assert all(g["execution_probability"] is None for g in without_metres["grasps"])
+
+
+def test_an_operator_can_turn_the_stage_off(served_store: Path, tmp_path_factory, served_scene: SyntheticScene) -> None:
+    """``GRASP_EXECUTION_RANKING=false``: the forest's ranking answers even a model that has the stage."""
+    import dataclasses
+
+    from app.core.execution_ranking import FEATURE_NAMES, ExecutionRanker
+    from app.store import ModelStore
+
+    model = ModelStore(served_store).load("grasp-forest").model
+    size = len(FEATURE_NAMES)
+    stage = ExecutionRanker(weights=np.ones(size), bias=0.0, means=np.zeros(size), scales=np.ones(size))
+    root = tmp_path_factory.mktemp("staged-off")
+    ModelStore(root).publish("grasp-forest", dataclasses.replace(model, execution_ranker=stage), {"note": "staged"})
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "3"}
+    for enabled in (True, False):
+        with TestClient(create_app(Settings(model_store_dir=root, execution_ranking=enabled))) as test_client:
+            grasps = test_client.post("/grasp", files=_files(served_scene), data=data).json()["grasps"]
+        assert all((g["execution_probability"] is not None) == enabled for g in grasps)
