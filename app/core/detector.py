@@ -37,7 +37,7 @@ from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
 from app.core.depth_cues import DepthCues, depth_cues
 from app.core.detection import DetectedObject, Detection, Grasp, ranking_probability, thin
-from app.core.execution_ranking import POOL, execution_features
+from app.core.execution_ranking import POOL, ExecutionRanker, execution_features
 from app.core.features.extract import extract
 from app.core.features.maps import FrameMaps, Region, frame_maps
 from app.core.foreground import Foreground, ForegroundConfig, find_foreground, is_legacy
@@ -383,18 +383,13 @@ class GraspDetector:
         params = shown if view.identity else view.to_frame(shown)
         timings["step2"] = timings.get("step2", 0.0) + time.perf_counter() - mark
         mark = time.perf_counter()
-        stage = self.model.execution_ranker if self.config.execution_ranking and checker.metric else None
-        stage = stage if gripper is not None else None
+        staged = self.config.execution_ranking and checker.metric and gripper is not None
+        stage = self.model.execution_ranker if staged else None
         pool = max(top_k, POOL) if stage is not None else top_k
         kept, checks, skipped, approach, all_vetoed = self._executable(checker, candidates.params, order, params, pool)
         execution: NDArray[np.float64] | None = None
-        if stage is not None and not all_vetoed:
-            assert gripper is not None
-            lifted = stage.probability(
-                execution_features(score[kept], [checks[i] for i in kept], gripper.max_opening_m)
-            )
-            staged = np.argsort(-lifted, kind="stable")[:top_k]
-            kept, execution = [kept[j] for j in staged], lifted[staged]
+        if stage is not None and gripper is not None and not all_vetoed:
+            kept, execution = _execution_order(stage, gripper, kept, checks, score, top_k)
         kept = kept[:top_k]
         executed = np.array([checks[i].recentred for i in kept])
         if plan.source == "gripper" and gripper is not None and frame.intrinsics is not None:
@@ -463,3 +458,18 @@ class GraspDetector:
         if not executable:
             return survivors[:top_k], checks, checker.skipped, checker.approach, True
         return executable[:top_k], checks, checker.skipped, checker.approach, False
+
+
+def _execution_order(
+    stage: ExecutionRanker,
+    gripper: Gripper,
+    kept: list[int],
+    checks: dict[int, GraspCheck],
+    score: NDArray[np.float64],
+    top_k: int,
+) -> tuple[list[int], NDArray[np.float64]]:
+    """The best ``top_k`` of the checked candidates ``kept`` by the execution stage's P(lifted) (ties keep the
+    ranking's order), and those probabilities."""
+    lifted = stage.probability(execution_features(score[kept], [checks[i] for i in kept], gripper.max_opening_m))
+    order = np.argsort(-lifted, kind="stable")[:top_k]
+    return [kept[j] for j in order], lifted[order]
