@@ -35,6 +35,8 @@ class LabelledFeatures:
         rescaled: (n,) bool, whether the row comes from a rescaled copy of its image (scale augmentation).
         trial_labels: (n,) bool, whether its image's labels are partial (:attr:`GraspSample.partial_labels`: a
             robot's trials, or a synthetic engine's): those never set the search's sizes.
+        synthetic: (n,) bool, whether its image is a synthetic engine's (:attr:`GraspSample.synthetic`): their
+            labels set the sizes only when no labeller's exist (a model trained on synthetic frames alone).
     """
 
     features: NDArray[np.float32]
@@ -46,6 +48,7 @@ class LabelledFeatures:
     mirrored: NDArray[np.bool_]
     rescaled: NDArray[np.bool_]
     trial_labels: NDArray[np.bool_]
+    synthetic: NDArray[np.bool_]
 
     def subset(self, rows: NDArray[np.bool_] | NDArray[np.intp]) -> LabelledFeatures:
         """The rows selected by a mask or index array."""
@@ -81,6 +84,7 @@ def _rows(
         "mirrored": np.full(n, mirrored),
         "rescaled": np.full(n, rescaled),
         "trial_labels": np.full(n, sample.partial_labels),
+        "synthetic": np.full(n, sample.synthetic),
     }
 
 

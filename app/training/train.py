@@ -428,9 +428,19 @@ def fit_model(
             del selected
             scorer = scorer_fit.result()
     positives = rows.labels == 1
-    labelled = positives & (rows.kinds == "labelled") & ~rows.rescaled & ~rows.trial_labels
+    drawn = positives & (rows.kinds == "labelled") & ~rows.rescaled
+    labelled = drawn & ~rows.trial_labels
     if not labelled.any():
-        raise ValueError("every positive is a robot's trial: the search's sizes need a labeller's (Cornell, Jacquard)")
+        # Synthetic frames alone (the sim-to-real study): their labels, drawn for the engine's gripper, are the only
+        # sizes there are. Mixed with real labels they never set them (issue #33).
+        labelled = drawn & rows.synthetic
+        if labelled.any():
+            logger.warning("no labeller's rectangle: the search's sizes come from the synthetic labels")
+        else:
+            raise ValueError(
+                "every positive is a robot's trial: the search's sizes need a labeller's (Cornell, Jacquard) or a "
+                "synthetic engine's"
+            )
     weights = None
     if config.size_weighting == "image":
         _, image_of, counts = np.unique(rows.sample_ids[labelled], return_inverse=True, return_counts=True)

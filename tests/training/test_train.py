@@ -67,6 +67,23 @@ def test_a_robots_trials_train_the_forest_but_never_set_the_search_sizes(rows) -
         fit_model(trials, SMALL)
 
 
+def test_synthetic_labels_set_the_sizes_only_when_no_labellers_exist(rows) -> None:
+    """A model trained on synthetic frames alone (the sim-to-real study) takes its sizes from their labels; beside
+    a labeller's images they never set them (issue #33)."""
+    mixed = rows.subset(np.arange(len(rows.labels)))
+    synthetic = np.isin(mixed.sample_ids, ["pcd0100", "pcd0101"])
+    object.__setattr__(mixed, "trial_labels", synthetic)
+    object.__setattr__(mixed, "synthetic", synthetic)
+    labelled = (mixed.labels == 1) & (mixed.kinds == "labelled") & ~mixed.rescaled
+    np.testing.assert_array_equal(
+        fit_model(mixed, SMALL).positive_sizes_px, mixed.params[labelled & ~synthetic][:, 3:5]
+    )
+    every = np.ones(len(rows.labels), bool)
+    object.__setattr__(mixed, "trial_labels", every)
+    object.__setattr__(mixed, "synthetic", every)
+    np.testing.assert_array_equal(fit_model(mixed, SMALL).positive_sizes_px, mixed.params[labelled][:, 3:5])
+
+
 def test_without_selection_the_forest_reads_every_feature(rows) -> None:
     config = TrainingConfig(
         feature_set="thesis-v1", forest=ForestConfig(n_estimators=4), select_features=False, n_jobs=1
