@@ -50,7 +50,8 @@ class Grasp:
     """An oriented grasp rectangle in image pixels (x right, y down); ``corners`` (4, 2), Cornell order;
     ``recentred`` the same rectangle moved onto the object's middle along its closing axis (what the service
     would execute; ``None`` from a service that does not say) and ``checks`` the service's geometric checks of it
-    (the API's ``checks`` object: clearance_m, width_m, antipodal_deg, centre_offset_m, vetoed, skipped, …)."""
+    (the API's ``checks`` object: clearance_m, width_m, antipodal_deg, centre_offset_m, vetoed, skipped, …);
+    ``ranking_score`` the score the service ranked its candidates by (``None`` where it does not say)."""
 
     x: float
     y: float
@@ -61,6 +62,7 @@ class Grasp:
     probability: float
     recentred: Grasp | None = None
     checks: Mapping[str, Any] | None = None
+    ranking_score: float | None = None
 
     @property
     def executed(self) -> Grasp:
@@ -84,6 +86,7 @@ class Grasp:
             probability=probability,
             recentred=None if recentred is None else cls.from_json({**recentred, "probability": probability}),
             checks=None if body.get("checks") is None else dict(body["checks"]),
+            ranking_score=None if body.get("ranking_score") is None else float(body["ranking_score"]),
         )
 
 

@@ -2,7 +2,7 @@
 robot's trials.
 
 The forest judges a rectangle by how it looks against labels drawn by people; among its top twenty on one object
-the ranking scores differ by a percent or two, and what decides whether a robot lifts the object is often what the
+the ranking scores differ little, and what decides whether a robot lifts the object is often what the
 checks in metres measure (:mod:`app.core.grasp_checks`): how far the grasp is from the object's top centre, how much
 of the opening the object fills, how antipodal the contacts are, how much room the fingers have. The execution
 stage reads those beside the ranking score in one logistic model of "lifted and held":

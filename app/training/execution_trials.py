@@ -37,13 +37,14 @@ class ExecutionTrials:
     """Every trial with measured checks whose outcome judged the grasp: ``features`` (n, k), ``lifted`` (n,),
     ``seeds`` (n,) the scene each came from; ``model_fingerprint`` of the model that answered (``None`` when the
     folder does not say); ``skipped``: trials left out, by why (no checks, or an outcome in
-    :data:`NOT_THE_GRASP`)."""
+    :data:`NOT_THE_GRASP`); ``folders`` they were read from."""
 
     features: NDArray[np.float64]
     lifted: NDArray[np.bool_]
     seeds: NDArray[np.int64]
     model_fingerprint: str | None
     skipped: dict[str, int]
+    folders: tuple[str, ...] = ()
 
 
 def read_execution_trials(root: Path) -> ExecutionTrials:
@@ -97,7 +98,27 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
     service = description.get("service") or {}
     fingerprint = service.get("model_fingerprint") if isinstance(service, dict) else None
     return ExecutionTrials(
-        np.vstack(rows), np.asarray(lifted, dtype=bool), np.asarray(seeds, dtype=np.int64), fingerprint, skipped
+        np.vstack(rows),
+        np.asarray(lifted, dtype=bool),
+        np.asarray(seeds, dtype=np.int64),
+        fingerprint,
+        skipped,
+        (str(root),),
+    )
+
+
+def read_all_trials(folders: Sequence[Path]) -> ExecutionTrials:
+    """The trials of every folder, as one (``model_fingerprint`` ``None`` unless every folder names the same);
+    :class:`DatasetError` as :func:`read_execution_trials` raises it. The training job reads them before it trains,
+    so a bad folder fails at once."""
+    parts = [read_execution_trials(Path(folder)) for folder in folders]
+    return ExecutionTrials(
+        np.vstack([p.features for p in parts]),
+        np.concatenate([p.lifted for p in parts]),
+        np.concatenate([p.seeds for p in parts]),
+        parts[0].model_fingerprint if len({p.model_fingerprint for p in parts}) == 1 else None,
+        {why: sum(p.skipped.get(why, 0) for p in parts) for why in sorted({w for p in parts for w in p.skipped})},
+        tuple(f for p in parts for f in p.folders),
     )
 
 
@@ -123,23 +144,20 @@ def _grouped_auc(trials: ExecutionTrials) -> dict[str, float | None]:
     }
 
 
-def fit_from_trials(folders: Sequence[Path], model_fingerprint: str | None) -> tuple[ExecutionRanker, dict]:
-    """The stage fitted on every trial of ``folders``, and its evidence (plain data for the metadata): counts,
-    the grouped CV's AUC, the weights per standard deviation, and whether the trials' model is this one."""
-    parts = [read_execution_trials(Path(folder)) for folder in folders]
-    trials = ExecutionTrials(
-        np.vstack([p.features for p in parts]),
-        np.concatenate([p.lifted for p in parts]),
-        np.concatenate([p.seeds for p in parts]),
-        parts[0].model_fingerprint if len({p.model_fingerprint for p in parts}) == 1 else None,
-        {why: sum(p.skipped.get(why, 0) for p in parts) for why in sorted({w for p in parts for w in p.skipped})},
-    )
+def fit_from_trials(
+    trials: ExecutionTrials | Sequence[Path], model_fingerprint: str | None
+) -> tuple[ExecutionRanker, dict]:
+    """The stage fitted on ``trials`` (or every trial of these folders: :func:`read_all_trials`), and its evidence
+    (plain data for the metadata): counts, the grouped CV's AUC, the weights per standard deviation, and whether the
+    trials' model is this one."""
+    if not isinstance(trials, ExecutionTrials):
+        trials = read_all_trials(trials)
     try:
         ranker = fit_execution_ranker(trials.features, trials.lifted)
     except ValueError as error:
-        raise DatasetError(f"{', '.join(map(str, folders))}: {error}") from error
+        raise DatasetError(f"{', '.join(trials.folders)}: {error}") from error
     evidence = {
-        "folders": [str(f) for f in folders],
+        "folders": list(trials.folders),
         "trials": int(trials.lifted.size),
         "lifted": int(trials.lifted.sum()),
         "seeds": int(np.unique(trials.seeds).size),

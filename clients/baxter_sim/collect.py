@@ -6,7 +6,7 @@
 best`` (the default) the best ones, the forest's training data; with ``--pick spread`` the best and the rest drawn
 at random (seeded by the seed) from all 20, centred and off-centre, narrow and wide, which is what the execution
 stage (:mod:`app.core.execution_ranking`) learns from (``execution_trials: true`` in ``dataset.json``). Each is
-executed each from the same freshly reset scene, *as the service would execute it*: at the re-centred rectangle the
+executed from the same freshly reset scene, *as the service would execute it*: at the re-centred rectangle the
 service answers beside it (its ``recentred``: moved along its closing axis onto the object's middle; the rectangle
 itself from a service that gives none), closing along its axis, the gripper fully open
 (:func:`clients.grasp_selection.as_drawn`), not the robot's own choice, so the label belongs to the rectangle the
@@ -76,8 +76,6 @@ class Trial:
     grasp: Grasp
     cause: str
     outcome: dict[str, Any]
-    #: The service's ranking score of the rectangle (its blend of the forest and the first step), when it says.
-    ranking_score: float | None = None
 
     @property
     def lifted(self) -> bool:
@@ -94,7 +92,7 @@ class Trial:
             "jaw_px": g.jaw_px,
             "corners": np.round(g.corners, 3).tolist(),
             "probability": g.probability,
-            "ranking_score": self.ranking_score,
+            "ranking_score": g.ranking_score,
             "checks": None if g.checks is None else dict(g.checks),
             "cause": self.cause,
             "outcome": self.outcome,
@@ -152,18 +150,16 @@ def try_rectangles(
     _, depth_m, intrinsics, camera_to_base = capture
     view = TableView.from_capture(depth_m, intrinsics, camera_to_base)
     ranks = spread(result.grasps, tries, seed) if pick == "spread" else distinct(result.grasps, tries)
-    answered = result.raw.get("grasps", []) if isinstance(result.raw, dict) else []
     trials = []
     for rank in ranks:
         grasp = result.grasps[rank]
-        score = answered[rank].get("ranking_score") if rank < len(answered) else None
         pose = as_drawn(view, grasp.executed)
         if pose is None:
-            trials.append(Trial(rank, grasp, "no_depth", {"detail": "no depth at the rectangle's centre"}, score))
+            trials.append(Trial(rank, grasp, "no_depth", {"detail": "no depth at the rectangle's centre"}))
             continue
         scene.reset(seed)
         outcome = scene.execute(pose, pose.opening_m)
-        trials.append(Trial(rank, grasp, str(outcome.cause), outcome.to_json(), score))
+        trials.append(Trial(rank, grasp, str(outcome.cause), outcome.to_json()))
     return trials
 
 
@@ -328,10 +324,10 @@ def main(argv: list[str] | None = None) -> int:
 
     with spawned_service() if args.spawn_service else contextlib.nullcontext(args.service) as url:
         model = client_model(url, args.api_key)
+        client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
         if args.pick == "spread" and model.get("serving"):  # the stage is fitted against this model's scores
-            with GraspClient(url, api_key=args.api_key) as asking:
-                name, version = str(model["serving"]).split("/", 1)
-                model["model_fingerprint"] = asking.model_metadata(name, version).get("model_fingerprint")
+            name, version = str(model["serving"]).split("/", 1)
+            model["model_fingerprint"] = client.model_metadata(name, version).get("model_fingerprint")
         provenance = {
             "tries_per_seed": args.tries,
             "pick": args.pick,
@@ -339,7 +335,6 @@ def main(argv: list[str] | None = None) -> int:
             "gripper": GRIPPER,
             "service": model,
         }
-        client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
         scene = BaxterScene(seeds[0])
         try:
             counts = collect(scene, client, seeds, args.out, tries=args.tries, provenance=provenance, pick=args.pick)
