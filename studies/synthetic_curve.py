@@ -1,0 +1,170 @@
+"""Issue #33's learning curve: real development top-1 against the number of synthetic objects added to training
+(plan: ``reports/studies/synthetic_curve/plan.md``).
+
+    .venv/bin/python studies/synthetic_curve.py run SEED N [SYNTH_DIR]   # 5-fold object-wise CV, N synthetic objects
+    .venv/bin/python studies/synthetic_curve.py summary                  # the table of every run written
+
+The Cornell + Jacquard development images (locked objects out) are split into the 5 object-wise folds of
+``fold_of_samples`` (the same folds for every N, since they are assigned on the real images alone). Every fold trains
+the shipped recipe (``TrainingConfig(seed=SEED)``) on its real training images **plus** the frames of N synthetic
+objects, one frame each: the first N of the synthetic folder's distinct objects (``objects.csv``) in an order
+shuffled by SEED, so the N = 100 objects of a seed are among its N = 300, and those among its N = 1000. Only the
+fold's held-out *real* images are tested (served detection, no gripper, the rectangle metric): a synthetic frame
+never counts. Each held-out image's outcome goes to ``reports/studies/synthetic_curve/n{N}_s{SEED}.json`` after every
+fold, with the fold's wall time and the process's peak memory, so that a stopped run resumes where it stopped.
+Models are not kept. ``SYNTH_DIR`` defaults to ``build/synth-5000`` (``make synth SYNTH_FRAMES=5000
+SYNTH_OUT=build/synth-5000 SYNTH_SEED=0``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import resource
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from folders import dataset_folders  # studies/folders.py, on sys.path as the script's own folder
+
+from app.core.detector import GraspDetector
+from app.core.metrics import CORNELL_METRIC
+from app.core.rectangles import rectangles_to_array
+from app.datasets.sample import GraspSample
+from app.training.samples import fold_of_samples, load_samples
+from app.training.train import TrainingConfig, train_model
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "reports" / "studies" / "synthetic_curve"
+DEFAULT_SYNTH = ROOT / "build" / "synth-5000"
+FOLDS = 5
+FRAME_FILES = ("r.png", "d.tiff", "cpos.txt", "cneg.txt", "scene.json")
+
+
+def drawn_frames(synth: Path, seed: int, n: int) -> list[tuple[str, str]]:
+    """(sample, object) of the first frame of each of the first ``n`` distinct objects, in an order shuffled by
+    ``seed`` (nested in ``n`` for one seed)."""
+    with (synth / "objects.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    first: dict[str, str] = {}
+    for row in rows:
+        first.setdefault(row["object"], row["sample"])
+    objects = sorted(first)
+    if n > len(objects):
+        raise SystemExit(f"{synth} holds {len(objects)} distinct objects, fewer than {n}")
+    order = np.random.default_rng([seed, 33]).permutation(len(objects))
+    return [(first[objects[i]], objects[i]) for i in order[:n]]
+
+
+def subset_folder(synth: Path, frames: list[tuple[str, str]], where: Path) -> Path:
+    """A dataset folder of just ``frames`` (symbolic links to the synthetic folder's files), readable by the
+    Cornell reader: its own ``objects.csv`` and ``intrinsics.csv``, the original ``dataset.json``."""
+    if where.exists():
+        shutil.rmtree(where)
+    where.mkdir(parents=True)
+    keep = {sample for sample, _ in frames}
+    for sample in keep:
+        for suffix in FRAME_FILES:
+            (where / f"{sample}{suffix}").symlink_to((synth / f"{sample}{suffix}").resolve())
+    with (where / "objects.csv").open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["sample", "object"])
+        writer.writerows(sorted(frames))
+    with (synth / "intrinsics.csv").open(newline="") as source, (where / "intrinsics.csv").open("w") as target:
+        lines = source.read().splitlines()
+        target.write("\n".join([lines[0], *(line for line in lines[1:] if line.split(",")[0] in keep)]) + "\n")
+    shutil.copy(synth / "dataset.json", where / "dataset.json")
+    return where
+
+
+def held_out_outcomes(train: list[GraspSample], test: list[GraspSample], seed: int) -> list[dict]:
+    """Train the shipped recipe on ``train`` and judge the served best grasp of each real ``test`` image."""
+    model, _ = train_model(train, TrainingConfig(seed=seed))
+    detector = GraspDetector(model)
+    outcomes = []
+    for sample in test:
+        grasp = detector.detect(sample.frame).best
+        right = CORNELL_METRIC.match_matrix(grasp.rectangle.as_array(), rectangles_to_array(sample.positives)).any()
+        outcomes.append(
+            {
+                "sample_id": sample.sample_id,
+                "dataset": sample.dataset,
+                "object_id": sample.object_id,
+                "correct": bool(right),
+                "probability": grasp.probability,
+            }
+        )
+    return outcomes
+
+
+def run(seed: int, n: int, synth: Path) -> None:
+    real = load_samples(dataset_folders())
+    synthetic: list[GraspSample] = []
+    if n:
+        folder = subset_folder(synth, drawn_frames(synth, seed, n), ROOT / "build" / f"synthetic_curve_n{n}_s{seed}")
+        synthetic = load_samples([folder])
+        assert all(s.synthetic for s in synthetic), "the synthetic folder's dataset.json must say synthetic: true"
+    assignment = fold_of_samples(real, FOLDS, "object")
+    OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / f"n{n}_s{seed}.json"
+    done: dict[str, dict] = json.loads(path.read_text()) if path.exists() else {}
+    for fold in range(FOLDS):
+        if str(fold) in done:
+            continue
+        train = [s for s, f in zip(real, assignment, strict=True) if f != fold] + synthetic
+        test = [s for s, f in zip(real, assignment, strict=True) if f == fold]
+        started = time.perf_counter()
+        outcomes = held_out_outcomes(train, test, seed)
+        done[str(fold)] = {
+            "synthetic_frames": len(synthetic),
+            "synthetic_objects": len({s.object_id for s in synthetic}),
+            "real_training_images": len(train) - len(synthetic),
+            "wall_s": round(time.perf_counter() - started, 1),
+            "peak_rss_gb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2),
+            "outcomes": outcomes,
+        }
+        path.write_text(json.dumps(done, indent=1))
+        right = sum(o["correct"] for o in outcomes)
+        print(path.stem, "fold", fold, f"{right}/{len(test)}", f"{done[str(fold)]['wall_s']} s", flush=True)
+    outcomes = [o for entry in done.values() for o in entry["outcomes"]]
+    print(path.stem, "total", sum(o["correct"] for o in outcomes), "of", len(outcomes), flush=True)
+
+
+def summary() -> None:
+    """One row per N: right images per dataset and seed, pooled, and the folds' mean wall time."""
+    table: dict[int, dict[int, dict]] = {}
+    for path in sorted(OUT.glob("n*_s*.json")):
+        n, seed = (int(part[1:]) for part in path.stem.split("_"))
+        folds = json.loads(path.read_text())
+        if len(folds) < FOLDS:
+            continue
+        outcomes = [o for entry in folds.values() for o in entry["outcomes"]]
+        table.setdefault(n, {})[seed] = {
+            "cornell": sum(o["correct"] for o in outcomes if o["dataset"] == "cornell"),
+            "jacquard": sum(o["correct"] for o in outcomes if o["dataset"] == "jacquard"),
+            "images": {d: sum(o["dataset"] == d for o in outcomes) for d in ("cornell", "jacquard")},
+            "fold_wall_s": float(np.mean([entry["wall_s"] for entry in folds.values()])),
+            "peak_rss_gb": max(entry["peak_rss_gb"] for entry in folds.values()),
+        }
+    print("| synthetic objects | Cornell, seeds 0 / 1 / 2 | Jacquard, seeds 0 / 1 / 2 | pooled | fold wall (s) |")
+    print("|---:|---|---|---:|---:|")
+    for n, seeds in sorted(table.items()):
+        cells = []
+        for dataset in ("cornell", "jacquard"):
+            cells.append(" / ".join(str(seeds[s][dataset]) if s in seeds else "—" for s in (0, 1, 2)))
+        pooled = sum(v["cornell"] + v["jacquard"] for v in seeds.values())
+        images = sum(sum(v["images"].values()) for v in seeds.values())
+        wall = np.mean([v["fold_wall_s"] for v in seeds.values()])
+        print(f"| {n} | {cells[0]} | {cells[1]} | {pooled} of {images} | {wall:.0f} |")
+    (OUT / "summary.json").write_text(json.dumps({str(n): seeds for n, seeds in sorted(table.items())}, indent=1))
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "run":
+        run(int(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4]) if len(sys.argv) > 4 else DEFAULT_SYNTH)
+    elif sys.argv[1] == "summary":
+        summary()
+    else:
+        raise SystemExit(f"unknown mode {sys.argv[1]!r}: run or summary")
