@@ -51,7 +51,9 @@ class Grasp:
     ``recentred`` the same rectangle moved onto the object's middle along its closing axis (what the service
     would execute; ``None`` from a service that does not say) and ``checks`` the service's geometric checks of it
     (the API's ``checks`` object: clearance_m, width_m, antipodal_deg, centre_offset_m, vetoed, skipped, …);
-    ``ranking_score`` the score the service ranked its candidates by (``None`` where it does not say)."""
+    ``ranking_score`` the score the service ranked its candidates by (``None`` where it does not say);
+    ``execution_probability`` the service's estimate that the gripper asked for lifts and holds the object (only
+    with a gripper and intrinsics; ``None`` otherwise)."""
 
     x: float
     y: float
@@ -63,11 +65,23 @@ class Grasp:
     recentred: Grasp | None = None
     checks: Mapping[str, Any] | None = None
     ranking_score: float | None = None
+    execution_probability: float | None = None
 
     @property
     def executed(self) -> Grasp:
         """The rectangle to execute: the re-centred one when the service gave it."""
         return self if self.recentred is None else self.recentred
+
+    @property
+    def rectangle(self) -> tuple[float, float, float, float, float]:
+        """``(x, y, angle_rad, opening_px, jaw_px)``, as the service's ``exclude`` field takes it back."""
+        return (self.x, self.y, self.angle_rad, self.opening_px, self.jaw_px)
+
+    @property
+    def success_probability(self) -> float:
+        """The service's best estimate that executing this grasp succeeds: its ``execution_probability`` when it
+        gave one (fitted on a robot's own tries, for the gripper asked for), else its ``probability``."""
+        return self.probability if self.execution_probability is None else self.execution_probability
 
     @classmethod
     def from_json(cls, body: Mapping[str, Any]) -> Grasp:
@@ -87,6 +101,9 @@ class Grasp:
             recentred=None if recentred is None else cls.from_json({**recentred, "probability": probability}),
             checks=None if body.get("checks") is None else dict(body["checks"]),
             ranking_score=None if body.get("ranking_score") is None else float(body["ranking_score"]),
+            execution_probability=None
+            if body.get("execution_probability") is None
+            else float(body["execution_probability"]),
         )
 
 

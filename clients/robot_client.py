@@ -38,7 +38,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,7 +75,9 @@ class Scene(Protocol):
 @dataclass(frozen=True)
 class PollPolicy:
     """Up to ``polls`` asks per episode; before poll k + 1 a wait of min(``cap_s``, ``base_s`` · 2^k) seconds.
-    A grasp whose ``probability`` is under ``min_probability`` counts as no answer."""
+    A grasp whose :attr:`~clients.grasp_results.Grasp.success_probability` (the service's estimate that this
+    gripper lifts it, where the service gives one; else its ``probability``) is under ``min_probability`` counts as
+    no answer."""
 
     polls: int = 4
     base_s: float = 1.0
@@ -119,8 +121,15 @@ class Episode:
         )
 
 
-def ask(client: GraspClient, capture: Any, top_k: int = 1, max_objects: int | None = None) -> GraspResult:
-    """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most) is sent only when given."""
+def ask(
+    client: GraspClient,
+    capture: Any,
+    top_k: int = 1,
+    max_objects: int | None = None,
+    exclude: Sequence[Sequence[float]] | None = None,
+) -> GraspResult:
+    """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most) and ``exclude`` (rectangles not
+    to answer again) are sent only when given."""
     rgb, depth_m, intrinsics, camera_to_base = capture
     return client.grasp(
         rgb,
@@ -130,6 +139,7 @@ def ask(client: GraspClient, capture: Any, top_k: int = 1, max_objects: int | No
         gripper=GRIPPER,
         top_k=top_k,
         max_objects=max_objects,
+        exclude=exclude,
     )
 
 
@@ -142,16 +152,17 @@ def poll(
     sleep: Callable[[float], None] = time.sleep,
     top_k: int = 1,
     max_objects: int | None = None,
+    exclude: Sequence[Sequence[float]] | None = None,
 ) -> tuple[GraspResult | None, Any, int, list[str]]:
     """Ask the service about ``capture`` until it gives a usable grasp or ``policy``'s polls run out, capturing
     anew before each later poll; returns ``(result or None, the capture it answered, polls, why each poll
-    waited)``."""
+    waited)``. ``exclude``: rectangles the service must not answer (:func:`ask`)."""
     waits: list[str] = []
     polls = 0
     for attempt in range(policy.polls):
         polls = attempt + 1
         try:
-            answer = ask(client, capture, top_k, max_objects)
+            answer = ask(client, capture, top_k, max_objects, exclude)
         except ServiceUnavailable as error:
             waits.append(f"service unavailable ({error})")
         except NoGraspFound:
@@ -164,8 +175,8 @@ def poll(
         else:
             if answer.pose_base is None:
                 waits.append(f"no pose ({answer.pose_unavailable_reason})")
-            elif answer.best.probability < policy.min_probability:
-                waits.append(f"probability {answer.best.probability:.3f} < {policy.min_probability}")
+            elif answer.best.success_probability < policy.min_probability:
+                waits.append(f"probability {answer.best.success_probability:.3f} < {policy.min_probability}")
             else:
                 return answer, capture, polls, waits
         if attempt + 1 < policy.polls:

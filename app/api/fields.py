@@ -153,3 +153,53 @@ def parse_gripper(text: str | None) -> Gripper | None:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise GripperError(f"gripper {key} must be a number of metres, got {value!r}")
     return Gripper(**{key: float(value) for key, value in values.items()})
+
+
+#: The most rectangles ``exclude`` takes, and its longest text, characters (five numbers of ~12 each a rectangle).
+MAX_EXCLUDED = 50
+MAX_EXCLUDE_TEXT = 80 * MAX_EXCLUDED
+
+
+def parse_exclude(text: str | None, shape: tuple[int, int]) -> NDArray[np.float64] | None:
+    """Rectangles not to answer again (grasps already tried), (n, 5): five numbers each, ``x, y, angle_rad,
+    opening_px, jaw_px`` (frame pixels, radians, as the answer's rectangles), either comma- or space-separated in
+    groups of five or a JSON list of five-number lists; at most :data:`MAX_EXCLUDED`; each centre inside an image of
+    ``shape``, each size positive and at most its diagonal."""
+    if text is None or not text.strip():
+        return None
+    text = text.strip()
+    if len(text) > MAX_EXCLUDE_TEXT:
+        raise RequestFieldError(f"exclude: {len(text)} characters; at most {MAX_EXCLUDE_TEXT}")
+    if text.startswith("["):
+        try:
+            rows = json.loads(
+                text,
+                parse_float=lambda t: _token(t, "exclude"),
+                parse_int=lambda t: _token(t, "exclude"),
+                parse_constant=lambda t: _token(t, "exclude"),
+            )
+        except (ValueError, RecursionError) as error:
+            if isinstance(error, RequestFieldError):
+                raise
+            raise RequestFieldError(f"exclude: cannot read {text[:80]!r} as JSON numbers") from None
+        nested = isinstance(rows, list) and all(isinstance(row, list) for row in rows)
+        if not nested or not all(len(row) == 5 and all(isinstance(v, float) for v in row) for row in rows):
+            raise RequestFieldError("exclude: a JSON list here must hold lists of five numbers")
+        values = [v for row in rows for v in row]
+    else:
+        values = [_token(t, "exclude") for t in re.split(r"[,\s]+", text) if t]
+    if not values or len(values) % 5:
+        raise RequestFieldError(
+            f"exclude: needs groups of five numbers (x, y, angle_rad, opening_px, jaw_px), got {len(values)}"
+        )
+    rectangles = np.reshape(np.asarray(values, dtype=np.float64), (-1, 5))
+    if len(rectangles) > MAX_EXCLUDED:
+        raise RequestFieldError(f"exclude: {len(rectangles)} rectangles; at most {MAX_EXCLUDED}")
+    h, w = shape
+    diagonal = float(np.hypot(h, w))
+    for k, (x, y, _, opening, jaw) in enumerate(rectangles):
+        if not (0 <= x <= w and 0 <= y <= h):
+            raise RequestFieldError(f"exclude: rectangle {k}'s centre ({x:g}, {y:g}) lies outside the {w}x{h} image")
+        if not (0 < opening <= diagonal and 0 < jaw <= diagonal):
+            raise RequestFieldError(f"exclude: rectangle {k}'s sizes must be in (0, {diagonal:.0f}] px")
+    return rectangles

@@ -22,6 +22,11 @@ With several objects in the frame (``Foreground.labels``) up to ``max_objects`` 
 its own view at its own scale; the detection's grasps are those of the object with the best-ranked grasp, and
 every object's best grasp is reported beside them (:class:`app.core.detection.DetectedObject`). The result types
 and the ranking are in :mod:`app.core.detection`.
+
+**Excluded rectangles** (``exclude``: grasps a robot already tried on this scene, and failed): a candidate that is
+the same grasp as one of them by the rectangle metric (:data:`app.core.metrics.CORNELL_METRIC`: closing axes within
+30°, IoU ≥ 0.25, frame pixels) is never returned, so that asking again about an unchanged scene does not answer the
+grasp that just failed. An object none of whose candidates is left is passed over.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from app.core.foreground import Foreground, ForegroundConfig, find_foreground, i
 from app.core.grasp_checks import CheckConfig, GraspCheck, GraspChecker
 from app.core.grasp_model import GraspModel
 from app.core.gripper import Gripper
+from app.core.metrics import CORNELL_METRIC
 from app.core.nudge import NudgeConfig, inside, keep_better, nudges
 from app.core.rectangles import GraspRectangle
 from app.core.rgbd import CameraIntrinsics, RGBDFrame
@@ -231,11 +237,14 @@ class GraspDetector:
         max_objects: int | None = None,
         deadline: Deadline = NO_DEADLINE,
         depth_cues: DepthCues | None = None,
+        exclude: NDArray[np.float64] | None = None,
     ) -> Detection:
         """The ranked grasps of ``frame``; ``mask`` / ``roi`` restrict the search to where the object is known to
         be; ``gripper`` sets the searched sizes (:mod:`app.core.sizes`); at most ``max_objects`` objects are searched
-        (default: the config's); ``depth_cues``: the frame's, from :meth:`depth_cues`, when found already. Raises
-        :class:`app.errors.NoObjectFound` when there is no foreground or no candidate fits the primary object, and
+        (default: the config's); ``depth_cues``: the frame's, from :meth:`depth_cues`, when found already;
+        ``exclude`` (n, 5) rectangles (x, y, angle_rad, opening_px, jaw_px; frame pixels) not to answer again (see
+        the module docstring). Raises :class:`app.errors.NoObjectFound` when there is no foreground, no candidate
+        fits the primary object, or every candidate left matches an excluded rectangle, and
         :class:`app.errors.TimeBudgetExceeded` when ``deadline`` passes before the primary object's grasps are
         ranked; once they are, a spent budget only leaves the secondary objects out."""
         return self.detect_with_candidates(
@@ -248,6 +257,7 @@ class GraspDetector:
             max_objects=max_objects,
             deadline=deadline,
             depth_cues=depth_cues,
+            exclude=exclude,
         )[0]
 
     def detect_with_candidates(
@@ -262,6 +272,7 @@ class GraspDetector:
         max_objects: int | None = None,
         deadline: Deadline = NO_DEADLINE,
         depth_cues: DepthCues | None = None,
+        exclude: NDArray[np.float64] | None = None,
     ) -> tuple[Detection, Candidates]:
         """:meth:`detect`, and the first step's candidates it ranked for the chosen object (frame pixels; for
         recall@K, without a second search)."""
@@ -273,15 +284,25 @@ class GraspDetector:
         start = time.perf_counter()
         foreground = find_foreground(frame, mask=mask, roi=roi, config=self.foreground_config, depth_cues=depth_cues)
         timings = {"foreground": time.perf_counter() - start}
+        excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
         results: list[tuple[DetectedObject, Candidates]] = []
+        passed_over = 0  # objects whose every candidate was excluded
         for label in range(1, min(foreground.n_objects, limit) + 1):
             if label > 1 and deadline.expired:
                 break  # the primary object is answered; the budget does not stretch to the others
             try:
-                results.append(self._detect_object(frame, foreground, label, top_k, search, gripper, timings, deadline))
+                results.append(
+                    self._detect_object(frame, foreground, label, top_k, search, gripper, timings, deadline, excluded)
+                )
+            except _AllExcluded:
+                passed_over += 1
             except NoObjectFound:
                 if label == 1:
                     raise  # the primary object must have a grasp; a secondary one without any is left out
+        if not results:
+            raise NoObjectFound(
+                f"every candidate of the {passed_over} object(s) searched matches an excluded rectangle"
+            )
         chosen = max(range(len(results)), key=lambda k: (results[k][0].best.order_score, -k))
         best, candidates = results[chosen]
         timings["total"] = time.perf_counter() - start
@@ -347,8 +368,11 @@ class GraspDetector:
         gripper: Gripper | None,
         timings: dict[str, float],
         deadline: Deadline,
+        exclude: NDArray[np.float64] | None = None,
     ) -> tuple[DetectedObject, Candidates]:
-        """Search object ``label`` of ``foreground`` in its own canonical view; stage times add to ``timings``."""
+        """Search object ``label`` of ``foreground`` in its own canonical view; stage times add to ``timings``;
+        candidates matching an ``exclude`` rectangle (frame pixels) are dropped (:class:`_AllExcluded` when none is
+        left)."""
         deadline.check("the first step")
         mark = time.perf_counter()
         target = foreground.for_object(label)
@@ -381,6 +405,10 @@ class GraspDetector:
             widest, plate = plan.sizes_px.max(axis=0)
             shown = within_gripper(shown, gripper, view.frame.depth_m, view.frame.intrinsics, (widest, plate))
         params = shown if view.identity else view.to_frame(shown)
+        if exclude is not None:
+            order = order[~CORNELL_METRIC.match_matrix(params[order], exclude).any(axis=1)]
+            if order.size == 0:
+                raise _AllExcluded(f"every candidate of object {label} matches an excluded rectangle")
         timings["step2"] = timings.get("step2", 0.0) + time.perf_counter() - mark
         mark = time.perf_counter()
         staged = self.config.execution_ranking and checker.metric and gripper is not None
@@ -458,6 +486,10 @@ class GraspDetector:
         if not executable:
             return survivors[:top_k], checks, checker.skipped, checker.approach, True
         return executable[:top_k], checks, checker.skipped, checker.approach, False
+
+
+class _AllExcluded(NoObjectFound):
+    """Every candidate of one object matches an excluded rectangle: that object is passed over."""
 
 
 def _execution_order(

@@ -5,7 +5,10 @@ A **table** is reset to its seed (N objects, each beside another: :mod:`clients.
 no object is left on it or :data:`ATTEMPTS_PER_OBJECT` × N attempts are used, an **attempt**:
 
 1. capture, and ``POST /grasp`` (``max_objects`` = N unless told; polled as a single-object episode is,
-   :func:`clients.robot_client.poll`); no usable answer after the polls is a ``no_detection`` attempt;
+   :func:`clients.robot_client.poll`), with ``exclude`` the rectangles of this table's failed attempts so far: asked
+   again about a table its last try left as it was, the service would answer the grasp that just failed (the
+   robot knows what it tried; the service is stateless). No usable answer after the polls is a ``no_detection``
+   attempt;
 2. execute the service's best pose (``pose_base``) and judge which object, if any, was lifted and held
    (:mod:`clients.baxter_sim.grasping`: a neighbour pushed or knocked over on the way down is a ``collision``);
 3. an object lifted and held is **teleported off the table** once judged (the scene's ``put_aside``), not carried;
@@ -66,7 +69,8 @@ class ClutterScene(Protocol):
 class Attempt:
     """One try at a table. ``number`` counts from 1; ``on_table`` objects were left before it; ``cause`` is one of
     the outcome causes (``no_detection`` without a usable answer); ``object`` the index (in the table's objects) of
-    the one lifted, else the one aimed at, and ``kind`` its kind; ``removed`` the objects put aside after it."""
+    the one lifted, else the one aimed at, and ``kind`` its kind; ``removed`` the objects put aside after it;
+    ``excluded`` how many rectangles (earlier failures) the request told the service not to answer."""
 
     number: int
     on_table: int
@@ -80,6 +84,7 @@ class Attempt:
     probability: float | None = None
     opening_m: float | None = None
     outcome: dict[str, Any] = field(default_factory=dict)
+    excluded: int = 0
 
     def line(self) -> str:
         what = "-" if self.object is None else f"{self.object} {self.kind}"
@@ -142,14 +147,22 @@ def clear_table(
     table = Table(seed=seed, objects=[spec.to_json() for spec in specs])
     table.gaps_m = [round(float(gap), 4) for gap in scene.neighbour_gaps_m()]
     tiles: list[NDArray[np.uint8]] = []
+    failed: list[tuple[float, float, float, float, float]] = []  # the rectangles of this table's failed attempts
     for number in range(1, (max_attempts or ATTEMPTS_PER_OBJECT * len(specs)) + 1):
         left = scene.on_table()
         if not left:
             break
         result, capture, polls, waits = poll(
-            scene, client, scene.capture(), policy, sleep=sleep, top_k=top_k, max_objects=max_objects or len(specs)
+            scene,
+            client,
+            scene.capture(),
+            policy,
+            sleep=sleep,
+            top_k=top_k,
+            max_objects=max_objects or len(specs),
+            exclude=failed,
         )
-        attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits)
+        attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=len(failed))
         corners = None
         if result is not None:
             chosen = select(capture, result, "service")
@@ -168,6 +181,8 @@ def clear_table(
                 attempt.removed = [0] if outcome.lifted is None else [int(k) for k in outcome.lifted]
                 scene.put_aside(attempt.removed)
                 table.removed += attempt.removed
+            else:
+                failed.append(result.best.rectangle)
             scene.park()
         table.attempts.append(attempt)
         if out is not None:

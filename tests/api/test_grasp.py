@@ -166,6 +166,16 @@ def test_mask_and_roi_restrict_the_search(client: TestClient, scene) -> None:
     assert body["inputs_used"]["roi"] and xs.min() - 1 <= body["best"]["x"] <= xs.max() + 1
 
 
+def test_an_excluded_grasp_is_not_answered_again(client: TestClient, scene) -> None:
+    first = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "top_k": "3"}).json()["best"]
+    tried = [first[k] for k in ("x", "y", "angle_rad", "opening_px", "jaw_px")]
+    for text in (",".join(map(str, tried)), f"[{tried}]".replace("'", "")):  # five numbers, or a JSON list of lists
+        response = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "exclude": text})
+        assert response.status_code == 200, response.text
+        best = response.json()["best"]
+        assert [best[k] for k in ("x", "y", "angle_rad")] != tried[:3]
+
+
 def test_the_depth_cues_are_found_on_the_depth_thread_when_the_foreground_is_automatic(
     client: TestClient, scene, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -200,6 +210,12 @@ def test_the_depth_cues_are_found_on_the_depth_thread_when_the_foreground_is_aut
         (lambda f, d: (d.pop("intrinsics"), d.update(depth_kind="range")), 422, "invalid_intrinsics"),
         (lambda f, d: d.update(roi="0,0,9999,10"), 422, "invalid_field"),
         (lambda f, d: d.update(camera_to_base="1,2,3"), 422, "invalid_field"),
+        (lambda f, d: d.update(exclude="320,240,0,40"), 422, "invalid_field"),  # not five numbers a rectangle
+        (lambda f, d: d.update(exclude="[[320,240,0,40,10],[1,2]]"), 422, "invalid_field"),
+        (lambda f, d: d.update(exclude="900,240,0,40,10"), 422, "invalid_field"),  # its centre off the image
+        (lambda f, d: d.update(exclude="320,240,0,0,10"), 422, "invalid_field"),  # no opening
+        (lambda f, d: d.update(exclude="320,240,0,nan,10"), 422, "invalid_field"),
+        (lambda f, d: d.update(exclude=",".join(["320,240,0,40,10"] * 51)), 422, "invalid_field"),  # over 50
         (lambda f, d: d.update(top_k="0"), 422, "invalid_request"),
         (lambda f, d: f.pop("rgb"), 422, "invalid_request"),
     ],

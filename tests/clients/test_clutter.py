@@ -227,3 +227,37 @@ def test_the_flag_refuses_what_a_table_cannot_take(argv, message, capsys) -> Non
         main(argv)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def _excluded(request) -> list | None:
+    """The ``exclude`` form field a request sent (JSON), or ``None`` when it sent none."""
+    marker = b'name="exclude"\r\n\r\n'
+    if marker not in request.content:
+        return None
+    return json.loads(request.content.split(marker, 1)[1].split(b"\r\n", 1)[0])
+
+
+def test_each_failed_attempt_is_excluded_from_the_later_requests_of_its_table() -> None:
+    first, second = answer(0.6), answer(0.5)
+    second["best"] = {**second["best"], "x": 100.0, "y": 50.0, "angle_rad": 0.5}
+    client, seen = service([(200, first), (200, second), (200, answer(0.7)), (200, answer(0.7))])
+    scene = FakeTable(("can", "box"), [failure("slip", 0), failure("miss", 0), success(0), success(1)])
+    table = clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None)
+    sent = [_excluded(r) for r in seen]
+    # The first request excludes nothing; each later one every failure of the table so far, as the service
+    # answered it (x, y, angle_rad, opening_px, jaw_px); a success adds nothing.
+    assert sent[0] is None
+    assert sent[1] == [[320.0, 240.0, 0.0, 40.0, 10.0]]
+    assert sent[2] == sent[3] == [[320.0, 240.0, 0.0, 40.0, 10.0], [100.0, 50.0, 0.5, 40.0, 10.0]]
+    assert [a.excluded for a in table.attempts] == [0, 1, 2, 2]
+    assert table.cleared
+
+
+def test_a_new_table_starts_with_nothing_excluded() -> None:
+    client, seen = service([(200, answer())])
+    scene = FakeTable(("can", "box"), [failure("miss", 0), success(0), success(1)])
+    clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None)
+    scene.plan = [success(0), success(1)]
+    before = len(seen)
+    clear_table(scene, client, 1001, PollPolicy(polls=1), sleep=lambda _: None)
+    assert _excluded(seen[before]) is None

@@ -47,6 +47,19 @@ def test_a_grasp_comes_back_typed_with_the_pose_in_both_frames(live: TestClient,
     assert xs.min() <= result.best.x <= xs.max() and ys.min() <= result.best.y <= ys.max()
 
 
+def test_an_excluded_grasp_is_not_answered_again(live: TestClient, served_scene) -> None:
+    from app.core.metrics import CORNELL_METRIC
+
+    frame = served_scene.sample.frame
+    client = GraspClient("http://testserver", http=live)
+    first = client.grasp(frame.rgb, frame.depth_m, INTRINSICS, top_k=3)
+    again = client.grasp(frame.rgb, frame.depth_m, INTRINSICS, top_k=3, exclude=[first.best.rectangle])
+    # Every grasp now answered is another grasp than the one excluded, by the rectangle metric.
+    shown = np.array([g.rectangle for g in again.grasps])
+    assert not CORNELL_METRIC.match_matrix(shown, np.array([first.best.rectangle])).any()
+    assert again.best.rectangle != first.best.rectangle
+
+
 def test_health_ready_and_models(live: TestClient) -> None:
     client = GraspClient("http://testserver", http=live)
     assert client.health()["status"] == "ok"

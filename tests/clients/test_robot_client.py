@@ -12,7 +12,7 @@ import httpx
 import numpy as np
 import pytest
 
-from clients.grasp_client import GraspClient, RetryPolicy
+from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
 from clients.robot_client import Episode, PollPolicy, run_episode, summarise, wilson_interval
 
 POSE = {
@@ -196,3 +196,34 @@ def test_summary_counts_failures_by_cause_and_kind() -> None:
 def test_poll_policy_refuses_nonsense() -> None:
     with pytest.raises(ValueError, match="polls"):
         PollPolicy(polls=0)
+
+
+def _with_execution(probability: float, execution_probability: float) -> dict:
+    body = answer(probability)
+    body["best"] = {**body["best"], "execution_probability": execution_probability}
+    return body
+
+
+@pytest.mark.parametrize(
+    ("probability", "execution_probability", "polls", "waits"),
+    [
+        # The service's estimate that this gripper lifts the object decides, where it gives one ...
+        (0.01, 0.6, 1, []),
+        (0.6, 0.01, 2, ["probability 0.010 < 0.05"]),
+    ],
+)
+def test_the_probability_floor_reads_the_execution_probability_when_given(
+    probability, execution_probability, polls, waits
+) -> None:
+    client, _ = service([(200, _with_execution(probability, execution_probability)), (200, answer(0.5))])
+    episode = run_episode(FakeScene(), client, 7, PollPolicy(polls=4), sleep=lambda _: None)
+    assert (episode.cause, episode.polls, episode.waits) == ("success", polls, waits)
+
+
+def test_a_grasp_without_an_execution_probability_is_judged_by_its_probability() -> None:
+    # ... and its probability, where it does not (the first row of test_polls_until_a_usable_grasp's 0.010 too).
+    body = answer(0.3)
+    grasp = GraspResult.from_json(body, 1.0, None).best
+    assert (grasp.execution_probability, grasp.success_probability) == (None, 0.3)
+    body["best"]["execution_probability"] = 0.8
+    assert GraspResult.from_json(body, 1.0, None).best.success_probability == 0.8

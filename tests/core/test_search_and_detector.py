@@ -14,6 +14,7 @@ from app.core.rectangles import GraspRectangle, rectangles_to_array
 from app.core.rgbd import RGBDFrame, clean_depth
 from app.core.search import SearchConfig, cell_nms, first_step
 from app.core.sizes import search_sizes
+from app.errors import NoObjectFound
 from app.training.train import ForestConfig, TrainingConfig, train_model
 from tests.factories import make_scene
 
@@ -217,6 +218,27 @@ def test_depth_cues_found_beforehand_change_nothing(model, held_out) -> None:
         assert given.foreground_source == "depth+colour"
         assert [g.rectangle for g in given.grasps] == [g.rectangle for g in found.grasps]
         assert [g.probability for g in given.grasps] == [g.probability for g in found.grasps]
+
+
+def test_excluded_rectangles_are_never_answered(model, held_out) -> None:
+    detector = GraspDetector(model)
+    frame = held_out[2].frame
+    found = detector.detect(frame, top_k=3)
+    assert detector.detect(frame, top_k=3, exclude=np.zeros((0, 5))).grasps == found.grasps  # nothing excluded
+    tried = np.array([found.best.rectangle.as_array()])
+    again = detector.detect(frame, top_k=3, exclude=tried)
+    answered = np.array([g.rectangle.as_array() for g in again.grasps])
+    assert not CORNELL_METRIC.match_matrix(answered, tried).any()
+    # The next-ranked grasps that are other grasps than the one tried are still answered, in their order.
+    others = [
+        g.rectangle for g in found.grasps[1:] if not CORNELL_METRIC.match_matrix(g.rectangle.as_array(), tried).any()
+    ]
+    assert [g.rectangle for g in again.grasps][: len(others)] == others
+    # Excluding every candidate the object's search ranked leaves nothing to answer.
+    _, candidates = detector.detect_with_candidates(frame, top_k=3)
+    assert held_out[2].frame is frame and candidates.params.shape[0] > 3
+    with pytest.raises(NoObjectFound, match="excluded"):
+        detector.detect(frame, top_k=3, exclude=candidates.params)
 
 
 def test_roi_restricts_the_search(model, held_out) -> None:

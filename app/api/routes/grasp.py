@@ -14,7 +14,7 @@ from fastapi import APIRouter, File, Form, Request, UploadFile
 from fastapi.responses import Response
 
 from app.api.deps import MetricsDep, ServiceStateDep, SettingsDep
-from app.api.fields import parse_gripper, parse_intrinsics, parse_roi, parse_transform
+from app.api.fields import parse_exclude, parse_gripper, parse_intrinsics, parse_roi, parse_transform
 from app.api.schemas import (
     ChecksOut,
     ErrorResponse,
@@ -240,6 +240,15 @@ def grasp(
     ] = SearchConfig().angle_step_deg,
     approach: Annotated[Literal["optical_axis", "normal"], Form()] = "optical_axis",
     overlay: Annotated[bool, Form(description="Include the frame with the grasps drawn (PNG).")] = False,
+    exclude: Annotated[
+        str | None,
+        Form(
+            description="Rectangles not to answer again, e.g. grasps a robot tried on this scene and failed: groups "
+            "of x,y,angle_rad,opening_px,jaw_px (frame pixels, as the answer's), or a JSON list of such lists; at "
+            "most 50. A candidate that is the same grasp as one of them (closing axes within 30°, IoU ≥ 0.25) is "
+            "left out; 422 (no_object_found) when none is left."
+        ),
+    ] = None,
 ) -> GraspResponse | Response:
     """Upload a frame as multipart form data; get the ranked grasps, the best one's pose and a timing breakdown.
 
@@ -292,6 +301,7 @@ def grasp(
     region = parse_roi(roi, frame.shape)
     transform = parse_transform(camera_to_base)
     chosen_gripper = parse_gripper(gripper)
+    excluded = parse_exclude(exclude, frame.shape)
     decode_ms = (time.perf_counter() - start) * 1e3
 
     search = SearchConfig(angle_step_deg=angle_step_deg, per_opening=settings.search_per_opening)
@@ -306,6 +316,7 @@ def grasp(
             max_objects=max_objects,
             deadline=deadline,
             depth_cues=cues,
+            exclude=excluded,
         )
     except TimeBudgetExceeded:
         metrics.rejected.labels(reason="time_budget").inc()
