@@ -127,9 +127,10 @@ def ask(
     top_k: int = 1,
     max_objects: int | None = None,
     exclude: Sequence[Sequence[float]] | None = None,
+    separate_touching: bool = False,
 ) -> GraspResult:
-    """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most) and ``exclude`` (rectangles not
-    to answer again) are sent only when given."""
+    """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most), ``exclude`` (rectangles not
+    to answer again) and ``separate_touching`` (split objects that touch) are sent only when given."""
     rgb, depth_m, intrinsics, camera_to_base = capture
     return client.grasp(
         rgb,
@@ -140,6 +141,7 @@ def ask(
         top_k=top_k,
         max_objects=max_objects,
         exclude=exclude,
+        separate_touching=separate_touching,
     )
 
 
@@ -153,16 +155,17 @@ def poll(
     top_k: int = 1,
     max_objects: int | None = None,
     exclude: Sequence[Sequence[float]] | None = None,
+    separate_touching: bool = False,
 ) -> tuple[GraspResult | None, Any, int, list[str]]:
     """Ask the service about ``capture`` until it gives a usable grasp or ``policy``'s polls run out, capturing
     anew before each later poll; returns ``(result or None, the capture it answered, polls, why each poll
-    waited)``. ``exclude``: rectangles the service must not answer (:func:`ask`)."""
+    waited)``. ``exclude`` and ``separate_touching``: as :func:`ask` sends them."""
     waits: list[str] = []
     polls = 0
     for attempt in range(policy.polls):
         polls = attempt + 1
         try:
-            answer = ask(client, capture, top_k, max_objects, exclude)
+            answer = ask(client, capture, top_k, max_objects, exclude, separate_touching)
         except ServiceUnavailable as error:
             waits.append(f"service unavailable ({error})")
         except NoGraspFound:
@@ -226,16 +229,17 @@ def run_episode(
     out: Path | None = None,
     selection: str = "service",
     top_k: int = 1,
+    separate_touching: bool = False,
 ) -> Episode:
     """Reset to ``seed``, poll the service until it gives a usable grasp (or the polls run out), choose one by
-    ``selection`` (see :func:`select`), execute it."""
+    ``selection`` (see :func:`select`), execute it; ``separate_touching`` as :func:`ask` sends it."""
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
     start = time.perf_counter()
     spec = scene.reset(seed)
     episode = Episode(seed=seed, kind=str(getattr(spec, "kind", "unknown")), selection=selection)
     result, capture, episode.polls, episode.waits = poll(
-        scene, client, scene.capture(), policy, sleep=sleep, top_k=top_k
+        scene, client, scene.capture(), policy, sleep=sleep, top_k=top_k, separate_touching=separate_touching
     )
     corners = None
     if result is not None:
@@ -373,11 +377,21 @@ def run(
     *,
     selection: str = "service",
     top_k: int = 1,
+    separate_touching: bool = False,
 ) -> list[Episode]:
     episodes = []
     with tqdm(seeds, unit="episode", file=sys.stderr) as bar:
         for seed in bar:
-            episode = run_episode(scene, client, seed, policy, out=out, selection=selection, top_k=top_k)
+            episode = run_episode(
+                scene,
+                client,
+                seed,
+                policy,
+                out=out,
+                selection=selection,
+                top_k=top_k,
+                separate_touching=separate_touching,
+            )
             episodes.append(episode)
             tqdm.write(episode.line())
             bar.set_postfix(success=f"{sum(e.cause == 'success' for e in episodes)}/{len(episodes)}")
@@ -414,8 +428,15 @@ def main(argv: list[str] | None = None) -> int:
         help=f"1 (default): one object per episode; 2..{MAX_OBJECTS_PER_SCENE}: each episode is a table of N "
         "objects to clear (clients/baxter_sim/clutter.py; summary_clutter.json)",
     )
+    parser.add_argument(
+        "--separate-touching",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="ask the service to split objects that touch (default: on a table of several objects)",
+    )
     args = parser.parse_args(argv)
     clutter = args.objects_per_scene > 1
+    separate = clutter if args.separate_touching is None else args.separate_touching
     if clutter and args.selection not in (None, "service"):
         parser.error("a table of several objects executes the service's own pose: --selection service")
     args.selection = args.selection or "service"
@@ -431,9 +452,18 @@ def main(argv: list[str] | None = None) -> int:
         scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene)
         try:
             if clutter:
-                tables = run_tables(scene, client, seeds, policy, args.out, top_k=top_k)
+                tables = run_tables(scene, client, seeds, policy, args.out, top_k=top_k, separate_touching=separate)
             else:
-                episodes = run(scene, client, seeds, policy, args.out, selection=args.selection, top_k=top_k)
+                episodes = run(
+                    scene,
+                    client,
+                    seeds,
+                    policy,
+                    args.out,
+                    selection=args.selection,
+                    top_k=top_k,
+                    separate_touching=separate,
+                )
         finally:
             scene.close()
             client.close()
@@ -448,6 +478,7 @@ def main(argv: list[str] | None = None) -> int:
         "selection": args.selection,
         "top_k": top_k,
         "poll_policy": policy.__dict__,
+        "separate_touching": separate,
     }
     if clutter:
         n = args.objects_per_scene

@@ -57,6 +57,7 @@ from app.core.scale import ScaleConfig, ScaleEstimate, estimate_scale
 from app.core.search import Candidates, SearchConfig, first_step
 from app.core.sizes import SizePlan, gripper_sizes, within_gripper
 from app.core.strip_profile import ObjectShape, strip_profiles
+from app.core.touching import separate_touching as split_touching
 from app.errors import NoObjectFound
 
 #: View pixels beyond the search region that the crop keeps, for the maps' filter windows.
@@ -238,12 +239,14 @@ class GraspDetector:
         deadline: Deadline = NO_DEADLINE,
         depth_cues: DepthCues | None = None,
         exclude: NDArray[np.float64] | None = None,
+        separate_touching: bool = False,
     ) -> Detection:
         """The ranked grasps of ``frame``; ``mask`` / ``roi`` restrict the search to where the object is known to
         be; ``gripper`` sets the searched sizes (:mod:`app.core.sizes`); at most ``max_objects`` objects are searched
         (default: the config's); ``depth_cues``: the frame's, from :meth:`depth_cues`, when found already;
         ``exclude`` (n, 5) rectangles (x, y, angle_rad, opening_px, jaw_px; frame pixels) not to answer again (see
-        the module docstring). Raises :class:`app.errors.NoObjectFound` when there is no foreground, no candidate
+        the module docstring); ``separate_touching``: split objects that touch where the depth jumps
+        (:mod:`app.core.touching`). Raises :class:`app.errors.NoObjectFound` when there is no foreground, no candidate
         fits the primary object, or every candidate left matches an excluded rectangle, and
         :class:`app.errors.TimeBudgetExceeded` when ``deadline`` passes before the primary object's grasps are
         ranked; once they are, a spent budget only leaves the secondary objects out."""
@@ -258,6 +261,7 @@ class GraspDetector:
             deadline=deadline,
             depth_cues=depth_cues,
             exclude=exclude,
+            separate_touching=separate_touching,
         )[0]
 
     def detect_with_candidates(
@@ -273,6 +277,7 @@ class GraspDetector:
         deadline: Deadline = NO_DEADLINE,
         depth_cues: DepthCues | None = None,
         exclude: NDArray[np.float64] | None = None,
+        separate_touching: bool = False,
     ) -> tuple[Detection, Candidates]:
         """:meth:`detect`, and the first step's candidates it ranked for the chosen object (frame pixels; for
         recall@K, without a second search)."""
@@ -283,6 +288,8 @@ class GraspDetector:
             raise ValueError(f"max_objects must be at least 1, got {limit}")
         start = time.perf_counter()
         foreground = find_foreground(frame, mask=mask, roi=roi, config=self.foreground_config, depth_cues=depth_cues)
+        if separate_touching and frame.depth_m is not None:
+            foreground = split_touching(foreground, frame.depth_m, frame.intrinsics)
         timings = {"foreground": time.perf_counter() - start}
         excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
         results: list[tuple[DetectedObject, Candidates]] = []

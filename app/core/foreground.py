@@ -121,6 +121,18 @@ class Foreground:
             return self.mask
         return self.labels == label
 
+    def relabelled(self, labels: NDArray[np.int32]) -> Foreground:
+        """The same objects' pixels numbered anew (``labels`` (H, W): 0 none, 1 the primary, 2 … the others; within
+        :attr:`objects`), e.g. one object split into two (:mod:`app.core.touching`)."""
+        if labels.shape != self.mask.shape or bool(((labels > 0) & ~self.objects).any()):
+            raise ValueError("new labels must number pixels of the same objects, in a frame of the same shape")
+        mask = labels == 1
+        x, y, width, height = cv2.boundingRect(mask.view(np.uint8))
+        if width == 0:
+            raise NoObjectFound("the new labels have no primary object")
+        region = Region.around(np.array([[x, y], [x + width - 1, y + height - 1]]), mask.shape, margin_px=0)
+        return Foreground(mask=mask, region=region, source=self.source, objects=self.objects, labels=labels)
+
     def for_object(self, label: int) -> Foreground:
         """This foreground with object ``label`` as its primary object (its mask and bounding region)."""
         if label == 1:

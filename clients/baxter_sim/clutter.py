@@ -7,7 +7,8 @@ no object is left on it or :data:`ATTEMPTS_PER_OBJECT` × N attempts are used, a
 1. capture, and ``POST /grasp`` (``max_objects`` = N unless told; polled as a single-object episode is,
    :func:`clients.robot_client.poll`), with ``exclude`` the rectangles of this table's failed attempts so far: asked
    again about a table its last try left as it was, the service would answer the grasp that just failed (the
-   robot knows what it tried; the service is stateless). No usable answer after the polls is a ``no_detection``
+   robot knows what it tried; the service is stateless), and ``separate_touching`` (the objects touch: the service
+   splits them where the depth jumps, :mod:`app.core.touching`). No usable answer after the polls is a ``no_detection``
    attempt;
 2. execute the service's best pose (``pose_base``) and judge which object, if any, was lifted and held
    (:mod:`clients.baxter_sim.grasping`: a neighbour pushed or knocked over on the way down is a ``collision``);
@@ -138,9 +139,11 @@ def clear_table(
     top_k: int = 1,
     max_objects: int | None = None,
     max_attempts: int | None = None,
+    separate_touching: bool = True,
 ) -> Table:
     """Reset to ``seed`` and try until the table is empty or ``max_attempts`` (default :data:`ATTEMPTS_PER_OBJECT`
-    per object) are used; see the module's docstring. ``out``: where the table's PNG goes."""
+    per object) are used; see the module's docstring. ``out``: where the table's PNG goes; ``separate_touching``:
+    ask the service to split the objects that touch (:func:`clients.robot_client.ask`)."""
     start = time.perf_counter()
     scene.reset(seed)
     specs = list(scene.object_specs)
@@ -161,6 +164,7 @@ def clear_table(
             top_k=top_k,
             max_objects=max_objects or len(specs),
             exclude=failed,
+            separate_touching=separate_touching,
         )
         attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=len(failed))
         corners = None
@@ -228,12 +232,22 @@ def run_tables(
     *,
     top_k: int = 1,
     max_objects: int | None = None,
+    separate_touching: bool = True,
 ) -> list[Table]:
     """One table per seed, with a log line per table and per attempt."""
     tables: list[Table] = []
     with tqdm(seeds, unit="table", file=sys.stderr) as bar:
         for seed in bar:
-            table = clear_table(scene, client, seed, policy, out=out, top_k=top_k, max_objects=max_objects)
+            table = clear_table(
+                scene,
+                client,
+                seed,
+                policy,
+                out=out,
+                top_k=top_k,
+                max_objects=max_objects,
+                separate_touching=separate_touching,
+            )
             tables.append(table)
             tqdm.write(table.line())
             for attempt in table.attempts:

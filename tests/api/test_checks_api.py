@@ -129,3 +129,20 @@ def test_an_operator_can_turn_the_stage_off(served_store: Path, tmp_path_factory
         with TestClient(create_app(Settings(model_store_dir=root, execution_ranking=enabled))) as test_client:
             grasps = test_client.post("/grasp", files=_files(served_scene), data=data).json()["grasps"]
         assert all((g["execution_probability"] is not None) == enabled for g in grasps)
+
+
+def test_separate_touching_splits_two_touching_boxes_into_two_objects(client: TestClient) -> None:
+    from tests.scene_geometry import Box, box_scene
+
+    frame, _ = box_scene([Box((-0.021, 0.0), (0.04, 0.05), 0.08), Box((0.021, 0.0), (0.04, 0.05), 0.04)], tilt_deg=20.0)
+    rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+    files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric"}
+    joined = client.post("/grasp", files=files, data=data).json()
+    split = client.post("/grasp", files=files, data={**data, "separate_touching": "true"}).json()
+    assert len(joined["objects"]) == 1
+    assert "neighbour_clearance_m" in joined["best"]["checks"]["skipped"]
+    assert len(split["objects"]) == 2
+    # Each is checked against the other: the neighbour check is made, not skipped.
+    assert "neighbour_clearance_m" not in split["best"]["checks"]["skipped"]

@@ -261,3 +261,16 @@ def test_a_new_table_starts_with_nothing_excluded() -> None:
     before = len(seen)
     clear_table(scene, client, 1001, PollPolicy(polls=1), sleep=lambda _: None)
     assert _excluded(seen[before]) is None
+
+
+def test_a_table_asks_the_service_to_separate_touching_objects_unless_told_not_to() -> None:
+    field = b'name="separate_touching"\r\n\r\ntrue'
+    client, seen = service([(200, answer())])
+    clear_table(
+        FakeTable(("can", "box"), [success(0), success(1)]), client, 1000, PollPolicy(polls=1), sleep=lambda _: None
+    )
+    assert seen and all(field in r.content for r in seen)
+    client, seen = service([(200, answer())])
+    table = FakeTable(("can", "box"), [success(0), success(1)])
+    clear_table(table, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, separate_touching=False)
+    assert seen and not any(b'name="separate_touching"' in r.content for r in seen)

@@ -227,3 +227,12 @@ def test_a_grasp_without_an_execution_probability_is_judged_by_its_probability()
     assert (grasp.execution_probability, grasp.success_probability) == (None, 0.3)
     body["best"]["execution_probability"] = 0.8
     assert GraspResult.from_json(body, 1.0, None).best.success_probability == 0.8
+
+
+def test_a_lone_object_is_not_separated_unless_asked() -> None:
+    client, seen = service([(200, answer())])
+    run_episode(FakeScene(), client, 7, PollPolicy(polls=1), sleep=lambda _: None)
+    assert b'name="separate_touching"' not in seen[0].content
+    client, seen = service([(200, answer())])
+    run_episode(FakeScene(), client, 7, PollPolicy(polls=1), sleep=lambda _: None, separate_touching=True)
+    assert b'name="separate_touching"\r\n\r\ntrue' in seen[0].content

@@ -249,6 +249,14 @@ def grasp(
             "left out; 422 (no_object_found) when none is left."
         ),
     ] = None,
+    separate_touching: Annotated[
+        bool,
+        Form(
+            description="Split objects that touch where the depth jumps between them (a cluttered table), so each "
+            "is searched and checked against its neighbours; needs depth. Off by default: an object with a tall "
+            "step of its own would be split too."
+        ),
+    ] = False,
 ) -> GraspResponse | Response:
     """Upload a frame as multipart form data; get the ranked grasps, the best one's pose and a timing breakdown.
 
@@ -317,6 +325,7 @@ def grasp(
             deadline=deadline,
             depth_cues=cues,
             exclude=excluded,
+            separate_touching=separate_touching,
         )
     except TimeBudgetExceeded:
         metrics.rejected.labels(reason="time_budget").inc()

@@ -1,0 +1,74 @@
+"""Touching objects told apart by depth (:mod:`app.core.touching`), on ray-cast box scenes of known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.core.detector import GraspDetector
+from app.core.foreground import find_foreground
+from app.core.gripper import Gripper
+from app.core.touching import TouchingConfig, jumps, separate_touching
+from tests.factories import make_grasp_model
+from tests.scene_geometry import Box, box_scene
+
+#: Two boxes 2 mm apart, of heights 8 and 4 cm: one blob to the foreground.
+PAIR = [Box((-0.021, 0.0), (0.04, 0.05), 0.08), Box((0.021, 0.0), (0.04, 0.05), 0.04)]
+
+
+def test_a_depth_step_is_a_jump_and_a_smooth_surface_is_not() -> None:
+    depth = np.full((20, 20), 0.7)
+    depth[:, 10:] = 0.66  # a 4 cm step
+    depth[5, 3] = np.nan
+    edge = jumps(depth, 0.006)
+    assert edge[:, 9:11].all() and not edge[:, :9][np.isfinite(depth[:, :9])].any()
+    assert edge[5, 3]  # no depth: a jump too
+    tilted = 0.7 + 0.002 * np.arange(20)[None, :] * np.ones((20, 1))  # 2 mm a pixel: a surface seen obliquely
+    assert not jumps(tilted, 0.006).any()
+    # A steep side steps by more than the fraction from every pixel to the next, quantised to millimetres: no jump
+    # either, since no step stands out against those beside it.
+    steep = np.round((0.6 + 0.0047 * np.arange(20)[None, :] * np.ones((20, 1))) * 1000) / 1000
+    assert not jumps(steep, 0.006).any()
+
+
+@pytest.mark.parametrize("millimetres", [False, True], ids=["exact", "quantised"])
+def test_two_touching_boxes_of_different_heights_are_told_apart(millimetres: bool) -> None:
+    frame, truth = box_scene(PAIR, tilt_deg=20.0)
+    joined = find_foreground(frame)
+    assert joined.n_objects == 1  # the foreground alone sees one object
+    depth = np.round(frame.depth_m * 1000) / 1000 if millimetres else frame.depth_m  # (as a 16-bit PNG sends it)
+    split = separate_touching(joined, depth, frame.intrinsics)
+    assert split.n_objects == 2
+    # The pieces cover the blob exactly, and each is mostly one box (the taller, larger in view, first).
+    pieces = [split.object_mask(k) for k in (1, 2)]
+    assert not (pieces[0] & pieces[1]).any() and np.array_equal(pieces[0] | pieces[1], joined.mask)
+    for piece, box in zip(pieces, (1, 2), strict=True):
+        assert np.mean(truth[piece & (truth > 0)] == box) > 0.95  # (the mask also holds a rim of the table)
+    assert np.array_equal(split.mask, pieces[0]) and np.array_equal(split.objects, joined.objects)
+
+
+def test_a_lone_box_and_a_users_mask_are_left_as_they_are() -> None:
+    frame, _ = box_scene([Box((0.0, 0.0), (0.05, 0.04), 0.06)], tilt_deg=20.0)
+    alone = find_foreground(frame)
+    assert separate_touching(alone, frame.depth_m, frame.intrinsics) is alone
+    given = find_foreground(frame, mask=alone.mask)
+    assert (
+        separate_touching(given, frame.depth_m, frame.intrinsics) is given
+    )  # (no labels: one object, as the user said)
+
+
+def test_the_config_is_validated() -> None:
+    for bad in ({"jump_fraction": 0.0}, {"min_area_px": -1.0}, {"min_share": 1.5}):
+        with pytest.raises(ValueError, match="need 0 <"):
+            TouchingConfig(**bad)
+
+
+def test_the_detector_checks_each_split_object_against_its_neighbour() -> None:
+    frame, _ = box_scene(PAIR, tilt_deg=20.0)
+    gripper = Gripper.preset("rethink_electric")
+    detector = GraspDetector(make_grasp_model(3, n_trees=8))
+    joined = detector.detect(frame, gripper=gripper, top_k=3)
+    split = detector.detect(frame, gripper=gripper, top_k=3, separate_touching=True)
+    assert len(joined.objects) == 1 and "neighbour_clearance_m" in joined.objects[0].checks_skipped
+    assert len(split.objects) == 2
+    assert all("neighbour_clearance_m" not in found.checks_skipped for found in split.objects)
