@@ -25,6 +25,7 @@ from synth.library import ObjectInstance, ObjectLibrary
 from synth.meshes import TriMesh
 from synth.noise import add_depth_noise, add_rgb_noise
 from synth.settings import EngineSettings
+from synth.shapes import Primitive
 
 if TYPE_CHECKING:
     from synth.render import FrameRenderer
@@ -181,11 +182,30 @@ class FrameEngine:
                     "texture": Path(o.texture).name if o.texture else None,
                     "position_m": np.round(data.xpos[model.body(f"object{k}").id], 6).tolist(),
                     "quat_wxyz": np.round(data.xquat[model.body(f"object{k}").id], 6).tolist(),
+                    "primitives": _primitives(o),
                 }
                 for k, o in enumerate(objects)
             ],
             "label_counts": labels.counts,
+            "labels_world": {
+                "columns": ["x_m", "y_m", "z_m", "axis_x", "axis_y", "axis_z", "width_m"],
+                "positives": np.round(labels.positive_grasps, 6).tolist(),
+                "negatives": np.round(labels.negative_grasps, 6).tolist(),
+            },
         }
         return FrameResult(
             index, rgb, depth, labels.positives, labels.negatives, camera, objects[largest].object_id, meta
         )
+
+
+def _primitives(instance: ObjectInstance) -> list[dict] | None:
+    """The object's collision pieces when every one is a MuJoCo primitive (kind, MuJoCo size, pos and quat w x y z
+    in the object's frame, metres), so that another simulator can build the same solid; ``None`` for a mesh."""
+    pieces = instance.shape.collision
+    if not all(isinstance(piece, Primitive) for piece in pieces):
+        return None
+    return [
+        {"kind": p.kind, "size": [round(v, 6) for v in p.size], "pos": [round(v, 6) for v in p.pos],
+         "quat_wxyz": [round(v, 6) for v in p.quat]}
+        for p in pieces
+    ]  # fmt: skip

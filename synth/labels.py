@@ -67,12 +67,16 @@ class LabelSettings:
 
 @dataclass(frozen=True)
 class Labels:
-    """A frame's rectangles, (n, 5) and (m, 5) of ``[x, y, angle, opening_px, jaw_px]`` (pixels, radians), and how
-    many pairs went where (``counts``)."""
+    """A frame's rectangles, (n, 5) and (m, 5) of ``[x, y, angle, opening_px, jaw_px]`` (pixels, radians), how
+    many pairs went where (``counts``), and each rectangle's grasp in the world (``positive_grasps``,
+    ``negative_grasps``: (n, 7) and (m, 7) rows of the contacts' midpoint (3), the closing axis c₁ → c₂ (3, unit)
+    and the contacts' width, metres; z up, the table at z = 0), row for row: what a physics trial executes."""
 
     positives: NDArray[np.float64]
     negatives: NDArray[np.float64]
     counts: dict[str, int] = field(default_factory=dict)
+    positive_grasps: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 7)))
+    negative_grasps: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 7)))
 
 
 def normalise_angle(angle: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -195,14 +199,15 @@ def label_scene(
         for mask, store in ((positive & visible, all_pos), (~positive & visible, all_neg)):
             chosen = np.flatnonzero(mask)
             for rank, i in enumerate(chosen[np.argsort(quality[chosen], kind="stable")]):
-                store.append(((rank, float(quality[i])), pairs.centre[i], pairs.axis[i], params[i]))
+                grasp = np.concatenate([pairs.centre[i], pairs.axis[i], [pairs.width[i]]])
+                store.append(((rank, float(quality[i])), pairs.centre[i], pairs.axis[i], params[i], grasp))
     # Each object's best first, then each one's second best, …: the cap is shared among the objects.
     pos_order = np.array(sorted(range(len(all_pos)), key=lambda i: all_pos[i][0]), dtype=np.int64)
-    pos_centres = np.array([c for _, c, _, _ in all_pos]).reshape(-1, 3)
-    pos_axes = np.array([a for _, _, a, _ in all_pos]).reshape(-1, 3)
+    pos_centres = np.array([entry[1] for entry in all_pos]).reshape(-1, 3)
+    pos_axes = np.array([entry[2] for entry in all_pos]).reshape(-1, 3)
     kept_pos = _spread(pos_centres, pos_axes, pos_order, settings.max_positives, settings)
-    neg_centres = np.array([c for _, c, _, _ in all_neg]).reshape(-1, 3)
-    neg_axes = np.array([a for _, _, a, _ in all_neg]).reshape(-1, 3)
+    neg_centres = np.array([entry[1] for entry in all_neg]).reshape(-1, 3)
+    neg_axes = np.array([entry[2] for entry in all_neg]).reshape(-1, 3)
     clear = np.ones(len(all_neg), dtype=bool)
     good_c, good_a = np.concatenate([np.empty((0, 3)), *good_centres]), np.concatenate([np.empty((0, 3)), *good_axes])
     if len(good_c) and len(all_neg):
@@ -216,4 +221,6 @@ def label_scene(
         positives=np.array([all_pos[i][3] for i in kept_pos]).reshape(-1, 5),
         negatives=np.array([all_neg[i][3] for i in kept_neg]).reshape(-1, 5),
         counts=counts,
+        positive_grasps=np.array([all_pos[i][4] for i in kept_pos]).reshape(-1, 7),
+        negative_grasps=np.array([all_neg[i][4] for i in kept_neg]).reshape(-1, 7),
     )

@@ -39,23 +39,99 @@ CYLINDER_MIN = (0.015, 0.02)
 CYLINDER_MAX = (0.03, 0.045)
 
 
+#: The kind of an object built from given primitive pieces (a synthetic frame's object; never drawn).
+COMPOSITE = "composite"
+#: The primitive pieces a composite object may hold, with MuJoCo's sizes (a box's half sides; a cylinder's or a
+#: capsule's radius and half length along its z).
+PIECE_KINDS = ("box", "cylinder", "capsule")
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One primitive of a composite object, in the object's frame: ``kind``, MuJoCo ``size``, ``pos`` (metres) and
+    ``quat_wxyz``."""
+
+    kind: str
+    size: tuple[float, ...]
+    pos: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+
+    def __post_init__(self) -> None:
+        if self.kind not in PIECE_KINDS or len(self.size) != (3 if self.kind == "box" else 2):
+            raise ValueError(f"a piece is a box (3 half sides) or a cylinder or capsule (2 sizes), got {self}")
+        if not all(v > 0 for v in self.size):
+            raise ValueError(f"a piece's sizes must be positive, got {self.size}")
+
+    def half_extent(self) -> float:
+        """The radius of a sphere about its centre that holds it (metres)."""
+        if self.kind == "box":
+            return float(np.linalg.norm(self.size))
+        radius, half = self.size
+        return float(np.hypot(radius, half) if self.kind == "cylinder" else radius + half)
+
+
 @dataclass(frozen=True)
 class ObjectSpec:
     """One episode's object: its ``kind``, and for a primitive its robosuite ``size`` (metres; a box's half-extents,
-    a cylinder's radius and half-height) and ``rgba`` colour (each in [0, 1])."""
+    a cylinder's radius and half-height) and ``rgba`` colour (each in [0, 1]); a ``composite`` (a synthetic frame's
+    object, :mod:`clients.baxter_sim.label_trials`) has its ``pieces``, ``mass_kg`` and ``friction`` instead of a
+    size."""
 
     kind: str
     size: tuple[float, ...] | None = None
     rgba: tuple[float, float, float, float] | None = None
+    pieces: tuple[Piece, ...] | None = None
+    mass_kg: float | None = None
+    friction: float | None = None
 
     def __post_init__(self) -> None:
+        if self.kind == COMPOSITE:
+            if not self.pieces or self.mass_kg is None or self.mass_kg <= 0 or self.friction is None:
+                raise ValueError("a composite object needs its pieces, a positive mass and a friction")
+            return
         if self.kind not in KINDS:
-            raise ValueError(f"unknown object kind {self.kind!r}; known: {', '.join(KINDS)}")
+            raise ValueError(f"unknown object kind {self.kind!r}; known: {', '.join(KINDS)}, {COMPOSITE}")
         if self.kind in ("box", "cylinder") and (self.size is None or self.rgba is None):
             raise ValueError(f"a {self.kind} needs its size and rgba")
 
     def to_json(self) -> dict[str, object]:
+        if self.kind == COMPOSITE:
+            assert self.pieces is not None
+            pieces = [{"kind": p.kind, "size": p.size, "pos": p.pos, "quat_wxyz": p.quat_wxyz} for p in self.pieces]
+            return {"kind": self.kind, "pieces": pieces, "mass_kg": self.mass_kg, "friction": self.friction}
         return {"kind": self.kind, "size": self.size, "rgba": self.rgba}
+
+
+def piece_volume_m3(piece: Piece) -> float:
+    """A piece's volume (cubic metres)."""
+    if piece.kind == "box":
+        return float(8 * np.prod(piece.size))
+    radius, half = piece.size
+    cylinder = np.pi * radius**2 * 2 * half
+    return float(cylinder if piece.kind == "cylinder" else cylinder + 4 / 3 * np.pi * radius**3)
+
+
+def _composite(spec: ObjectSpec, name: str):
+    """robosuite's ``CompositeObject`` of ``spec``'s pieces, its density set so that its mass is ``spec.mass_kg``
+    (the pieces' volumes summed: the synthetic engine's pieces do not overlap, but for a ring's chain of capsules
+    whose ends do, a little)."""
+    from robosuite.models.objects import CompositeObject
+
+    assert spec.pieces is not None and spec.mass_kg is not None and spec.friction is not None
+    reach = max(float(np.linalg.norm(p.pos)) + p.half_extent() for p in spec.pieces)
+    density = spec.mass_kg / sum(piece_volume_m3(p) for p in spec.pieces)
+    return CompositeObject(
+        name=name,
+        total_size=[reach, reach, reach],
+        geom_types=[p.kind for p in spec.pieces],
+        geom_sizes=[list(p.size) for p in spec.pieces],
+        geom_locations=[list(p.pos) for p in spec.pieces],
+        geom_quats=[list(p.quat_wxyz) for p in spec.pieces],
+        geom_frictions=[[spec.friction, 0.005, 0.0001]] * len(spec.pieces),
+        rgba=list(spec.rgba or (0.8, 0.5, 0.2, 1.0)),
+        density=density,
+        locations_relative_to_center=True,
+    )
 
 
 def draw_object(rng: np.random.Generator) -> ObjectSpec:
@@ -85,6 +161,8 @@ def make_object(spec: ObjectSpec, name: str = "target"):
         MilkObject,
     )
 
+    if spec.kind == COMPOSITE:
+        return _composite(spec, name)
     if spec.kind == "box":
         return BoxObject(name=name, size=list(spec.size), rgba=list(spec.rgba), density=300)
     if spec.kind == "cylinder":

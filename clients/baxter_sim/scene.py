@@ -119,6 +119,8 @@ def _lift_class(objects_per_scene: int = 1):
 
         object_spec: ObjectSpec
         object_specs: tuple[ObjectSpec, ...]
+        #: Objects to build instead of drawing them (a synthetic frame's, :mod:`clients.baxter_sim.label_trials`).
+        given_specs: tuple[ObjectSpec, ...] | None = None
 
         def _load_model(self):
             # Lift's own _load_model would build its cube; go to ManipulationEnv's (the robots) and do the rest here.
@@ -135,8 +137,13 @@ def _lift_class(objects_per_scene: int = 1):
                 quat=look_at_quat_wxyz(CAMERA_POS, CAMERA_TARGET),
                 camera_attribs={"fovy": str(CAMERA_FOVY_DEG)},
             )
-            self.object_spec = draw_object(self.rng)
-            self.object_specs = (self.object_spec, *(draw_object(self.rng) for _ in range(objects_per_scene - 1)))
+            if self.given_specs is not None:
+                self.object_specs = tuple(self.given_specs)
+                self.object_spec = self.object_specs[0]
+            else:
+                self.object_spec = draw_object(self.rng)
+                drawn = (draw_object(self.rng) for _ in range(objects_per_scene - 1))
+                self.object_specs = (self.object_spec, *drawn)
             self.cube = make_object(self.object_spec)
             later = enumerate(self.object_specs[1:], start=1)
             self.clutter = [self.cube, *(make_object(spec, object_name(k)) for k, spec in later)]
@@ -232,13 +239,29 @@ class BaxterScene:
 
     # --- the episode ---------------------------------------------------------------------------------------
 
-    def reset(self, seed: int) -> ObjectSpec:
+    def reset(
+        self,
+        seed: int,
+        *,
+        specs: tuple[ObjectSpec, ...] | None = None,
+        poses_world: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None,
+    ) -> ObjectSpec:
         """A new episode: the objects drawn from ``seed``, both arms parked out of view, the objects settled;
-        returns the first object's spec (all: :attr:`object_specs`)."""
+        returns the first object's spec (all: :attr:`object_specs`). ``specs`` (as many as the scene's objects)
+        are built instead of drawn, and ``poses_world`` (a position, metres, and a quaternion w x y z each) put them
+        where they are to rest before they settle."""
+        if specs is not None and len(specs) != self.objects_per_scene:
+            raise ValueError(f"this scene holds {self.objects_per_scene} objects, got {len(specs)} specs")
         self.seed = seed
         self.env.rng = np.random.default_rng(seed)
+        self.env.given_specs = specs
         self._free_render_context()
         self.env.reset()
+        if poses_world is not None:
+            for obj, (position, quat_wxyz) in zip(self.env.clutter, poses_world, strict=True):
+                self.env.sim.data.set_joint_qpos(obj.joints[0], np.concatenate([position, quat_wxyz]))
+                self.env.sim.data.set_joint_qvel(obj.joints[0], np.zeros(6))
+            self.env.sim.forward()
         # A hard reset drops the old MjSim, its model and data, but they sit in reference cycles (robosuite's
         # observables and sensors point back at the env), so only the cycle collector frees them, at its own pace,
         # and the process grew episode by episode (the summary's rss_mb). Collected here, every episode.

@@ -162,6 +162,33 @@ def test_every_label_fits_the_frame_and_the_gripper(runs: dict[str, Path]) -> No
     assert seen >= FRAMES * 4 and measured >= 0.8 * seen
 
 
+def test_each_label_carries_its_grasp_in_the_world(runs: dict[str, Path]) -> None:
+    """``scene.json``'s ``labels_world``: a row per rectangle of ``cpos``/``cneg``, in their order, whose contacts'
+    midpoint projects (camera_to_world, intrinsics) onto the rectangle's centre, with a unit closing axis and a
+    positive's width within the gripper's range; the objects of primitives list them (what a physics trial builds)."""
+    folder = runs["serial"]
+    checked = 0
+    for path in sorted(folder.glob("pcd*scene.json")):
+        meta = json.loads(path.read_text())
+        sample = meta["sample"]
+        fx, fy, cx, cy = meta["camera"]["intrinsics"]
+        world_to_camera = np.linalg.inv(np.asarray(meta["camera"]["camera_to_world"]))
+        for kind, name in (("cpos", "positives"), ("cneg", "negatives")):
+            rectangles, rows = _rectangles(folder / f"{sample}{kind}.txt"), meta["labels_world"][name]
+            assert len(rows) == len(rectangles)
+            for rect, row in zip(rectangles, rows, strict=True):
+                x, y, z = world_to_camera[:3, :3] @ np.asarray(row[:3]) + world_to_camera[:3, 3]
+                assert (fx * x / z + cx, fy * y / z + cy) == pytest.approx(tuple(rect.mean(axis=0)), abs=0.01)
+                assert np.linalg.norm(row[3:6]) == pytest.approx(1.0, abs=1e-5)
+                if kind == "cpos":
+                    assert RETHINK.min_opening_m - 1e-6 <= row[6] <= RETHINK.max_opening_m
+                checked += 1
+        for entry in meta["objects"]:
+            pieces = entry["primitives"]
+            assert pieces is None or all(p["kind"] in ("box", "cylinder", "capsule") for p in pieces)
+    assert checked >= FRAMES * 4
+
+
 def test_the_rendered_camera_agrees_with_the_labels_geometry() -> None:
     done = _run_in_synth_venv("synth.selfcheck", "--seed", "3", "--frames", "3")
     checks = [json.loads(line) for line in done.stdout.strip().splitlines()]
