@@ -52,6 +52,7 @@ from tqdm import tqdm
 from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
 from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
 from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
+from clients.grasp_results import Grasp
 from clients.grasp_selection import ChosenGrasp, choose
 from clients.legacy_selection import choose_by_centring
 
@@ -72,21 +73,32 @@ class Scene(Protocol):
     def render(self) -> NDArray[np.uint8]: ...
 
 
+#: What the probability floor reads (:class:`PollPolicy`).
+FLOORS = ("probability", "execution")
+
+
 @dataclass(frozen=True)
 class PollPolicy:
     """Up to ``polls`` asks per episode; before poll k + 1 a wait of min(``cap_s``, ``base_s`` · 2^k) seconds.
-    A grasp whose :attr:`~clients.grasp_results.Grasp.success_probability` (the service's estimate that this
-    gripper lifts it, where the service gives one; else its ``probability``) is under ``min_probability`` counts as
-    no answer."""
+    A grasp whose probability is under ``min_probability`` counts as no answer: its ``probability`` (``floor`` =
+    ``"probability"``, the default), or its :attr:`~clients.grasp_results.Grasp.success_probability`
+    (``"execution"``: the service's estimate that this gripper lifts it, where the service gives one)."""
 
     polls: int = 4
     base_s: float = 1.0
     cap_s: float = 8.0
     min_probability: float = 0.05
+    floor: str = "probability"
 
     def __post_init__(self) -> None:
         if self.polls < 1 or self.base_s < 0 or self.cap_s < 0 or not 0 <= self.min_probability <= 1:
             raise ValueError(f"need polls ≥ 1, non-negative waits and a probability in [0, 1], got {self}")
+        if self.floor not in FLOORS:
+            raise ValueError(f"floor must be one of {FLOORS}, got {self.floor!r}")
+
+    def probability(self, grasp: Grasp) -> float:
+        """What the floor compares: the grasp's ``probability`` or its ``success_probability``."""
+        return grasp.success_probability if self.floor == "execution" else grasp.probability
 
     def wait_s(self, poll: int) -> float:
         return min(self.cap_s, self.base_s * 2.0**poll)
@@ -178,8 +190,8 @@ def poll(
         else:
             if answer.pose_base is None:
                 waits.append(f"no pose ({answer.pose_unavailable_reason})")
-            elif answer.best.success_probability < policy.min_probability:
-                waits.append(f"probability {answer.best.success_probability:.3f} < {policy.min_probability}")
+            elif policy.probability(answer.best) < policy.min_probability:
+                waits.append(f"probability {policy.probability(answer.best):.3f} < {policy.min_probability}")
             else:
                 return answer, capture, polls, waits
         if attempt + 1 < policy.polls:
@@ -429,18 +441,25 @@ def main(argv: list[str] | None = None) -> int:
         "objects to clear (clients/baxter_sim/clutter.py; summary_clutter.json)",
     )
     parser.add_argument(
-        "--separate-touching",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="ask the service to split objects that touch (default: on a table of several objects)",
+        "--floor",
+        choices=FLOORS,
+        default=PollPolicy.floor,
+        help="what --min-probability is compared with: the grasp's probability (default) or the service's "
+        "execution_probability where it gives one",
+    )
+    parser.add_argument("--separate-touching", action="store_true", help="ask the service to split objects that touch")
+    parser.add_argument(
+        "--exclude-failed",
+        action="store_true",
+        help="on a table of several objects, send the table's failed grasps as exclude with every later request",
     )
     args = parser.parse_args(argv)
     clutter = args.objects_per_scene > 1
-    separate = clutter if args.separate_touching is None else args.separate_touching
+    separate = args.separate_touching
     if clutter and args.selection not in (None, "service"):
         parser.error("a table of several objects executes the service's own pose: --selection service")
     args.selection = args.selection or "service"
-    policy = PollPolicy(polls=args.polls, min_probability=args.min_probability)
+    policy = PollPolicy(polls=args.polls, min_probability=args.min_probability, floor=args.floor)
     seeds = list(range(args.seed, args.seed + args.episodes))
     top_k = args.top_k or (ROBOT_TOP_K if args.selection in ("robot", "legacy") else 1)
 
@@ -452,7 +471,16 @@ def main(argv: list[str] | None = None) -> int:
         scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene)
         try:
             if clutter:
-                tables = run_tables(scene, client, seeds, policy, args.out, top_k=top_k, separate_touching=separate)
+                tables = run_tables(
+                    scene,
+                    client,
+                    seeds,
+                    policy,
+                    args.out,
+                    top_k=top_k,
+                    separate_touching=separate,
+                    exclude_failed=args.exclude_failed,
+                )
             else:
                 episodes = run(
                     scene,
@@ -479,6 +507,7 @@ def main(argv: list[str] | None = None) -> int:
         "top_k": top_k,
         "poll_policy": policy.__dict__,
         "separate_touching": separate,
+        "exclude_failed": args.exclude_failed,
     }
     if clutter:
         n = args.objects_per_scene

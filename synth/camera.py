@@ -32,7 +32,8 @@ class CameraPreset:
     """A camera model: image size (pixels), nominal focal length (pixels, fx = fy), per-frame jitter, an optional
     tilt limit (degrees off straight down) tighter than the engine's, and the depth sensor's noise parameters
     (:mod:`synth.noise`): projector/stereo baseline (metres), disparity step (pixels), working range (metres),
-    the side its shadows fall on (+1 left of near edges, −1 right), and a scale on the axial noise."""
+    the side its shadows fall on (+1 left of near edges, −1 right), and a scale on the axial noise; ``clean_depth``:
+    a simulator's camera, whose depth is the rendered one, with no sensor model."""
 
     name: str
     width: int
@@ -47,6 +48,7 @@ class CameraPreset:
     max_depth_m: float = 4.0
     shadow_side: int = 1
     noise_scale: float = 1.0
+    clean_depth: bool = False
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -62,6 +64,10 @@ PRESETS: dict[str, CameraPreset] = {
                      disparity_step_px=0.08, min_depth_m=0.28),
         CameraPreset("jacquard_top", 1024, 1024, 1240.0, tilt_max_deg=5.0, baseline_m=0.1,
                      disparity_step_px=0.0625, min_depth_m=0.3, noise_scale=0.5),
+        # The simulated Baxter's head camera (clients/baxter_sim/scene.py): 640 × 480 at fovy 45°, exact intrinsics,
+        # the renderer's own depth. Never in the default mix: ask for it with --cameras baxter_sim_head.
+        CameraPreset("baxter_sim_head", 640, 480, 240.0 / math.tan(math.radians(22.5)), focal_jitter=0.0,
+                     principal_jitter_px=0.0, clean_depth=True),
     )
 }  # fmt: skip
 

@@ -159,7 +159,10 @@ class FrameEngine:
         rgb_clean, z_clean = self.renderer.render(model, data, camera.width, camera.height)
         labels: Labels = label_scene(scene.surfaces, camera, z_clean, self.gripper, s.labels, scene.rng_labels)
         rgb = add_rgb_noise(rgb_clean, s.noise, scene.rng_noise)
-        depth = add_depth_noise(z_clean, rgb_clean, preset, camera.fx, s.noise, scene.rng_noise)
+        if preset.clean_depth:  # a simulator's camera: the rendered depth, missing where nothing was rendered
+            depth = np.where(np.isfinite(z_clean) & (z_clean > 0), z_clean, np.nan).astype(np.float32)
+        else:
+            depth = add_depth_noise(z_clean, rgb_clean, preset, camera.fx, s.noise, scene.rng_noise)
         largest = max(range(len(objects)), key=lambda k: objects[k].volume_proxy_m3)
         meta = {
             "attempt": attempt,

@@ -5,11 +5,12 @@ A **table** is reset to its seed (N objects, each beside another: :mod:`clients.
 no object is left on it or :data:`ATTEMPTS_PER_OBJECT` × N attempts are used, an **attempt**:
 
 1. capture, and ``POST /grasp`` (``max_objects`` = N unless told; polled as a single-object episode is,
-   :func:`clients.robot_client.poll`), with ``exclude`` the rectangles of this table's failed attempts so far: asked
-   again about a table its last try left as it was, the service would answer the grasp that just failed (the
-   robot knows what it tried; the service is stateless), and ``separate_touching`` (the objects touch: the service
-   splits them where the depth jumps, :mod:`app.core.touching`). No usable answer after the polls is a ``no_detection``
-   attempt;
+   :func:`clients.robot_client.poll`); with ``exclude_failed``, the request's ``exclude`` holds the rectangles of
+   this table's failed attempts so far (asked again about a table its last try left as it was, the service would
+   answer the grasp that just failed: the robot knows what it tried, the service is stateless), and with
+   ``separate_touching`` the service splits the objects that touch (:mod:`app.core.touching`). Both are off by
+   default: neither cleared its study's bar (``reports/studies/clutter_retry/``). No usable answer after the polls
+   is a ``no_detection`` attempt;
 2. execute the service's best pose (``pose_base``) and judge which object, if any, was lifted and held
    (:mod:`clients.baxter_sim.grasping`: a neighbour pushed or knocked over on the way down is a ``collision``);
 3. an object lifted and held is **teleported off the table** once judged (the scene's ``put_aside``), not carried;
@@ -139,11 +140,12 @@ def clear_table(
     top_k: int = 1,
     max_objects: int | None = None,
     max_attempts: int | None = None,
-    separate_touching: bool = True,
+    separate_touching: bool = False,
+    exclude_failed: bool = False,
 ) -> Table:
     """Reset to ``seed`` and try until the table is empty or ``max_attempts`` (default :data:`ATTEMPTS_PER_OBJECT`
-    per object) are used; see the module's docstring. ``out``: where the table's PNG goes; ``separate_touching``:
-    ask the service to split the objects that touch (:func:`clients.robot_client.ask`)."""
+    per object) are used; see the module's docstring. ``out``: where the table's PNG goes; ``separate_touching``
+    and ``exclude_failed``: see the module's docstring."""
     start = time.perf_counter()
     scene.reset(seed)
     specs = list(scene.object_specs)
@@ -163,10 +165,11 @@ def clear_table(
             sleep=sleep,
             top_k=top_k,
             max_objects=max_objects or len(specs),
-            exclude=failed,
+            exclude=failed if exclude_failed else None,
             separate_touching=separate_touching,
         )
-        attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=len(failed))
+        excluded = len(failed) if exclude_failed else 0
+        attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=excluded)
         corners = None
         if result is not None:
             chosen = select(capture, result, "service")
@@ -232,7 +235,8 @@ def run_tables(
     *,
     top_k: int = 1,
     max_objects: int | None = None,
-    separate_touching: bool = True,
+    separate_touching: bool = False,
+    exclude_failed: bool = False,
 ) -> list[Table]:
     """One table per seed, with a log line per table and per attempt."""
     tables: list[Table] = []
@@ -247,6 +251,7 @@ def run_tables(
                 top_k=top_k,
                 max_objects=max_objects,
                 separate_touching=separate_touching,
+                exclude_failed=exclude_failed,
             )
             tables.append(table)
             tqdm.write(table.line())

@@ -242,7 +242,7 @@ def test_each_failed_attempt_is_excluded_from_the_later_requests_of_its_table() 
     second["best"] = {**second["best"], "x": 100.0, "y": 50.0, "angle_rad": 0.5}
     client, seen = service([(200, first), (200, second), (200, answer(0.7)), (200, answer(0.7))])
     scene = FakeTable(("can", "box"), [failure("slip", 0), failure("miss", 0), success(0), success(1)])
-    table = clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None)
+    table = clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, exclude_failed=True)
     sent = [_excluded(r) for r in seen]
     # The first request excludes nothing; each later one every failure of the table so far, as the service
     # answered it (x, y, angle_rad, opening_px, jaw_px); a success adds nothing.
@@ -253,24 +253,30 @@ def test_each_failed_attempt_is_excluded_from_the_later_requests_of_its_table() 
     assert table.cleared
 
 
-def test_a_new_table_starts_with_nothing_excluded() -> None:
+def test_a_new_table_starts_with_nothing_excluded_and_by_default_nothing_is() -> None:
     client, seen = service([(200, answer())])
     scene = FakeTable(("can", "box"), [failure("miss", 0), success(0), success(1)])
-    clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None)
+    clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, exclude_failed=True)
+    assert _excluded(seen[1]) is not None
     scene.plan = [success(0), success(1)]
     before = len(seen)
-    clear_table(scene, client, 1001, PollPolicy(polls=1), sleep=lambda _: None)
+    clear_table(scene, client, 1001, PollPolicy(polls=1), sleep=lambda _: None, exclude_failed=True)
     assert _excluded(seen[before]) is None
+    # Without exclude_failed (the default: it did not clear its study's bar) no request excludes anything.
+    client, seen = service([(200, answer())])
+    table = clear_table(FakeTable(("can", "box"), [failure("miss", 0), success(0), success(1)]), client, 1000,
+                        PollPolicy(polls=1), sleep=lambda _: None)  # fmt: skip
+    assert [_excluded(r) for r in seen] == [None, None, None] and [a.excluded for a in table.attempts] == [0, 0, 0]
 
 
-def test_a_table_asks_the_service_to_separate_touching_objects_unless_told_not_to() -> None:
+def test_a_table_asks_the_service_to_separate_touching_objects_only_when_told_to() -> None:
     field = b'name="separate_touching"\r\n\r\ntrue'
+    client, seen = service([(200, answer())])
+    table = FakeTable(("can", "box"), [success(0), success(1)])
+    clear_table(table, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, separate_touching=True)
+    assert seen and all(field in r.content for r in seen)
     client, seen = service([(200, answer())])
     clear_table(
         FakeTable(("can", "box"), [success(0), success(1)]), client, 1000, PollPolicy(polls=1), sleep=lambda _: None
     )
-    assert seen and all(field in r.content for r in seen)
-    client, seen = service([(200, answer())])
-    table = FakeTable(("can", "box"), [success(0), success(1)])
-    clear_table(table, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, separate_touching=False)
     assert seen and not any(b'name="separate_touching"' in r.content for r in seen)

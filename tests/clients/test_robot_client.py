@@ -212,12 +212,18 @@ def _with_execution(probability: float, execution_probability: float) -> dict:
         (0.6, 0.01, 2, ["probability 0.010 < 0.05"]),
     ],
 )
-def test_the_probability_floor_reads_the_execution_probability_when_given(
+def test_the_probability_floor_may_read_the_execution_probability(
     probability, execution_probability, polls, waits
 ) -> None:
     client, _ = service([(200, _with_execution(probability, execution_probability)), (200, answer(0.5))])
-    episode = run_episode(FakeScene(), client, 7, PollPolicy(polls=4), sleep=lambda _: None)
+    episode = run_episode(FakeScene(), client, 7, PollPolicy(polls=4, floor="execution"), sleep=lambda _: None)
     assert (episode.cause, episode.polls, episode.waits) == ("success", polls, waits)
+    # By default (it did not clear its study's bar) the floor reads the probability alone.
+    client, _ = service([(200, _with_execution(probability, execution_probability)), (200, answer(0.5))])
+    episode = run_episode(FakeScene(), client, 7, PollPolicy(polls=4), sleep=lambda _: None)
+    assert episode.polls == (1 if probability >= 0.05 else 2)
+    with pytest.raises(ValueError, match="floor"):
+        PollPolicy(floor="forest")
 
 
 def test_a_grasp_without_an_execution_probability_is_judged_by_its_probability() -> None:

@@ -189,6 +189,23 @@ def test_each_label_carries_its_grasp_in_the_world(runs: dict[str, Path]) -> Non
     assert checked >= FRAMES * 4
 
 
+def test_the_simulators_camera_preset_renders_exact_intrinsics_and_clean_depth(tmp_path: Path) -> None:
+    """``--cameras baxter_sim_head``: the simulated Baxter's head camera (640 × 480, fovy 45°: f = 579.41 px, the
+    principal point at the middle) and the renderer's depth with no sensor model (no holes: the table fills the
+    view), unlike a Kinect's frame of the same scene seed."""
+    folder = tmp_path / "sim"
+    _generate(folder, "--frames", "1", "--seed", str(SEED), "--cameras", "baxter_sim_head")
+    with (folder / "intrinsics.csv").open(newline="") as handle:
+        (row,) = list(csv.DictReader(handle))
+    assert float(row["fx"]) == pytest.approx(579.411, abs=1e-3) and float(row["fy"]) == pytest.approx(579.4, rel=0.004)
+    assert (float(row["cx"]), float(row["cy"])) == (319.5, 239.5)
+    depth = tifffile.imread(folder / f"{row['sample']}d.tiff")
+    assert depth.shape == (480, 640) and np.isfinite(depth).all()
+    kinect = tmp_path / "kinect"
+    _generate(kinect, "--frames", "1", "--seed", str(SEED), "--cameras", "kinect_v1")
+    assert not np.isfinite(tifffile.imread(next(kinect.glob("*d.tiff")))).all()
+
+
 def test_the_rendered_camera_agrees_with_the_labels_geometry() -> None:
     done = _run_in_synth_venv("synth.selfcheck", "--seed", "3", "--frames", "3")
     checks = [json.loads(line) for line in done.stdout.strip().splitlines()]
