@@ -1,8 +1,8 @@
 """Issue #33's learning curve: real development top-1 against the number of synthetic objects added to training
 (plan: ``reports/studies/synthetic_curve/plan.md``).
 
-    .venv/bin/python studies/synthetic_curve.py run SEED N [SYNTH_DIR]   # 5-fold object-wise CV, N synthetic objects
-    .venv/bin/python studies/synthetic_curve.py summary                  # the table of every run written
+    PYTHONPATH=. .venv/bin/python studies/synthetic_curve.py run SEED N [SYNTH_DIR]  # 5-fold object-wise CV
+    PYTHONPATH=. .venv/bin/python studies/synthetic_curve.py summary [--plot PNG]    # the table (and a plot)
 
 The Cornell + Jacquard development images (locked objects out) are split into the 5 object-wise folds of
 ``fold_of_samples`` (the same folds for every N, since they are assigned on the real images alone). Every fold trains
@@ -132,7 +132,7 @@ def run(seed: int, n: int, synth: Path) -> None:
     print(path.stem, "total", sum(o["correct"] for o in outcomes), "of", len(outcomes), flush=True)
 
 
-def summary() -> None:
+def summary() -> dict[int, dict[int, dict]]:
     """One row per N: right images per dataset and seed, pooled, and the folds' mean wall time."""
     table: dict[int, dict[int, dict]] = {}
     for path in sorted(OUT.glob("n*_s*.json")):
@@ -159,12 +159,45 @@ def summary() -> None:
         wall = np.mean([v["fold_wall_s"] for v in seeds.values()])
         print(f"| {n} | {cells[0]} | {cells[1]} | {pooled} of {images} | {wall:.0f} |")
     (OUT / "summary.json").write_text(json.dumps({str(n): seeds for n, seeds in sorted(table.items())}, indent=1))
+    return table
+
+
+def plot(table: dict[int, dict[int, dict]], path: str) -> None:
+    """Real development top-1 (%) against the synthetic objects added, one point per seed and dataset, the mean of
+    the seeds joined; arms with fewer than three seeds drawn hollow."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6.4, 4.0))
+    for dataset, colour in (("cornell", "tab:blue"), ("jacquard", "tab:orange")):
+        xs, means = [], []
+        for n, seeds in sorted(table.items()):
+            rates = [100 * v[dataset] / v["images"][dataset] for v in seeds.values()]
+            full = len(rates) >= 3
+            axis.scatter([n] * len(rates), rates, color=colour, alpha=0.5, facecolors=colour if full else "none")
+            xs.append(n)
+            means.append(float(np.mean(rates)))
+        axis.plot(xs, means, color=colour, marker="o", label=f"{dataset} (mean of the seeds)")
+    axis.set_xscale("symlog", linthresh=100)
+    axis.set_xticks(sorted(table), [str(n) for n in sorted(table)])
+    axis.minorticks_off()
+    axis.set_xlabel("synthetic objects added to training (one frame each)")
+    axis.set_ylabel("top-1 on the held-out real images (%)")
+    axis.set_title("Object-wise 5-fold CV, real development images only")
+    axis.grid(alpha=0.3)
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
 
 
 if __name__ == "__main__":
     if sys.argv[1] == "run":
         run(int(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4]) if len(sys.argv) > 4 else DEFAULT_SYNTH)
     elif sys.argv[1] == "summary":
-        summary()
+        found = summary()
+        if len(sys.argv) > 3 and sys.argv[2] == "--plot":
+            plot(found, sys.argv[3])
     else:
         raise SystemExit(f"unknown mode {sys.argv[1]!r}: run or summary")
