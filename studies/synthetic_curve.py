@@ -28,13 +28,10 @@ from pathlib import Path
 
 import numpy as np
 from folders import dataset_folders  # studies/folders.py, on sys.path as the script's own folder
+from learning_curve import held_out_outcomes as served  # (studies/learning_curve.py)
 
-from app.core.detector import GraspDetector
-from app.core.metrics import CORNELL_METRIC
-from app.core.rectangles import rectangles_to_array
 from app.datasets.sample import GraspSample
 from app.training.samples import fold_of_samples, load_samples
-from app.training.train import TrainingConfig, train_model
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "reports" / "studies" / "synthetic_curve"
@@ -80,23 +77,11 @@ def subset_folder(synth: Path, frames: list[tuple[str, str]], where: Path) -> Pa
 
 
 def held_out_outcomes(train: list[GraspSample], test: list[GraspSample], seed: int) -> list[dict]:
-    """Train the shipped recipe on ``train`` and judge the served best grasp of each real ``test`` image."""
-    model, _ = train_model(train, TrainingConfig(seed=seed))
-    detector = GraspDetector(model)
-    outcomes = []
-    for sample in test:
-        grasp = detector.detect(sample.frame).best
-        right = CORNELL_METRIC.match_matrix(grasp.rectangle.as_array(), rectangles_to_array(sample.positives)).any()
-        outcomes.append(
-            {
-                "sample_id": sample.sample_id,
-                "dataset": sample.dataset,
-                "object_id": sample.object_id,
-                "correct": bool(right),
-                "probability": grasp.probability,
-            }
-        )
-    return outcomes
+    """Train the shipped recipe on ``train`` and judge the served best grasp of each real ``test`` image (the
+    Cornell learning curve's own training and judging), with each image's dataset."""
+    datasets = {sample.sample_id: sample.dataset for sample in test}
+    keys = ("sample_id", "dataset", "object_id", "correct", "probability")
+    return [{k: ({**o, "dataset": datasets[o["sample_id"]]})[k] for k in keys} for o in served(train, test, seed)]
 
 
 def run(seed: int, n: int, synth: Path) -> None:
