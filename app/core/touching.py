@@ -23,9 +23,8 @@ obliquely changes it by a few pixel footprints a pixel, far less than a jump).
 
 It is a request option (``separate_touching``), off by default: a single object with a large step of its own (a
 shoe's heel, a stapler's arm over its base) would also be split, and the models' figures are measured without it.
-The defaults were chosen on ten cluttered tables of the simulator's tuning seeds (1000–1029; the body-id render as
-the truth): of jumps of 4–10 mm, creases of 40–60° and pieces of a tenth or a fifth, 6 mm, 50° and a tenth parted
-the most tables into their objects (9 of 10) without cutting any object in two.
+The defaults were chosen on ten cluttered tables of the simulator's tuning seeds, against its body-id render
+(``studies/touching_probe.py``; its output ``reports/studies/clutter_retry/touching_probe.txt``).
 """
 
 from __future__ import annotations
