@@ -38,6 +38,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--jaw-m", type=float, default=LabelSettings.jaw_m, help="rectangles' jaw length, metres")
     p.add_argument("--margin-m", type=float, default=LabelSettings.margin_m,
                    help="opening = contact width + this, metres (at most the gripper's widest)")  # fmt: skip
+    p.add_argument(
+        "--executor",
+        choices=["top_down"],
+        default=None,
+        help="label for a robot's grasping policy: top_down, the simulated Baxter's (fully open, closing "
+        "2.5 cm under the top); default: any height, open to the label's opening",
+    )
     p.add_argument("--samples", type=int, default=LabelSettings.samples_per_object,
                    help="surface samples per object for contact pairs")  # fmt: skip
     p.add_argument("--min-objects", type=int, default=1)
@@ -55,7 +62,10 @@ def settings_from(args: argparse.Namespace) -> EngineSettings:
     if unknown:
         raise ValueError(f"--cameras: unknown presets {unknown}; known: {', '.join(PRESETS)}")
     weights = tuple(CAMERA_WEIGHTS.get(c, 0.25) for c in args.cameras)
-    labels = replace(LabelSettings(), jaw_m=args.jaw_m, margin_m=args.margin_m, samples_per_object=args.samples)
+    labels = replace(
+        LabelSettings(), jaw_m=args.jaw_m, margin_m=args.margin_m, samples_per_object=args.samples,
+        executor=args.executor,
+    )  # fmt: skip
     return EngineSettings(
         seed=args.seed,
         first_number=args.first_number,

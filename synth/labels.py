@@ -34,6 +34,9 @@ from synth.collision import FREE, REASONS, GripperGeometry, check_grasps, grasp_
 from synth.meshes import TriMesh
 from synth.raycast import segments_blocked
 
+#: The robot policies labels can be made for (:attr:`LabelSettings.executor`).
+EXECUTORS = (None, "top_down")
+
 
 @dataclass(frozen=True)
 class LabelSettings:
@@ -52,6 +55,14 @@ class LabelSettings:
     min_separation_m: float = 0.01
     separation_angle_deg: float = 20.0
     negative_clearance_m: float = 0.015
+    #: A robot's grasping policy to label for (``None``: any height, open to the label's opening; ``"top_down"``:
+    #: :func:`executor_band`): the simulated Baxter's, which comes down fully open and closes ``close_below_top_m``
+    #: under the object's top near the grasp, never nearer the table than ``tip_above_table_m``.
+    executor: str | None = None
+    close_below_top_m: float = 0.025
+    tip_above_table_m: float = 0.012
+    pad_height_m: float = 0.02
+    top_radius_m: float = 0.02
 
     def __post_init__(self) -> None:
         if not 0.0 < self.jaw_m <= 0.5:
@@ -60,6 +71,8 @@ class LabelSettings:
             raise ValueError(f"margin_m must be in [0, 0.5] metres, got {self.margin_m}")
         if self.samples_per_object < 1 or self.max_positives < 0 or self.max_negatives < 0:
             raise ValueError("samples_per_object must be positive and the label caps not negative")
+        if self.executor not in EXECUTORS:
+            raise ValueError(f"executor must be one of {EXECUTORS}, got {self.executor!r}")
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -121,6 +134,20 @@ def rectangles(
     return np.column_stack([centre[:, 0], centre[:, 1], normalise_angle(angle), opening_px, jaw_px])
 
 
+def executor_band(
+    centres: NDArray[np.float64], surface_points: NDArray[np.float64], settings: LabelSettings
+) -> NDArray[np.bool_]:
+    """Whether each pair's midpoint (n, 3, world, table z = 0) lies where a top-down executor's pads close: from its
+    fingertips, ``close_below_top_m`` under the highest of the object's ``surface_points`` within ``top_radius_m``
+    (horizontally) of the midpoint but never under ``tip_above_table_m``, up ``pad_height_m``. Such a robot closes
+    there whatever the pair's own height, so a pair elsewhere says nothing of its grasp."""
+    gap = np.linalg.norm(centres[:, None, :2] - surface_points[None, :, :2], axis=2)
+    heights = np.where(gap <= settings.top_radius_m, surface_points[None, :, 2], -np.inf).max(axis=1)
+    heights = np.where(np.isfinite(heights), heights, centres[:, 2])
+    tip = np.maximum(heights - settings.close_below_top_m, settings.tip_above_table_m)
+    return (centres[:, 2] >= tip) & (centres[:, 2] <= tip + settings.pad_height_m)
+
+
 def _spread(
     centres: NDArray[np.float64], axes: NDArray[np.float64], order: NDArray[np.int64], cap: int, settings: LabelSettings
 ) -> list[int]:
@@ -161,6 +188,10 @@ def label_scene(
         level = np.abs(pairs.axis[:, 2]) <= math.sin(math.radians(settings.max_axis_tilt_deg))
         counts["tilted"] += int((~level).sum())
         pairs = pairs.subset(level)
+        if settings.executor == "top_down" and len(pairs):
+            band = executor_band(pairs.centre, points[index], settings)
+            counts["off_executor_height"] = counts.get("off_executor_height", 0) + int((~band).sum())
+            pairs = pairs.subset(band)
         if not len(pairs):
             continue
         narrow = pairs.width < gripper.min_opening_m
@@ -169,6 +200,8 @@ def label_scene(
         counts["too_narrow"] += int((pairs.antipodal & narrow).sum())
         counts["too_wide"] += int((pairs.antipodal & wide).sum())
         opening = np.minimum(pairs.width + settings.margin_m, gripper.max_opening_m)
+        # The fingers come down as wide as the executor opens them: a top-down robot's fully open.
+        approach = np.full(len(pairs), gripper.max_opening_m) if settings.executor == "top_down" else opening
         candidate = pairs.antipodal & ~narrow & ~wide
         reason = np.full(len(pairs), FREE)
         if candidate.any():
@@ -176,7 +209,7 @@ def label_scene(
             others = [p for k, p in enumerate(points) if k != index]
             other_points = np.concatenate(others) if others else np.empty((0, 3))
             reason[candidate] = check_grasps(
-                frames, pairs.width[candidate], opening[candidate], gripper, points[index], other_points, 0.0
+                frames, pairs.width[candidate], approach[candidate], gripper, points[index], other_points, 0.0
             )
         for code, name in REASONS.items():
             if code != FREE:
