@@ -142,6 +142,39 @@ def test_labels_on_a_box_fit_the_frame_and_the_gripper() -> None:
     assert np.degrees(diff).max() < 16.0
 
 
+def test_labels_for_a_top_down_executor_sit_where_its_pads_close() -> None:
+    """``executor="top_down"``: on an 8 cm tall box, every label's contacts lie in the band the robot's pads close
+    on (2.5 cm under the top, over 2 cm of pad: 3.5–5.5 cm up), and pairs elsewhere are counted as dropped."""
+    box = box_mesh((0.02, 0.03, 0.04), (0.0, 0.0, 0.04))
+    camera = _flat_camera()
+    depth = np.full((480, 640), 0.8, dtype=np.float32)
+    gripper = GripperGeometry.preset("rethink_electric")
+    settings = LabelSettings(executor="top_down")
+    labels = label_scene([box], camera, depth, gripper, settings, np.random.default_rng(0))
+    assert len(labels.positives) >= 1 and labels.counts["off_executor_height"] > 0
+    for grasps in (labels.positive_grasps, labels.negative_grasps):
+        assert ((grasps[:, 2] >= 0.08 - 0.025 - 1e-9) & (grasps[:, 2] <= 0.08 - 0.025 + 0.02 + 1e-9)).all()
+    # Without the executor the same box is labelled at any height, and nothing is dropped for it.
+    anywhere = label_scene([box], camera, depth, gripper, LabelSettings(), np.random.default_rng(0))
+    assert "off_executor_height" not in anywhere.counts
+    assert (anywhere.positive_grasps[:, 2] < 0.055).any() or (anywhere.positive_grasps[:, 2] > 0.075).any()
+    with pytest.raises(ValueError, match="executor"):
+        LabelSettings(executor="sideways")
+
+
+def test_a_low_object_is_closed_on_as_near_the_table_as_the_fingertips_go() -> None:
+    """A 2 cm high stick: 2.5 cm under its top is below the table, so the fingertips stop 1.2 cm up and the pads
+    close from there: its labels' contacts lie 1.2–2 cm up, none lower."""
+    stick = box_mesh((0.08, 0.01, 0.01), (0.0, 0.0, 0.01))
+    labels = label_scene(
+        [stick], _flat_camera(), np.full((480, 640), 0.8, dtype=np.float32), GripperGeometry.preset("rethink_electric"),
+        LabelSettings(executor="top_down"), np.random.default_rng(0),
+    )  # fmt: skip
+    grasps = np.concatenate([labels.positive_grasps, labels.negative_grasps])
+    assert len(grasps) >= 1 and labels.counts["off_executor_height"] > 0
+    assert (grasps[:, 2] >= 0.012 - 1e-9).all() and (grasps[:, 2] <= 0.02 + 1e-9).all()
+
+
 def test_depth_noise_grows_with_distance_squared() -> None:
     settings = NoiseSettings(correlated_fraction=0.0, edge_drop_probability=0.0, blobs_per_megapixel=0.0)
     preset = replace(PRESETS["kinect_v1"], disparity_step_px=1e-5)  # no quantisation to speak of
