@@ -70,7 +70,7 @@ def score(folder: Path) -> None:
     print("jump_fraction crease_deg min_share  tables parted  pieces / visible objects, per table")
     for jump, crease, share in itertools.product((0.004, 0.006, 0.01), (40.0, 50.0, 60.0), (0.1, 0.2)):
         config = TouchingConfig(jump_fraction=jump, crease_deg=crease, min_share=share)
-        split = [separate_touching(t[2], t[1].depth_m, t[1].intrinsics, config) for t in tables]
+        split = [separate_touching(t[2], t[1], config) for t in tables]
         parted = sum(parts(f, t[3], t[4], t[5]) for f, t in zip(split, tables, strict=True))
         mark = "  (the default)" if config == default else ""
         counts = " ".join(f"{f.n_objects}/{t[5]}" for f, t in zip(split, tables, strict=True))

@@ -288,8 +288,8 @@ class GraspDetector:
             raise ValueError(f"max_objects must be at least 1, got {limit}")
         start = time.perf_counter()
         foreground = find_foreground(frame, mask=mask, roi=roi, config=self.foreground_config, depth_cues=depth_cues)
-        if separate_touching and frame.depth_m is not None:
-            foreground = split_touching(foreground, frame.depth_m, frame.intrinsics)
+        if separate_touching:
+            foreground = split_touching(foreground, frame)
         timings = {"foreground": time.perf_counter() - start}
         excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
         results: list[tuple[DetectedObject, Candidates]] = []

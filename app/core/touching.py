@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.core.foreground import MIN_AREA_PX, Foreground
-from app.core.rgbd import CameraIntrinsics
+from app.core.rgbd import RGBDFrame
 
 #: Pixels the blob is eroded by before it is cut into pieces (see :func:`_pieces`).
 EDGE_ERODE_PX = 2
@@ -62,7 +62,9 @@ class TouchingConfig:
             and self.min_area_px > 0
             and 0 < self.min_share <= 1
         ):
-            raise ValueError(f"need 0 < jump_fraction < 1, min_area_px > 0 and 0 < min_share <= 1, got {self}")
+            raise ValueError(
+                f"need 0 < jump_fraction < 1, 0 < crease_deg < 180, min_area_px > 0 and 0 < min_share <= 1, got {self}"
+            )
 
 
 def jumps(depth_m: NDArray[np.floating], jump_fraction: float, stand_out: float = 2.5) -> NDArray[np.bool_]:
@@ -88,13 +90,6 @@ def jumps(depth_m: NDArray[np.floating], jump_fraction: float, stand_out: float 
             marked[:-1] |= jump
             marked[1:] |= jump
     return edge
-
-
-def camera_points(depth_m: NDArray[np.floating], intrinsics: CameraIntrinsics) -> NDArray[np.float64]:
-    """(H, W, 3) camera optical-frame points, metres (NaN where no depth)."""
-    z = np.asarray(depth_m, dtype=np.float64)
-    v, u = np.indices(z.shape, dtype=np.float64)
-    return np.stack([(u - intrinsics.cx) / intrinsics.fx * z, (v - intrinsics.cy) / intrinsics.fy * z, z], axis=-1)
 
 
 def concave_creases(points: NDArray[np.float64], crease_deg: float, span_px: int = 2) -> NDArray[np.bool_]:
@@ -152,15 +147,12 @@ def _pieces(blob: NDArray[np.bool_], edge: NDArray[np.bool_], min_area_px: float
     return [blob & (assigned == number) for number in range(1, len(seeds) + 1)]
 
 
-def separate_touching(
-    foreground: Foreground,
-    depth_m: NDArray[np.floating],
-    intrinsics: CameraIntrinsics | None = None,
-    config: TouchingConfig | None = None,
-) -> Foreground:
-    """``foreground`` with each object split where its depth jumps (see the module docstring); the same object
-    when nothing splits, or when it has no labelled objects (a user's mask or ROI)."""
-    if foreground.labels is None:
+def separate_touching(foreground: Foreground, frame: RGBDFrame, config: TouchingConfig | None = None) -> Foreground:
+    """``foreground`` (of ``frame``) with each object split where its depth jumps or, with intrinsics, folds
+    concavely (see the module docstring); the same object when nothing splits, when the frame has no depth, or when
+    it has no labelled objects (a user's mask or ROI)."""
+    depth_m = frame.depth_m
+    if foreground.labels is None or depth_m is None:
         return foreground
     config = config or TouchingConfig()
     h, w = foreground.mask.shape
@@ -177,9 +169,9 @@ def separate_touching(
         width, height = min(w - x, width + 2 * BOX_MARGIN_PX), min(h - y, height + 2 * BOX_MARGIN_PX)
         box = (slice(y, y + height), slice(x, x + width))
         edge = jumps(depth_m[box], config.jump_fraction)
-        if intrinsics is not None:
-            shifted = CameraIntrinsics(intrinsics.fx, intrinsics.fy, intrinsics.cx - x, intrinsics.cy - y)
-            edge |= concave_creases(camera_points(depth_m[box], shifted), config.crease_deg)
+        if frame.intrinsics is not None:
+            cloud = frame.point_cloud_window(x, y, x + width, y + height).astype(np.float64)
+            edge |= concave_creases(cloud, config.crease_deg)
         found = _pieces(blob[box], edge, min_area, config.min_share)
         split |= len(found) > 1
         pieces += [(x, y, x + width, y + height, piece) for piece in found]

@@ -128,7 +128,7 @@ def summarise(trials: list[dict[str, Any]], frames: list[LabelledFrame]) -> dict
     pos = [t for t in reached if t["label"] == "positive"]
     neg = [t for t in reached if t["label"] == "negative"]
     tp, fp_lifted = sum(t["cause"] == "success" for t in pos), sum(t["cause"] == "success" for t in neg)
-    sampled = sorted({t["sample"] for t in trials})
+    sampled = {t["sample"] for t in trials}
     held = {kind: sum(len(f.grasps[kind]) for f in frames if f.sample in sampled) for kind in KINDS}
     precision = tp / len(pos) if pos else None
     negative_lift = fp_lifted / len(neg) if neg else None

@@ -8,6 +8,7 @@ import pytest
 from app.core.detector import GraspDetector
 from app.core.foreground import find_foreground
 from app.core.gripper import Gripper
+from app.core.rgbd import RGBDFrame
 from app.core.touching import TouchingConfig, jumps, separate_touching
 from tests.factories import make_grasp_model
 from tests.scene_geometry import Box, box_scene
@@ -37,7 +38,7 @@ def test_two_touching_boxes_of_different_heights_are_told_apart(millimetres: boo
     joined = find_foreground(frame)
     assert joined.n_objects == 1  # the foreground alone sees one object
     depth = np.round(frame.depth_m * 1000) / 1000 if millimetres else frame.depth_m  # (as a 16-bit PNG sends it)
-    split = separate_touching(joined, depth, frame.intrinsics)
+    split = separate_touching(joined, RGBDFrame(rgb=frame.rgb, depth_m=depth, intrinsics=frame.intrinsics))
     assert split.n_objects == 2
     # The pieces cover the blob exactly, and each is mostly one box (the taller, larger in view, first).
     pieces = [split.object_mask(k) for k in (1, 2)]
@@ -50,11 +51,9 @@ def test_two_touching_boxes_of_different_heights_are_told_apart(millimetres: boo
 def test_a_lone_box_and_a_users_mask_are_left_as_they_are() -> None:
     frame, _ = box_scene([Box((0.0, 0.0), (0.05, 0.04), 0.06)], tilt_deg=20.0)
     alone = find_foreground(frame)
-    assert separate_touching(alone, frame.depth_m, frame.intrinsics) is alone
+    assert separate_touching(alone, frame) is alone
     given = find_foreground(frame, mask=alone.mask)
-    assert (
-        separate_touching(given, frame.depth_m, frame.intrinsics) is given
-    )  # (no labels: one object, as the user said)
+    assert separate_touching(given, frame) is given  # (no labels: one object, as the user said)
 
 
 def test_the_config_is_validated() -> None:
