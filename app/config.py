@@ -90,6 +90,11 @@ class Settings(BaseSettings):
         description="Let a model's execution stage (app/core/execution_ranking.py) order the answer when a request "
         "has a gripper and intrinsics; false: the forest's ranking, as models without the stage answer.",
     )
+    finger_volume_veto: bool = Field(
+        default=True,
+        description="Veto a grasp whose fingers' volumes in 3-D hold an object point (app/core/finger_volume.py), "
+        "with a gripper and intrinsics; false: report finger_volume_clearance_m only, as the service did before.",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

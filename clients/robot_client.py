@@ -58,6 +58,11 @@ from clients.legacy_selection import choose_by_centring
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 GRIPPER = "rethink_electric"
+#: The simulated Baxter's gripper as its fingers really move, for ``--gripper``: robosuite's Rethink gripper
+#: (``rethink_gripper.xml``) gives each finger's position actuator the other finger's control range, so a finger
+#: travels only where the two ranges overlap, ±0.0115 m: the pads stand 0.0134–0.0596 m apart, not the 0.0145–0.079
+#: m of the joints' range that the ``rethink_electric`` preset takes (measured from the pads' geoms in the scene).
+SIM_GRIPPER = '{"max_opening_m": 0.0596, "plate_width_m": 0.008, "finger_depth_m": 0.075, "min_opening_m": 0.0134}'
 SELECTIONS = ("robot", "service", "legacy")
 #: Rectangles asked for when the robot chooses: the service's top probabilities on one object differ by a percent
 #: or two, so its top 20 hold several positions and angles to choose from.
@@ -140,16 +145,18 @@ def ask(
     max_objects: int | None = None,
     exclude: Sequence[Sequence[float]] | None = None,
     separate_touching: bool = False,
+    gripper: str = GRIPPER,
 ) -> GraspResult:
     """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most), ``exclude`` (rectangles not
-    to answer again) and ``separate_touching`` (split objects that touch) are sent only when given."""
+    to answer again) and ``separate_touching`` (split objects that touch) are sent only when given; ``gripper``: a
+    preset name or the JSON the service reads (``--gripper``)."""
     rgb, depth_m, intrinsics, camera_to_base = capture
     return client.grasp(
         rgb,
         depth_m,
         intrinsics,
         camera_to_base=camera_to_base,
-        gripper=GRIPPER,
+        gripper=gripper,
         top_k=top_k,
         max_objects=max_objects,
         exclude=exclude,
@@ -168,16 +175,17 @@ def poll(
     max_objects: int | None = None,
     exclude: Sequence[Sequence[float]] | None = None,
     separate_touching: bool = False,
+    gripper: str = GRIPPER,
 ) -> tuple[GraspResult | None, Any, int, list[str]]:
     """Ask the service about ``capture`` until it gives a usable grasp or ``policy``'s polls run out, capturing
     anew before each later poll; returns ``(result or None, the capture it answered, polls, why each poll
-    waited)``. ``exclude`` and ``separate_touching``: as :func:`ask` sends them."""
+    waited)``. ``exclude``, ``separate_touching`` and ``gripper``: as :func:`ask` sends them."""
     waits: list[str] = []
     polls = 0
     for attempt in range(policy.polls):
         polls = attempt + 1
         try:
-            answer = ask(client, capture, top_k, max_objects, exclude, separate_touching)
+            answer = ask(client, capture, top_k, max_objects, exclude, separate_touching, gripper)
         except ServiceUnavailable as error:
             waits.append(f"service unavailable ({error})")
         except NoGraspFound:
@@ -242,16 +250,25 @@ def run_episode(
     selection: str = "service",
     top_k: int = 1,
     separate_touching: bool = False,
+    gripper: str = GRIPPER,
 ) -> Episode:
     """Reset to ``seed``, poll the service until it gives a usable grasp (or the polls run out), choose one by
-    ``selection`` (see :func:`select`), execute it; ``separate_touching`` as :func:`ask` sends it."""
+    ``selection`` (see :func:`select`), execute it; ``separate_touching`` and ``gripper`` as :func:`ask` sends
+    them."""
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
     start = time.perf_counter()
     spec = scene.reset(seed)
     episode = Episode(seed=seed, kind=str(getattr(spec, "kind", "unknown")), selection=selection)
     result, capture, episode.polls, episode.waits = poll(
-        scene, client, scene.capture(), policy, sleep=sleep, top_k=top_k, separate_touching=separate_touching
+        scene,
+        client,
+        scene.capture(),
+        policy,
+        sleep=sleep,
+        top_k=top_k,
+        separate_touching=separate_touching,
+        gripper=gripper,
     )
     corners = None
     if result is not None:
@@ -390,6 +407,7 @@ def run(
     selection: str = "service",
     top_k: int = 1,
     separate_touching: bool = False,
+    gripper: str = GRIPPER,
 ) -> list[Episode]:
     episodes = []
     with tqdm(seeds, unit="episode", file=sys.stderr) as bar:
@@ -403,6 +421,7 @@ def run(
                 selection=selection,
                 top_k=top_k,
                 separate_touching=separate_touching,
+                gripper=gripper,
             )
             episodes.append(episode)
             tqdm.write(episode.line())
@@ -449,6 +468,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--separate-touching", action="store_true", help="ask the service to split objects that touch")
     parser.add_argument(
+        "--gripper",
+        default=GRIPPER,
+        help=f"the gripper sent with every request: a preset name (default {GRIPPER}) or the service's JSON, e.g. "
+        f"'{SIM_GRIPPER}' (what the simulated Baxter's fingers reach: clients/baxter_sim/grasping.py)",
+    )
+    parser.add_argument(
         "--exclude-failed",
         action="store_true",
         help="on a table of several objects, send the table's failed grasps as exclude with every later request",
@@ -480,6 +505,7 @@ def main(argv: list[str] | None = None) -> int:
                     top_k=top_k,
                     separate_touching=separate,
                     exclude_failed=args.exclude_failed,
+                    gripper=args.gripper,
                 )
             else:
                 episodes = run(
@@ -491,6 +517,7 @@ def main(argv: list[str] | None = None) -> int:
                     selection=args.selection,
                     top_k=top_k,
                     separate_touching=separate,
+                    gripper=args.gripper,
                 )
         finally:
             scene.close()
@@ -502,7 +529,7 @@ def main(argv: list[str] | None = None) -> int:
     context = {
         "service": url if not args.spawn_service else "spawned",
         "model": model,
-        "gripper": GRIPPER,
+        "gripper": args.gripper,
         "selection": args.selection,
         "top_k": top_k,
         "poll_policy": policy.__dict__,

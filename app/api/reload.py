@@ -20,6 +20,7 @@ from app.api.memory import release_unused_heap
 from app.api.state import ServiceState
 from app.config import Settings
 from app.core.detector import DetectorConfig, GraspDetector
+from app.core.grasp_checks import CheckConfig
 from app.errors import ModelStoreError, NoObjectFound
 from app.store import ModelStore
 
@@ -37,7 +38,11 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
     except ModelStoreError as error:
         return ServiceState(model=None, not_ready_reason=f"{error.code}: {error}")
     logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
-    detector = GraspDetector(stored.model, DetectorConfig(execution_ranking=settings.execution_ranking))
+    config = DetectorConfig(
+        execution_ranking=settings.execution_ranking,
+        checks=CheckConfig(finger_volume_veto=settings.finger_volume_veto),
+    )
+    detector = GraspDetector(stored.model, config)
     try:
         logger.info("detector warmed up in %.1f s", detector.warm_up())
     except NoObjectFound as error:  # e.g. a model whose rectangles do not fit the small warm-up frame

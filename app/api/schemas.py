@@ -56,6 +56,13 @@ class ChecksOut(BaseModel):
     neighbour_clearance_m: float | None = Field(
         description="The same, counting only other objects (null when none is near).", examples=[None]
     )
+    finger_volume_clearance_m: float | None = Field(
+        description="The same signed distance in 3-D: the fingers' volumes against every object point near the "
+        "grasp, wherever the camera sees it (a tall neighbour's top, seen obliquely, lies outside the rectangle's "
+        "strip); negative vetoes the grasp. Null without a gripper, depth or intrinsics, or when no object point "
+        "is near a finger.",
+        examples=[0.009],
+    )
     width_m: float | None = Field(
         description="The object's width along the closing axis in the strip the pads close on.", examples=[0.048]
     )

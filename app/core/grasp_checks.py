@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.finger_volume import MAX_POINTS, FingerGeometry, ObjectCloud, finger_volume_clearance, row_percentile
 from app.core.gripper import Gripper
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
@@ -55,9 +56,20 @@ MIN_SUPPORT_SAMPLES = 10
 #: Pixels around the object's box whose support pixels the plane is fitted to: near enough that a curved table is
 #: locally flat (on Cornell's, 100 px put the plane 1.8 cm off the table beside the object, 20 px 4 mm).
 PLANE_PAD_PX = 30
+#: How far beyond the object's box (in fingers' reaches: half the widest opening, a finger and a centimetre, in
+#: pixels at the object's depth) the object pixels for the fingers' volumes are taken: seen obliquely, a tall
+#: neighbour's top lies farther off in the image than its foot.
+CLOUD_PAD_REACHES = 2.0
 #: About how many pixels the support plane, the object's depth and its top are each measured on (a subsample).
 PLANE_SAMPLES = 1500
-CHECK_NAMES = ("clearance_m", "neighbour_clearance_m", "width_m", "antipodal_deg", "centre_offset_m")
+CHECK_NAMES = (
+    "clearance_m",
+    "neighbour_clearance_m",
+    "finger_volume_clearance_m",
+    "width_m",
+    "antipodal_deg",
+    "centre_offset_m",
+)
 
 
 @dataclass(frozen=True)
@@ -65,7 +77,8 @@ class CheckConfig:
     """The checks' physical constants, metres: how far below the object's top the pads close, how close to the
     support the fingertips may come, the fingers' thickness along the closing axis (grippers rarely publish it; about
     a centimetre for the presets), the free space wanted on each side of the object, the top band of the centroid,
-    and the height above the fingertips from which a sample is an obstacle."""
+    and the height above the fingertips from which a sample is an obstacle. ``finger_volume_veto``: veto a grasp
+    whose fingers' 3-D volumes hold an object point (:mod:`app.core.finger_volume`); it is reported either way."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -73,13 +86,15 @@ class CheckConfig:
     width_margin_m: float = 0.003
     top_band_m: float = 0.008
     obstacle_height_m: float = 0.003
+    finger_volume_veto: bool = True
 
 
 @dataclass(frozen=True)
 class GraspCheck:
     """One candidate's checks (metres and degrees; ``None`` where skipped), ``vetoed`` the reason it cannot be
-    executed (``None`` when it can, or nothing was checked), and ``recentred`` its rectangle (x, y, angle,
-    opening, jaw) moved onto the object's middle along its closing axis."""
+    executed (``None`` when it can, or nothing was checked), ``recentred`` its rectangle (x, y, angle, opening,
+    jaw) moved onto the object's middle along its closing axis, and ``finger_volume_clearance_m`` the fingers'
+    clearance in 3-D (:mod:`app.core.finger_volume`; ``None`` where skipped or no object point is near a finger)."""
 
     clearance_m: float | None
     neighbour_clearance_m: float | None
@@ -88,6 +103,7 @@ class GraspCheck:
     centre_offset_m: float | None
     vetoed: str | None
     recentred: tuple[float, float, float, float, float]
+    finger_volume_clearance_m: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +118,8 @@ class GraspChecks:
 
 @dataclass(frozen=True, eq=False)
 class _Scene:
-    """Per object, once: the frame, the support plane (``up``, and ``up`` · a point of it) and the object's top."""
+    """Per object, once: the frame, the support plane (``up``, and ``up`` · a point of it), the object's top, and
+    (with a gripper) the object points near it, for the fingers' volumes."""
 
     frame: RGBDFrame
     up: NDArray[np.float64]
@@ -110,6 +127,7 @@ class _Scene:
     approach: str
     top_centroid: NDArray[np.float64] | None
     object_depth_m: float
+    cloud: ObjectCloud | None = None
 
     def points(self, flat: NDArray[np.integer]) -> NDArray[np.float64]:
         """(..., 3) camera-frame points (metres) of the pixels at flat indices ``flat`` (NaN without depth or
@@ -159,8 +177,15 @@ def _support_plane(
 
 
 def _scene(
-    frame: RGBDFrame, shape: ObjectShape, objects: NDArray[np.bool_], pad_px: int, config: CheckConfig
+    frame: RGBDFrame,
+    shape: ObjectShape,
+    objects: NDArray[np.bool_],
+    pad_px: int,
+    config: CheckConfig,
+    cloud_pad_px: int | None = None,
 ) -> _Scene:
+    """The object's :class:`_Scene`; its cloud holds the object pixels within ``cloud_pad_px`` of its box (none
+    when ``None``)."""
     plane = _support_plane(frame, objects, shape, pad_px)
     flat = np.flatnonzero(shape.mask.ravel())
     own = camera_points(frame, flat[:: max(1, flat.size // PLANE_SAMPLES)])
@@ -178,30 +203,28 @@ def _scene(
         heights = own @ up - origin
         top = own[heights >= np.percentile(heights, 99) - config.top_band_m]
         centroid = top.mean(axis=0)
-    return _Scene(frame, up, origin, approach, centroid, depth)
+    cloud = None
+    if cloud_pad_px is not None:
+        cloud = ObjectCloud.around(_window_points(frame, objects | shape.mask, shape, cloud_pad_px), up, origin)
+    return _Scene(frame, up, origin, approach, centroid, depth, cloud)
+
+
+def _window_points(
+    frame: RGBDFrame, objects: NDArray[np.bool_], shape: ObjectShape, pad_px: int
+) -> NDArray[np.float64]:
+    """(P, 3) camera-frame points of the ``objects`` pixels within ``pad_px`` of the object's box, a regular
+    subsample of at most about :data:`app.core.finger_volume.MAX_POINTS`."""
+    h, w = objects.shape
+    bx0, by0, bx1, by1 = shape.box
+    y0, y1 = max(0, by0 - pad_px), min(h, by1 + pad_px)
+    x0, x1 = max(0, bx0 - pad_px), min(w, bx1 + pad_px)
+    rows, cols = np.nonzero(objects[y0:y1, x0:x1])
+    flat = (rows + y0) * w + cols + x0
+    return camera_points(frame, flat[:: max(1, math.ceil(flat.size / MAX_POINTS))])
 
 
 def _number(value: float) -> float | None:
     return float(value) if np.isfinite(value) else None
-
-
-def _masked_rows(values: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """(m, k) each candidate's samples (flattened), NaN where not kept."""
-    return np.where(keep, values, np.nan).reshape(values.shape[0], -1)
-
-
-def _row_percentile(values: NDArray[np.float64], keep: NDArray[np.bool_], q: float) -> NDArray[np.float64]:
-    """(m,) the ``q``th percentile of each candidate's kept samples (NaN where none is kept)."""
-    rows = _masked_rows(values, keep)
-    count = np.isfinite(rows).sum(axis=1)
-    ordered = np.sort(rows, axis=1)  # NaN last
-    position = np.maximum(count - 1, 0) * q / 100.0
-    low = np.floor(position).astype(np.intp)
-    high = np.minimum(low + 1, np.maximum(count - 1, 0))
-    index = np.arange(rows.shape[0])
-    weight = position - low
-    value = ordered[index, low] * (1 - weight) + ordered[index, high] * weight
-    return np.where(count > 0, value, np.nan)
 
 
 def _check_many(
@@ -226,13 +249,13 @@ def _check_many(
     # whole neighbourhood the plane was fitted to (Cornell's is curved by centimetres), and it is the support under
     # the fingers that stops them.
     support = finite & ~profile.on_any
-    local = _row_percentile(heights, support, 50.0)
+    local = row_percentile(heights, support, 50.0)
     enough = support.sum(axis=(1, 2)) >= MIN_SUPPORT_SAMPLES
     heights = heights - np.where(enough, np.nan_to_num(local), 0.0)[:, None, None]
     columns = np.arange(pixels.shape[2])
     in_run = (columns[None, :] >= profile.run[:, :1]) & (columns[None, :] <= profile.run[:, 1:2])
     own = profile.on_object & finite & in_run[:, None, :]
-    top = _row_percentile(heights, own, 95.0)
+    top = row_percentile(heights, own, 95.0)
     finger = config.grasp_depth_m if gripper is None or gripper.finger_depth_m is None else gripper.finger_depth_m
     tip = np.maximum(top - min(config.grasp_depth_m, finger), config.tip_clearance_m)
     slab = own & (heights >= tip[:, None, None])
@@ -255,7 +278,7 @@ def _check_many(
     # middle found along the image's axis would lie down its side).
     across_axis = np.cross(scene.up, axis)
     across = np.nan_to_num(np.einsum("maln,mn->mal", points - origin[:, None, None, :], across_axis))
-    across_middle = np.nan_to_num(_row_percentile(across, slab, 50.0))
+    across_middle = np.nan_to_num(row_percentile(across, slab, 50.0))
     origin_height = origin @ scene.up - scene.origin_height - np.where(enough, np.nan_to_num(local), 0.0)
     lift = np.where(np.isfinite(top), top, 0.0) - origin_height
     centre = origin + middle[:, None] * axis + across_middle[:, None] * across_axis + lift[:, None] * scene.up
@@ -265,7 +288,7 @@ def _check_many(
         lateral = centre - scene.top_centroid
         lateral -= (lateral @ scene.up)[:, None] * scene.up
         offset = np.linalg.norm(lateral, axis=1)
-    clearance = neighbour = None
+    clearance = neighbour = volume = None
     if gripper is not None:
         obstacles = finite & (heights > tip[:, None, None] + config.obstacle_height_m)
         half = gripper.max_opening_m / 2
@@ -277,6 +300,11 @@ def _check_many(
         if neighbours is not None:
             theirs = neighbours.ravel()[np.maximum(pixels, 0)] & valid & obstacles
             neighbour = np.where(theirs, distances, np.inf).min(axis=(1, 2))
+        if scene.cloud is not None:
+            volume = _finger_volume(
+                scene, profile, points, finite, along, middle, centre_px, axis, width, gripper, config
+            )
+            volume = np.where(has_slab, volume, np.inf)
     checks = []
     for i in range(m):
         antipodal = None if not np.isfinite(profile.antipodal_deg[i]) else float(profile.antipodal_deg[i])
@@ -287,6 +315,7 @@ def _check_many(
             continue
         finger_gap = None if clearance is None or not np.isfinite(clearance[i]) else float(clearance[i])
         near = None if neighbour is None or not np.isfinite(neighbour[i]) else float(neighbour[i])
+        in_3d = None if volume is None or not np.isfinite(volume[i]) else float(volume[i])
         vetoed = None
         if gripper is not None:
             across = f"the object is {width[i] * 100:.1f} cm across"
@@ -297,6 +326,8 @@ def _check_many(
             elif finger_gap is not None and finger_gap < 0:
                 who = "a neighbouring object" if near is not None and near < 0 else "the scene"
                 vetoed = f"a finger meets {who} on the way down ({finger_gap * 100:.1f} cm)"
+            elif config.finger_volume_veto and in_3d is not None and in_3d < 0:
+                vetoed = f"a finger's volume holds an object point, seen in 3-D ({in_3d * 100:.1f} cm)"
         moved = (float(centre_px[i, 0]), float(centre_px[i, 1]))
         checks.append(
             GraspCheck(
@@ -307,9 +338,49 @@ def _check_many(
                 centre_offset_m=None if offset is None else float(offset[i]),
                 vetoed=vetoed,
                 recentred=(*moved, *(float(v) for v in params[i, 2:])),  # type: ignore[arg-type]
+                finger_volume_clearance_m=in_3d,
             )
         )
     return checks
+
+
+def _finger_volume(
+    scene: _Scene,
+    profile: StripProfiles,
+    points: NDArray[np.float64],
+    finite: NDArray[np.bool_],
+    along: NDArray[np.float64],
+    middle: NDArray[np.float64],
+    centre_px: NDArray[np.float64],
+    axis: NDArray[np.float64],
+    width: NDArray[np.float64],
+    gripper: Gripper,
+    config: CheckConfig,
+) -> NDArray[np.float64]:
+    """(m,) the fingers' clearance in 3-D (:func:`app.core.finger_volume.finger_volume_clearance`) at the point
+    the pose puts the grasp at: the re-centred centre pixel's ray at the median depth of the band's middle third
+    (:mod:`app.core.pose`: the middle strip's median camera z), or, without depth there, the slab's centre."""
+    assert scene.cloud is not None and scene.frame.intrinsics is not None
+    k = scene.frame.intrinsics
+    metres_per_px = scene.object_depth_m / math.sqrt(k.fx * k.fy)
+    step_m = np.abs(profile.along_px[:, 1] - profile.along_px[:, 0]) * metres_per_px
+    third = np.maximum(profile.params[:, 3] * metres_per_px / 6, step_m)
+    strip = finite & (np.abs(along - middle[:, None, None]) <= third[:, None, None])
+    depth = row_percentile(points[..., 2], strip, 50.0)
+    rays = np.stack([(centre_px[:, 0] - k.cx) / k.fx, (centre_px[:, 1] - k.cy) / k.fy, np.ones(len(depth))], axis=1)
+    depth = np.where(np.isfinite(depth), depth, scene.object_depth_m)
+    grasp_points = rays * depth[:, None]
+    finger = config.grasp_depth_m if gripper.finger_depth_m is None else gripper.finger_depth_m
+    fingers = FingerGeometry(
+        max_opening_m=gripper.max_opening_m,
+        plate_width_m=gripper.plate_width_m,
+        thickness_m=config.finger_thickness_m,
+        grasp_depth_m=min(config.grasp_depth_m, finger),
+        tip_clearance_m=config.tip_clearance_m,
+        obstacle_height_m=config.obstacle_height_m,
+    )
+    clearance, _ = finger_volume_clearance(scene.cloud, grasp_points, axis, width, fingers)
+    return clearance
 
 
 class GraspChecker:
@@ -341,6 +412,7 @@ class GraspChecker:
         elif gripper is None:
             self.skipped["clearance_m"] = "no gripper given: the fingers' clearance needs its opening and fingers"
             self.skipped.setdefault("neighbour_clearance_m", self.skipped["clearance_m"])
+            self.skipped["finger_volume_clearance_m"] = self.skipped["clearance_m"]
         self._scene: _Scene | None = None
         self._reach_px = 0.0
 
@@ -372,7 +444,8 @@ class GraspChecker:
                 k = frame.intrinsics
                 reach_m = self.gripper.max_opening_m / 2 + self.config.finger_thickness_m + 0.01
                 self._reach_px = reach_m * math.sqrt(k.fx * k.fy) / depth
-            self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config)
+            cloud_pad = None if self.gripper is None else math.ceil(CLOUD_PAD_REACHES * self._reach_px)
+            self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad)
         return self._scene
 
     def check(self, params: NDArray[np.float64]) -> GraspChecks:

@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy, draw_grasp, poll, rss_mb, rss_summary, select, wilson_interval
+from clients.robot_client import GRIPPER, PollPolicy, draw_grasp, poll, rss_mb, rss_summary, select, wilson_interval
 
 #: Attempts a table is given per object on it.
 ATTEMPTS_PER_OBJECT = 2
@@ -142,10 +142,11 @@ def clear_table(
     max_attempts: int | None = None,
     separate_touching: bool = False,
     exclude_failed: bool = False,
+    gripper: str = GRIPPER,
 ) -> Table:
     """Reset to ``seed`` and try until the table is empty or ``max_attempts`` (default :data:`ATTEMPTS_PER_OBJECT`
     per object) are used; see the module's docstring. ``out``: where the table's PNG goes; ``separate_touching``
-    and ``exclude_failed``: see the module's docstring."""
+    and ``exclude_failed``: see the module's docstring; ``gripper``: as :func:`clients.robot_client.ask` sends it."""
     start = time.perf_counter()
     scene.reset(seed)
     specs = list(scene.object_specs)
@@ -167,6 +168,7 @@ def clear_table(
             max_objects=max_objects or len(specs),
             exclude=failed if exclude_failed else None,
             separate_touching=separate_touching,
+            gripper=gripper,
         )
         excluded = len(failed) if exclude_failed else 0
         attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=excluded)
@@ -237,6 +239,7 @@ def run_tables(
     max_objects: int | None = None,
     separate_touching: bool = False,
     exclude_failed: bool = False,
+    gripper: str = GRIPPER,
 ) -> list[Table]:
     """One table per seed, with a log line per table and per attempt."""
     tables: list[Table] = []
@@ -252,6 +255,7 @@ def run_tables(
                 max_objects=max_objects,
                 separate_touching=separate_touching,
                 exclude_failed=exclude_failed,
+                gripper=gripper,
             )
             tables.append(table)
             tqdm.write(table.line())

@@ -14,7 +14,16 @@ from app.config import Settings
 from app.datasets.synthetic import SyntheticScene
 from app.main import create_app
 
-CHECK_FIELDS = ("clearance_m", "neighbour_clearance_m", "width_m", "antipodal_deg", "centre_offset_m")
+CHECK_FIELDS = (
+    "clearance_m",
+    "neighbour_clearance_m",
+    "finger_volume_clearance_m",
+    "width_m",
+    "antipodal_deg",
+    "centre_offset_m",
+)
+#: Checks that may be null though made: no neighbour near, or no object point near a finger.
+NULL_WHEN_NOTHING_NEAR = ("neighbour_clearance_m", "finger_volume_clearance_m")
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +43,7 @@ def _assert_typed(grasp: dict) -> None:
     assert set(checks) == {*CHECK_FIELDS, "vetoed", "approach", "skipped"}
     for name in CHECK_FIELDS:
         assert checks[name] is None or isinstance(checks[name], float), (name, checks[name])
-        assert (checks[name] is None) == (name in checks["skipped"]) or name == "neighbour_clearance_m"
+        assert (checks[name] is None) == (name in checks["skipped"]) or name in NULL_WHEN_NOTHING_NEAR
     assert checks["vetoed"] is None or isinstance(checks["vetoed"], str)
     assert all(isinstance(k, str) and isinstance(v, str) and v for k, v in checks["skipped"].items())
     recentred = grasp["recentred"]
@@ -64,7 +73,9 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
     ("data", "skipped", "reason"),
     [
         pytest.param({}, {"clearance_m", "width_m", "centre_offset_m"}, "no intrinsics", id="no-intrinsics"),
-        pytest.param({"intrinsics": "kinect_v1"}, {"clearance_m"}, "no gripper", id="no-gripper"),
+        pytest.param(
+            {"intrinsics": "kinect_v1"}, {"clearance_m", "finger_volume_clearance_m"}, "no gripper", id="no-gripper"
+        ),
     ],
 )
 def test_skipped_checks_are_named_with_their_reason(
@@ -76,6 +87,30 @@ def test_skipped_checks_are_named_with_their_reason(
         named = grasp["checks"]["skipped"]
         assert skipped <= set(named) and all(reason in named[name] for name in skipped)
         assert grasp["checks"]["vetoed"] is None  # nothing is vetoed without a gripper
+
+
+def test_no_answered_grasp_has_a_finger_in_an_object_in_3d(client: TestClient) -> None:
+    """A tall box between two low ones it touches, seen at 30°: the answer's grasps keep the fingers' volumes clear
+    (the veto), unless every candidate was vetoed and the answer says so."""
+    from tests.core.test_finger_volume import merged_tall_box_scene
+
+    frame, _, _ = merged_tall_box_scene()
+    rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+    files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "5"}
+    for grasp in client.post("/grasp", files=files, data=data).json()["grasps"]:
+        _assert_typed(grasp)
+        volume, vetoed = grasp["checks"]["finger_volume_clearance_m"], grasp["checks"]["vetoed"]
+        assert volume is None or volume >= 0 or vetoed is not None
+
+
+def test_an_operator_can_turn_the_finger_volume_veto_off(served_store: Path) -> None:
+    """``GRASP_FINGER_VOLUME_VETO=false`` reaches the detector's checks (the clearance is still reported)."""
+    for enabled in (True, False):
+        with TestClient(create_app(Settings(model_store_dir=served_store, finger_volume_veto=enabled))) as served:
+            detector = served.app.state.service.detector
+            assert detector is not None and detector.config.checks.finger_volume_veto is enabled
 
 
 @pytest.fixture(scope="module")

@@ -117,7 +117,7 @@ def test_skipped_checks_are_named() -> None:
     frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)])
     rectangle = _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06)[None]
     no_gripper = _checks(frame, labels, rectangle, gripper=None)
-    assert set(no_gripper.skipped) == {"clearance_m", "neighbour_clearance_m"}
+    assert set(no_gripper.skipped) == {"clearance_m", "neighbour_clearance_m", "finger_volume_clearance_m"}
     assert "no gripper" in no_gripper.skipped["clearance_m"]
     assert no_gripper.checks[0].clearance_m is None and no_gripper.checks[0].width_m is not None
     blind = RGBDFrame(rgb=frame.rgb, depth_m=frame.depth_m)  # no intrinsics
