@@ -53,9 +53,13 @@ class GripperGeometry:
     contact_tolerance_m: float = 0.002
 
     #: (min opening, max opening, plate width, finger depth), copied from ``app/core/gripper.py`` (the engine may
-    #: not import ``app``): robosuite's ``rethink_gripper.xml`` for Baxter; the other two approximate.
+    #: not import ``app``): robosuite's ``rethink_gripper.xml`` for Baxter over its finger joints' range; the other
+    #: two approximate. ``baxter_sim`` is the same gripper as the simulated Baxter really moves it: the xml gives
+    #: each finger's actuator the other's control range, so the fingers travel only ±0.0115 m and the pads stand
+    #: 1.34–5.96 cm apart (measured from the pad geoms in ``clients/baxter_sim``'s scene).
     PRESETS: ClassVar[dict[str, tuple[float, float, float, float]]] = {
         "rethink_electric": (0.0145, 0.079, 0.008, 0.075),
+        "baxter_sim": (0.0134, 0.0596, 0.008, 0.075),
         "robotiq_2f85": (0.0, 0.085, 0.022, 0.038),
         "franka_hand": (0.0, 0.08, 0.02, 0.045),
     }
