@@ -187,7 +187,8 @@ test: sim-venv
 # (4) the simulated Baxter tries that model's candidates spread over its top 20 (seeds 2200–2319, 8 tries each);
 # (5) the same recipe again, with the execution stage fitted on (4)'s trials (its forest is (3)'s, fingerprint for
 # fingerprint), published as the next version of `grasp-forest` in $(MODEL_STORE). Another processor's BLAS
-# kernels may train another model (README, Models).
+# kernels may train another model (README, Models). The tries are collected as v0008's were, before the fingers'
+# volume veto (GRASP_FINGER_VOLUME_VETO, app/core/finger_volume.py): with it the service offers other candidates.
 .PHONY: model
 MODEL_DATA ?= ../shared/data
 MODEL_BUILD ?= build/model
@@ -201,12 +202,12 @@ model: $(BIN)/.installed $(SIM_VENV)/.installed
 	rm -rf $(MODEL_BUILD)
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --store $(MODEL_BUILD)/store --name grasp-forest-base \
 	  --seed $(MODEL_SEED) --no-cv --quiet
-	GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-base \
+	GRASP_FINGER_VOLUME_VETO=false GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-base \
 	  $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --seed $(SIM_COLLECT_SEED) \
 	  --episodes $(SIM_COLLECT_EPISODES) --tries $(SIM_TRIES) --out $(MODEL_BUILD)/baxter-sim
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim \
 	  --store $(MODEL_BUILD)/store --name grasp-forest-recipe --seed $(MODEL_SEED) --no-cv --quiet
-	GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-recipe \
+	GRASP_FINGER_VOLUME_VETO=false GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-recipe \
 	  $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --pick spread --seed $(SIM_SPREAD_SEED) \
 	  --episodes $(SIM_SPREAD_EPISODES) --tries $(SIM_SPREAD_TRIES) --out $(MODEL_BUILD)/baxter-spread
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim \

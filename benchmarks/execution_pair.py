@@ -1,8 +1,9 @@
-"""What the execution stage costs: one model, in-process, with the stage on and off, request for request.
+"""What a switch of the detector costs: one model, in-process, with it on and off, request for request.
 
-Run with ``python -m benchmarks.execution_pair [--store model_store] [--runs 40]`` (writes
-``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise). The store's active model must have an
-execution stage (:mod:`app.core.execution_ranking`). Per Cornell frame (with intrinsics, as a user sending
+Run with ``python -m benchmarks.execution_pair [--switch stage|finger_volume] [--store model_store] [--runs 40]``
+(writes ``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise). ``stage`` (the default): the
+execution stage (:mod:`app.core.execution_ranking`; the store's active model must have one); ``finger_volume``: the
+fingers' volumes checked in 3-D (:mod:`app.core.finger_volume`). Per Cornell frame (with intrinsics, as a user sending
 ``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of 5, the two
 detectors alternate (which goes first flips every round), so both meet the same moments of a machine whose speed
 drifts; the report gives each one's median and the median of the paired differences (on minus off).
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from app.core.detector import DetectorConfig, GraspDetector
+from app.core.grasp_checks import CheckConfig
 from app.core.gripper import Gripper
 from app.store import ModelStore
 from benchmarks.serving import samples
@@ -25,20 +27,22 @@ from benchmarks.timing import benchmark_parser, machine, write_report
 TOP_K = 5
 #: Rounds left out at the start of each frame.
 WARMUP = 3
+#: Each switch's detector configuration when off (on: the default configuration).
+SWITCHES = {
+    "stage": DetectorConfig(execution_ranking=False),
+    "finger_volume": DetectorConfig(checks=CheckConfig(finger_volume=False)),
+}
 
 
 def _median(values: list[float]) -> float:
     return round(float(np.median(values)), 3)
 
 
-def run(store_path: Path, runs: int, out: Path) -> dict:
+def run(store_path: Path, runs: int, out: Path, switch: str = "stage") -> dict:
     stored = ModelStore(store_path).load("grasp-forest")
-    if stored.model.execution_ranker is None:
+    if switch == "stage" and stored.model.execution_ranker is None:
         raise SystemExit(f"{stored.name} {stored.version} has no execution stage: nothing to measure")
-    detectors = {
-        "stage_on": GraspDetector(stored.model),
-        "stage_off": GraspDetector(stored.model, DetectorConfig(execution_ranking=False)),
-    }
+    detectors = {"on": GraspDetector(stored.model), "off": GraspDetector(stored.model, SWITCHES[switch])}
     gripper = Gripper.preset("rethink_electric")
     frames, source = samples()
     results = {}
@@ -57,16 +61,17 @@ def run(store_path: Path, runs: int, out: Path) -> dict:
                 best[name] = detection.best.rectangle
                 if round_ >= WARMUP:
                     times[name].append(elapsed)
-            same_best += round_ >= WARMUP and best["stage_on"] == best["stage_off"]
-        differences = [a - b for a, b in zip(times["stage_on"], times["stage_off"], strict=True)]
+            same_best += round_ >= WARMUP and best["on"] == best["off"]
+        differences = [a - b for a, b in zip(times["on"], times["off"], strict=True)]
         results[sample.sample_id] = {
-            "stage_on_median_ms": _median(times["stage_on"]),
-            "stage_off_median_ms": _median(times["stage_off"]),
+            f"{switch}_on_median_ms": _median(times["on"]),
+            f"{switch}_off_median_ms": _median(times["off"]),
             "paired_difference_median_ms": _median(differences),
             "same_best_grasp": same_best == runs,
         }
     report = {
         "frames": source,
+        "switch": switch,
         "model": f"{stored.name} {stored.version}",
         "gripper": "rethink_electric",
         "top_k": TOP_K,
@@ -80,11 +85,13 @@ def run(store_path: Path, runs: int, out: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = benchmark_parser(__doc__, "reports/bench_runs/execution_pair.json")
     parser.add_argument("--runs", type=int, default=40)
+    parser.add_argument("--switch", choices=sorted(SWITCHES), default="stage", help="what is turned on and off")
     args = parser.parse_args(argv)
-    report = run(args.store, args.runs, args.out)
+    report = run(args.store, args.runs, args.out, args.switch)
+    on, off = f"{args.switch}_on_median_ms", f"{args.switch}_off_median_ms"
     for frame, r in report["per_frame"].items():
         print(
-            f"{frame}: on {r['stage_on_median_ms']:.1f} ms, off {r['stage_off_median_ms']:.1f} ms, paired "
+            f"{frame}: on {r[on]:.1f} ms, off {r[off]:.1f} ms, paired "
             f"{r['paired_difference_median_ms']:+.2f} ms (same best: {r['same_best_grasp']})"
         )
     print(f"wrote {args.out}")

@@ -26,6 +26,9 @@ For each candidate, from its samples' camera-frame points (metres):
   positive when both fit in free space (the margin to the object's sides, or to a neighbour outside), negative when
   an obstacle lies inside a finger's box on its way down (by how far); ``neighbour_clearance_m`` the same
   counting only other objects' samples (``None`` when no other object is within the band);
+* ``finger_volume_clearance_m`` — the same signed distance in 3-D: the fingers' boxes against every object point
+  near the object, wherever the camera sees it (:mod:`app.core.finger_volume`; seen obliquely, and with touching
+  objects in one mask, the band's pixels can miss part of a tall object that a finger's volume holds);
 * ``centre_offset_m`` — the lateral distance from the grasp's centre to the centroid of the object's top (its
   points within ``top_band_m`` of its highest: seen obliquely, a tall object's side would pull a plain mean off the
   middle);
@@ -34,8 +37,9 @@ For each candidate, from its samples' camera-frame points (metres):
 
 **Vetoes** (physics, no weight): with a gripper, a rectangle with no object between its jaws, an object wider than
 the opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
-(clearance below zero) cannot be executed. Without a gripper nothing is vetoed; without depth or intrinsics the
-checks in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
+(clearance below zero) cannot be executed, nor can one whose fingers' volumes in 3-D hold an object point
+(``CheckConfig.finger_volume_veto``). Without a gripper nothing is vetoed; without depth or intrinsics the checks
+in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
 """
 
 from __future__ import annotations
@@ -77,8 +81,9 @@ class CheckConfig:
     """The checks' physical constants, metres: how far below the object's top the pads close, how close to the
     support the fingertips may come, the fingers' thickness along the closing axis (grippers rarely publish it; about
     a centimetre for the presets), the free space wanted on each side of the object, the top band of the centroid,
-    and the height above the fingertips from which a sample is an obstacle. ``finger_volume_veto``: veto a grasp
-    whose fingers' 3-D volumes hold an object point (:mod:`app.core.finger_volume`); it is reported either way."""
+    and the height above the fingertips from which a sample is an obstacle. ``finger_volume``: check the fingers'
+    volumes in 3-D at all (:mod:`app.core.finger_volume`; false: the checks as before it, e.g. to time it);
+    ``finger_volume_veto``: veto a grasp whose fingers' volumes hold an object point (it is reported either way)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -86,6 +91,7 @@ class CheckConfig:
     width_margin_m: float = 0.003
     top_band_m: float = 0.008
     obstacle_height_m: float = 0.003
+    finger_volume: bool = True
     finger_volume_veto: bool = True
 
 
@@ -413,6 +419,8 @@ class GraspChecker:
             self.skipped["clearance_m"] = "no gripper given: the fingers' clearance needs its opening and fingers"
             self.skipped.setdefault("neighbour_clearance_m", self.skipped["clearance_m"])
             self.skipped["finger_volume_clearance_m"] = self.skipped["clearance_m"]
+        if not self.config.finger_volume:
+            self.skipped.setdefault("finger_volume_clearance_m", "the fingers' volume check is turned off")
         self._scene: _Scene | None = None
         self._reach_px = 0.0
 
@@ -444,7 +452,8 @@ class GraspChecker:
                 k = frame.intrinsics
                 reach_m = self.gripper.max_opening_m / 2 + self.config.finger_thickness_m + 0.01
                 self._reach_px = reach_m * math.sqrt(k.fx * k.fy) / depth
-            cloud_pad = None if self.gripper is None else math.ceil(CLOUD_PAD_REACHES * self._reach_px)
+            wanted = self.gripper is not None and self.config.finger_volume
+            cloud_pad = math.ceil(CLOUD_PAD_REACHES * self._reach_px) if wanted else None
             self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad)
         return self._scene
 

@@ -162,6 +162,23 @@ def test_labels_for_a_top_down_executor_sit_where_its_pads_close() -> None:
         LabelSettings(executor="sideways")
 
 
+def test_the_simulators_gripper_labels_no_grasp_wider_than_its_fingers_open() -> None:
+    """``baxter_sim`` (pads 1.34–5.96 cm apart, as robosuite moves them): on a 7 × 5 × 3 cm box the 7.9 cm preset
+    also closes across the 7 cm side, the simulator's gripper only across the 5 cm one."""
+    box = box_mesh((0.035, 0.025, 0.015), (0.0, 0.0, 0.015))
+    depth = np.full((480, 640), 0.8, dtype=np.float32)
+    sim = GripperGeometry.preset("baxter_sim")
+    assert (sim.min_opening_m, sim.max_opening_m) == (0.0134, 0.0596)
+    widths = {}
+    for name in ("rethink_electric", "baxter_sim"):
+        gripper = GripperGeometry.preset(name)
+        labels = label_scene([box], _flat_camera(), depth, gripper, LabelSettings(), np.random.default_rng(0))
+        widths[name] = labels.positive_grasps[:, 6]
+        assert len(widths[name]) >= 1 and (widths[name] <= gripper.max_opening_m).all(), name
+    assert (widths["rethink_electric"] > 0.065).any()
+    assert (widths["baxter_sim"] < 0.055).all()
+
+
 def test_a_low_object_is_closed_on_as_near_the_table_as_the_fingertips_go() -> None:
     """A 2 cm high stick: 2.5 cm under its top is below the table, so the fingertips stop 1.2 cm up and the pads
     close from there: its labels' contacts lie 1.2–2 cm up, none lower."""
