@@ -38,6 +38,17 @@ def true_pose(scene: BaxterScene) -> SimpleNamespace:
     return SimpleNamespace(position_m=position, closing_axis=world_to_base[:3, :3] @ closing)
 
 
+def pad_span_m(scene: BaxterScene, arm: str, action: float, steps: int = 60) -> float:
+    """The distance (metres) between the inner faces of ``arm``'s two pads after ``steps`` control steps of gripper
+    ``action`` (−1 open, 1 closed), closing on nothing: what the fingers really span."""
+    scene.gripper_action[arm] = action
+    scene.hold(steps)
+    model, data = scene.env.sim.model, scene.env.sim.data
+    pads = [model.geom_name2id(f"gripper0_{arm}_{side}_fingerpad_g0") for side in ("l", "r")]
+    centres = np.linalg.norm(data.geom_xpos[pads[0]] - data.geom_xpos[pads[1]])
+    return float(centres - model.geom_size[pads[0]][1] - model.geom_size[pads[1]][1])
+
+
 def check(seed: int) -> dict[str, object]:
     start = time.perf_counter()
     with BaxterScene(seed) as scene:
@@ -61,6 +72,8 @@ def check(seed: int) -> dict[str, object]:
         )
         grasp_start = time.perf_counter()
         outcome = scene.execute(true_pose(scene), 0.05)
+        idle = "left" if outcome.arm == "right" else "right"
+        span = {"open": pad_span_m(scene, idle, -1.0), "closed": pad_span_m(scene, idle, 1.0)}
         return {
             "seed": seed,
             "kind": scene.object_spec.kind,
@@ -75,6 +88,7 @@ def check(seed: int) -> dict[str, object]:
             "table_z_median_error_m": float(abs(np.median(table_z) - TABLE_TOP_Z)),
             "robot_pixels_in_view": robot_pixels,
             "outcome": outcome.to_json(),
+            "pad_span_m": span,
             "build_s": built_s,
             "grasp_s": time.perf_counter() - grasp_start,
         }

@@ -68,6 +68,18 @@ def test_a_grasp_at_the_true_pose_lifts_the_object(selfcheck: dict) -> None:
     assert outcome["lift_m"] >= 0.10
 
 
+def test_the_fingers_span_what_the_robot_client_says_they_do(selfcheck: dict) -> None:
+    """robosuite's Rethink gripper reaches less than its joints' range (each actuator has the other finger's
+    control range): the pads' span, open and closed, is ``SIM_GRIPPER``'s, not the ``rethink_electric`` preset's."""
+    from app.core.gripper import Gripper
+    from clients.robot_client import SIM_GRIPPER
+
+    sim = json.loads(SIM_GRIPPER)
+    assert selfcheck["pad_span_m"]["open"] == pytest.approx(sim["max_opening_m"], abs=0.001)
+    assert selfcheck["pad_span_m"]["closed"] == pytest.approx(sim["min_opening_m"], abs=0.001)
+    assert Gripper.preset("rethink_electric").max_opening_m - selfcheck["pad_span_m"]["open"] > 0.015
+
+
 def test_one_collected_seed_reads_back_as_a_labelled_frame(tmp_path: Path) -> None:
     """The real loop: the service on its default model, the sim trying 2 rectangles of seed 1100, the folder read
     by the training job's Cornell reader with every tried rectangle in ``cpos`` or ``cneg``."""

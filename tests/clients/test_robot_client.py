@@ -141,6 +141,19 @@ def test_the_request_carries_intrinsics_camera_to_base_and_the_baxter_gripper() 
     assert b'name="depth_kind"\r\n\r\nz' in body
 
 
+def test_another_gripper_is_sent_as_given() -> None:
+    """``--gripper``: the JSON of the simulated gripper's true span reaches the service as it is, and the service's
+    reader takes it (the same sizes in metres)."""
+    from app.api.fields import parse_gripper
+    from clients.robot_client import SIM_GRIPPER
+
+    client, seen = service([(200, answer())])
+    run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None, gripper=SIM_GRIPPER)
+    assert f'name="gripper"\r\n\r\n{SIM_GRIPPER}'.encode() in seen[0].content
+    gripper = parse_gripper(SIM_GRIPPER)
+    assert gripper is not None and (gripper.min_opening_m, gripper.max_opening_m) == (0.0134, 0.0596)
+
+
 def test_writes_the_episode_frames(tmp_path: Path) -> None:
     client, _ = service([(200, answer())])
     episode = run_episode(FakeScene(), client, 3, PollPolicy(), sleep=lambda _: None, out=tmp_path)
