@@ -28,6 +28,7 @@ height keeps them above, and a curved or noisy table would otherwise read as an 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +36,7 @@ from numpy.typing import NDArray
 
 #: Points of the objects near the object the cloud keeps at most (a regular subsample of the pixels): the
 #: clearance is a minimum over points, so a finer grid finds an obstacle's edge more exactly at more cost.
-MAX_POINTS = 6000
+MAX_POINTS = 2500
 #: Half the width (metres, across the closing axis) of the strip whose highest points set the top, at least:
 #: a gripper's plate is often narrower than what it sits on (the Rethink pads are 8 mm).
 TOP_HALF_ACROSS_M = 0.01
@@ -99,37 +100,48 @@ def finger_volume_clearance(
     and closing axes ``axes`` (m, 3, perpendicular to ``up``), both camera optical frame, and the object's widths
     ``widths_m`` (m,) between the pads (see the module docstring)."""
     m = grasp_points.shape[0]
+    if cloud.height.size == 0 or m == 0:
+        return np.full(m, np.inf), np.full(m, np.nan)
     centre = grasp_points @ cloud.basis.T  # (m, 2)
     axis = axes @ cloud.basis.T
     axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
     across = np.stack([-axis[:, 1], axis[:, 0]], axis=1)
-    if cloud.height.size == 0 or m == 0:
-        return np.full(m, np.inf), np.full(m, np.nan)
-    offset = cloud.lateral[None, :, :] - centre[:, None, :]  # (m, P, 2)
-    s = np.einsum("mpk,mk->mp", offset, axis)
-    t = np.abs(np.einsum("mpk,mk->mp", offset, across))
-    height = np.broadcast_to(cloud.height, s.shape)
-    between = (np.abs(s) <= widths_m[:, None] / 2) & (t <= max(fingers.plate_width_m / 2, TOP_HALF_ACROSS_M))
-    top = row_percentile(height, between, 95.0)
+    half, top_half = fingers.max_opening_m / 2, max(fingers.plate_width_m / 2, TOP_HALF_ACROSS_M)
+    # Only the (candidate, point) pairs within reach of the candidate's centre matter: a few in a hundred of the
+    # window's points, so the rest is computed on those pairs alone (grouped by candidate, in order).
+    reach = math.hypot(half + fingers.thickness_m, top_half)
+    rows, index = np.nonzero(
+        ((cloud.lateral[None, :, 0] - centre[:, None, 0]) ** 2 + (cloud.lateral[None, :, 1] - centre[:, None, 1]) ** 2)
+        <= reach**2
+    )
+    offset = cloud.lateral[index] - centre[rows]
+    s = np.einsum("pk,pk->p", offset, axis[rows])
+    t = np.abs(np.einsum("pk,pk->p", offset, across[rows]))
+    height = cloud.height[index]
+    between = (np.abs(s) <= widths_m[rows] / 2) & (t <= top_half)
+    top = grouped_percentile(height[between], rows[between], m, 95.0)
     tip = np.maximum(top - fingers.grasp_depth_m, fingers.tip_clearance_m)
-    above = np.nan_to_num(tip, nan=np.inf)[:, None] + fingers.obstacle_height_m
+    above = np.nan_to_num(tip, nan=np.inf)[rows] + fingers.obstacle_height_m
     obstacle = (t <= fingers.plate_width_m / 2) & (height > above)
-    beyond = np.abs(s) - fingers.max_opening_m / 2  # < 0 between the fingers, 0..thickness inside one
-    signed = np.maximum(-beyond, beyond - fingers.thickness_m)
-    clearance = np.where(obstacle, signed, np.inf).min(axis=1)
+    beyond = np.abs(s[obstacle]) - half  # < 0 between the fingers, 0..thickness inside one
+    clearance = np.full(m, np.inf)
+    np.minimum.at(clearance, rows[obstacle], np.maximum(-beyond, beyond - fingers.thickness_m))
     return clearance, top
 
 
-def row_percentile(values: NDArray[np.float64], keep: NDArray[np.bool_], q: float) -> NDArray[np.float64]:
-    """(m,) the ``q``th percentile (linear, as NumPy's default) of each row's kept values (rows: the first axis of
-    ``values``, any shape after it), NaN where a row keeps none; sorts once, where ``np.nanpercentile`` is slower."""
-    rows = np.where(keep, values, np.nan).reshape(values.shape[0], -1)
-    count = np.isfinite(rows).sum(axis=1)
-    ordered = np.sort(rows, axis=1)  # NaN last
+def grouped_percentile(values: NDArray[np.float64], groups: NDArray[np.intp], m: int, q: float) -> NDArray[np.float64]:
+    """(m,) the ``q``th percentile (linear, as NumPy's default) of the ``values`` of each group 0..m−1 (``groups``
+    the group of each value), NaN for a group without values."""
+    if values.size == 0:
+        return np.full(m, np.nan)
+    order = np.lexsort((values, groups))
+    ordered = values[order]
+    count = np.bincount(groups, minlength=m)
+    start = np.cumsum(count) - count
     position = np.maximum(count - 1, 0) * q / 100.0
     low = np.floor(position).astype(np.intp)
     high = np.minimum(low + 1, np.maximum(count - 1, 0))
-    index = np.arange(rows.shape[0])
     weight = position - low
-    value = ordered[index, low] * (1 - weight) + ordered[index, high] * weight
+    last = ordered.size - 1
+    value = ordered[np.minimum(start + low, last)] * (1 - weight) + ordered[np.minimum(start + high, last)] * weight
     return np.where(count > 0, value, np.nan)

@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.finger_volume import MAX_POINTS, FingerGeometry, ObjectCloud, finger_volume_clearance, row_percentile
+from app.core.finger_volume import MAX_POINTS, FingerGeometry, ObjectCloud, finger_volume_clearance
 from app.core.gripper import Gripper
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
@@ -92,7 +92,7 @@ class CheckConfig:
     top_band_m: float = 0.008
     obstacle_height_m: float = 0.003
     finger_volume: bool = True
-    finger_volume_veto: bool = True
+    finger_volume_veto: bool = False
 
 
 @dataclass(frozen=True)
@@ -218,19 +218,34 @@ def _scene(
 def _window_points(
     frame: RGBDFrame, objects: NDArray[np.bool_], shape: ObjectShape, pad_px: int
 ) -> NDArray[np.float64]:
-    """(P, 3) camera-frame points of the ``objects`` pixels within ``pad_px`` of the object's box, a regular
-    subsample of at most about :data:`app.core.finger_volume.MAX_POINTS`."""
+    """(P, 3) camera-frame points of the ``objects`` pixels within ``pad_px`` of the object's box, on a regular grid
+    of pixels coarse enough that at most about :data:`app.core.finger_volume.MAX_POINTS` are taken."""
     h, w = objects.shape
     bx0, by0, bx1, by1 = shape.box
     y0, y1 = max(0, by0 - pad_px), min(h, by1 + pad_px)
     x0, x1 = max(0, bx0 - pad_px), min(w, bx1 + pad_px)
-    rows, cols = np.nonzero(objects[y0:y1, x0:x1])
-    flat = (rows + y0) * w + cols + x0
-    return camera_points(frame, flat[:: max(1, math.ceil(flat.size / MAX_POINTS))])
+    step = max(1, math.ceil(math.sqrt(np.count_nonzero(objects[y0:y1, x0:x1]) / MAX_POINTS)))
+    rows, cols = np.nonzero(objects[y0:y1:step, x0:x1:step])
+    return camera_points(frame, (rows * step + y0) * w + cols * step + x0)
 
 
-def _number(value: float) -> float | None:
-    return float(value) if np.isfinite(value) else None
+def _masked_rows(values: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """(m, k) each candidate's samples (flattened), NaN where not kept."""
+    return np.where(keep, values, np.nan).reshape(values.shape[0], -1)
+
+
+def _row_percentile(values: NDArray[np.float64], keep: NDArray[np.bool_], q: float) -> NDArray[np.float64]:
+    """(m,) the ``q``th percentile of each candidate's kept samples (NaN where none is kept)."""
+    rows = _masked_rows(values, keep)
+    count = np.isfinite(rows).sum(axis=1)
+    ordered = np.sort(rows, axis=1)  # NaN last
+    position = np.maximum(count - 1, 0) * q / 100.0
+    low = np.floor(position).astype(np.intp)
+    high = np.minimum(low + 1, np.maximum(count - 1, 0))
+    index = np.arange(rows.shape[0])
+    weight = position - low
+    value = ordered[index, low] * (1 - weight) + ordered[index, high] * weight
+    return np.where(count > 0, value, np.nan)
 
 
 def _check_many(
@@ -255,13 +270,13 @@ def _check_many(
     # whole neighbourhood the plane was fitted to (Cornell's is curved by centimetres), and it is the support under
     # the fingers that stops them.
     support = finite & ~profile.on_any
-    local = row_percentile(heights, support, 50.0)
+    local = _row_percentile(heights, support, 50.0)
     enough = support.sum(axis=(1, 2)) >= MIN_SUPPORT_SAMPLES
     heights = heights - np.where(enough, np.nan_to_num(local), 0.0)[:, None, None]
     columns = np.arange(pixels.shape[2])
     in_run = (columns[None, :] >= profile.run[:, :1]) & (columns[None, :] <= profile.run[:, 1:2])
     own = profile.on_object & finite & in_run[:, None, :]
-    top = row_percentile(heights, own, 95.0)
+    top = _row_percentile(heights, own, 95.0)
     finger = config.grasp_depth_m if gripper is None or gripper.finger_depth_m is None else gripper.finger_depth_m
     tip = np.maximum(top - min(config.grasp_depth_m, finger), config.tip_clearance_m)
     slab = own & (heights >= tip[:, None, None])
@@ -284,7 +299,7 @@ def _check_many(
     # middle found along the image's axis would lie down its side).
     across_axis = np.cross(scene.up, axis)
     across = np.nan_to_num(np.einsum("maln,mn->mal", points - origin[:, None, None, :], across_axis))
-    across_middle = np.nan_to_num(row_percentile(across, slab, 50.0))
+    across_middle = np.nan_to_num(_row_percentile(across, slab, 50.0))
     origin_height = origin @ scene.up - scene.origin_height - np.where(enough, np.nan_to_num(local), 0.0)
     lift = np.where(np.isfinite(top), top, 0.0) - origin_height
     centre = origin + middle[:, None] * axis + across_middle[:, None] * across_axis + lift[:, None] * scene.up
@@ -372,7 +387,7 @@ def _finger_volume(
     step_m = np.abs(profile.along_px[:, 1] - profile.along_px[:, 0]) * metres_per_px
     third = np.maximum(profile.params[:, 3] * metres_per_px / 6, step_m)
     strip = finite & (np.abs(along - middle[:, None, None]) <= third[:, None, None])
-    depth = row_percentile(points[..., 2], strip, 50.0)
+    depth = _row_percentile(points[..., 2], strip, 50.0)
     rays = np.stack([(centre_px[:, 0] - k.cx) / k.fx, (centre_px[:, 1] - k.cy) / k.fy, np.ones(len(depth))], axis=1)
     depth = np.where(np.isfinite(depth), depth, scene.object_depth_m)
     grasp_points = rays * depth[:, None]

@@ -89,9 +89,9 @@ def test_skipped_checks_are_named_with_their_reason(
         assert grasp["checks"]["vetoed"] is None  # nothing is vetoed without a gripper
 
 
-def test_no_answered_grasp_has_a_finger_in_an_object_in_3d(client: TestClient) -> None:
-    """A tall box between two low ones it touches, seen at 30°: the answer's grasps keep the fingers' volumes clear
-    (the veto), unless every candidate was vetoed and the answer says so."""
+def test_no_answered_grasp_has_a_finger_in_an_object_in_3d(served_store: Path) -> None:
+    """A tall box between two low ones it touches, seen at 30°: with ``GRASP_FINGER_VOLUME_VETO=true`` the
+    answer's grasps keep the fingers' volumes clear, unless every candidate was vetoed and the answer says so."""
     from tests.core.test_finger_volume import merged_tall_box_scene
 
     frame, _, _ = merged_tall_box_scene()
@@ -99,14 +99,16 @@ def test_no_answered_grasp_has_a_finger_in_an_object_in_3d(client: TestClient) -
     depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
     files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
     data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "5"}
-    for grasp in client.post("/grasp", files=files, data=data).json()["grasps"]:
+    with TestClient(create_app(Settings(model_store_dir=served_store, finger_volume_veto=True))) as client:
+        grasps = client.post("/grasp", files=files, data=data).json()["grasps"]
+    for grasp in grasps:
         _assert_typed(grasp)
         volume, vetoed = grasp["checks"]["finger_volume_clearance_m"], grasp["checks"]["vetoed"]
         assert volume is None or volume >= 0 or vetoed is not None
 
 
 def test_an_operator_can_turn_the_finger_volume_veto_off(served_store: Path) -> None:
-    """``GRASP_FINGER_VOLUME_VETO=false`` reaches the detector's checks (the clearance is still reported)."""
+    """``GRASP_FINGER_VOLUME_VETO`` (off by default) reaches the detector's checks."""
     for enabled in (True, False):
         with TestClient(create_app(Settings(model_store_dir=served_store, finger_volume_veto=enabled))) as served:
             detector = served.app.state.service.detector

@@ -8,7 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from app.core.finger_volume import FingerGeometry, ObjectCloud, finger_volume_clearance, lateral_basis, row_percentile
+from app.core.finger_volume import (
+    FingerGeometry,
+    ObjectCloud,
+    finger_volume_clearance,
+    grouped_percentile,
+    lateral_basis,
+)
 from app.core.grasp_checks import CheckConfig, check_grasps
 from app.core.gripper import Gripper
 from app.core.strip_profile import ObjectShape
@@ -92,14 +98,15 @@ def test_the_lateral_basis_is_orthonormal_and_perpendicular_to_up() -> None:
         assert basis @ up == pytest.approx(np.zeros(2))
 
 
-def test_row_percentile_is_numpys_over_the_kept_values() -> None:
+def test_grouped_percentile_is_numpys_over_each_groups_values() -> None:
     rng = np.random.default_rng(0)
-    values, keep = rng.normal(size=(6, 4, 5)), rng.random((6, 4, 5)) < 0.6
-    keep[2] = False
-    got = row_percentile(values, keep, 95.0)
-    for i in range(6):
-        kept = values[i][keep[i]]
-        assert np.isnan(got[i]) if kept.size == 0 else got[i] == pytest.approx(np.percentile(kept, 95.0))
+    values, groups = rng.normal(size=200), rng.integers(0, 6, size=200)
+    groups[groups == 2] = 3  # group 2 has no values
+    got = grouped_percentile(values, groups, 7, 95.0)
+    for g in range(7):
+        kept = values[groups == g]
+        assert np.isnan(got[g]) if kept.size == 0 else got[g] == pytest.approx(np.percentile(kept, 95.0))
+    assert np.isnan(grouped_percentile(np.empty(0), np.empty(0, np.intp), 3, 50.0)).all()
 
 
 def merged_tall_box_scene():
@@ -121,13 +128,13 @@ def test_seen_obliquely_a_finger_the_band_finds_free_meets_a_tall_box_in_3d_and_
     """The band's slab misses part of the tall box, which the open fingers straddle: in 3-D its ends are inside
     them (a simulated cereal box, whose top a finger came to rest on, on the tuning tables)."""
     frame, objects, rectangle = merged_tall_box_scene()
-    check = check_grasps(frame, ObjectShape.of(objects), objects, rectangle, RETHINK).checks[0]
+    vetoing = CheckConfig(finger_volume_veto=True)
+    check = check_grasps(frame, ObjectShape.of(objects), objects, rectangle, RETHINK, vetoing).checks[0]
     assert check.clearance_m is not None and check.clearance_m > 0
     assert check.finger_volume_clearance_m is not None and check.finger_volume_clearance_m < 0
     assert check.vetoed is not None and "3-D" in check.vetoed
-    # Without the veto the measurement is still reported, and the grasp passes.
-    config = CheckConfig(finger_volume_veto=False)
-    kept = check_grasps(frame, ObjectShape.of(objects), objects, rectangle, RETHINK, config).checks[0]
+    # Without the veto (the default) the measurement is still reported, and the grasp passes.
+    kept = check_grasps(frame, ObjectShape.of(objects), objects, rectangle, RETHINK).checks[0]
     assert kept.vetoed is None and kept.finger_volume_clearance_m == pytest.approx(check.finger_volume_clearance_m)
 
 
