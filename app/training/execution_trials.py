@@ -61,9 +61,9 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
             'its dataset.json says "execution_trials": true)'
         )
     try:
-        gripper = Gripper.preset(str(description.get("gripper", "rethink_electric")))
-    except GripperError as error:
-        raise DatasetError(f"{description_path}: {error}") from error
+        gripper = _recorded_gripper(str(description.get("gripper", "rethink_electric")))
+    except (GripperError, ValueError, TypeError) as error:
+        raise DatasetError(f"{description_path}: gripper: {error}") from error
     rows: list[NDArray[np.float64]] = []
     lifted: list[bool] = []
     seeds: list[int] = []
@@ -105,6 +105,17 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
         skipped,
         (str(root),),
     )
+
+
+def _recorded_gripper(text: str) -> Gripper:
+    """The gripper a collector's requests sent: a preset name, or the JSON object of its sizes in metres (the
+    ``--gripper`` of ``clients.baxter_sim.collect``)."""
+    if text.lstrip().startswith("{"):
+        values = json.loads(text)
+        if not isinstance(values, dict):
+            raise ValueError(f"expected a JSON object, got {text!r}")
+        return Gripper(**{key: float(value) for key, value in values.items()})
+    return Gripper.preset(text)
 
 
 def read_all_trials(folders: Sequence[Path]) -> ExecutionTrials:

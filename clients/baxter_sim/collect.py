@@ -253,9 +253,11 @@ def collect(
     tries: int,
     provenance: dict[str, Any],
     pick: str = "best",
+    gripper: str = GRIPPER,
 ) -> dict[str, Any]:
     """Try ``tries`` rectangles per seed, picked by ``pick`` (skipping seeds already in ``out``) and write the
-    dataset; returns the folder's counts (:func:`write_index`), ``{}`` when it holds no frame."""
+    dataset; returns the folder's counts (:func:`write_index`), ``{}`` when it holds no frame. ``gripper``: the
+    preset name or JSON each request sends."""
     check_seeds(seeds)
     out.mkdir(parents=True, exist_ok=True)
     skipped = done_seeds(out)
@@ -269,7 +271,7 @@ def collect(
             intrinsics = capture[2]
             try:
                 result = client.grasp(
-                    capture[0], capture[1], capture[2], camera_to_base=capture[3], gripper=GRIPPER, top_k=ASKED
+                    capture[0], capture[1], capture[2], camera_to_base=capture[3], gripper=gripper, top_k=ASKED
                 )
             except GraspClientError as error:  # no object, or the service failed: this seed has nothing to label
                 tqdm.write(f"seed {seed}: no rectangles ({error})")
@@ -310,6 +312,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, required=True, help="the dataset folder (created, or resumed)")
     parser.add_argument("--api-key", default=None)
+    parser.add_argument(
+        "--gripper",
+        default=GRIPPER,
+        help=f"the gripper each request sends: a preset (default {GRIPPER}) or the service's JSON (as the robot "
+        "client's --gripper)",
+    )
     args = parser.parse_args(argv)
     seeds = list(range(args.seed, args.seed + args.episodes))
     try:
@@ -332,12 +340,21 @@ def main(argv: list[str] | None = None) -> int:
             "tries_per_seed": args.tries,
             "pick": args.pick,
             "asked_top_k": ASKED,
-            "gripper": GRIPPER,
+            "gripper": args.gripper,
             "service": model,
         }
         scene = BaxterScene(seeds[0])
         try:
-            counts = collect(scene, client, seeds, args.out, tries=args.tries, provenance=provenance, pick=args.pick)
+            counts = collect(
+                scene,
+                client,
+                seeds,
+                args.out,
+                tries=args.tries,
+                provenance=provenance,
+                pick=args.pick,
+                gripper=args.gripper,
+            )
         finally:
             scene.close()
             client.close()

@@ -65,6 +65,23 @@ def test_the_stage_fitted_on_them_prefers_the_centred_grasps(trials_dir: Path) -
     assert fit_from_trials([trials_dir], model_fingerprint="other")[1]["trials_model_matches"] is False
 
 
+def test_trials_sent_with_a_grippers_json_are_read_over_its_own_opening(tmp_path: Path) -> None:
+    """``collect --gripper '{…}'``: ``width_fraction`` is the width over that gripper's widest opening, and a
+    record of a gripper that is neither a preset nor its sizes is refused by name."""
+    sim = '{"max_opening_m": 0.0596, "plate_width_m": 0.008, "finger_depth_m": 0.075, "min_opening_m": 0.0134}'
+    provenance = {"gripper": sim, "service": {"model_fingerprint": "abc"}}
+    collect(
+        BlockScene(), _service(), [2000, 2001], tmp_path, tries=2, provenance=provenance, pick="spread", gripper=sim
+    )
+    fraction = read_execution_trials(tmp_path).features[:, FEATURE_NAMES.index("width_fraction")]
+    widths = {c["width_m"] for c in CHECKS}
+    assert fraction.size == 4 and all(min(abs(f * 0.0596 - w) for w in widths) < 1e-9 for f in fraction)
+    description = json.loads((tmp_path / "dataset.json").read_text())
+    (tmp_path / "dataset.json").write_text(json.dumps({**description, "gripper": '{"max_opening_m": "wide"}'}))
+    with pytest.raises(DatasetError, match="gripper"):
+        read_execution_trials(tmp_path)
+
+
 def test_a_folder_of_best_tries_or_of_no_trials_is_refused(tmp_path: Path, trials_dir: Path) -> None:
     best = tmp_path / "best"
     collect(BlockScene(), _service(), [2000], best, tries=2, provenance={})
