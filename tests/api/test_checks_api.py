@@ -11,17 +11,12 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.config import Settings
+from app.core.grasp_checks import CHECK_NAMES
 from app.datasets.synthetic import SyntheticScene
 from app.main import create_app
 
-CHECK_FIELDS = (
-    "clearance_m",
-    "neighbour_clearance_m",
-    "finger_volume_clearance_m",
-    "width_m",
-    "antipodal_deg",
-    "centre_offset_m",
-)
+#: Every check the core makes (app/core/grasp_checks.py) is a field of the answer's ``checks``.
+CHECK_FIELDS = CHECK_NAMES
 #: Checks that may be null though made: no neighbour near, or no object point near a finger.
 NULL_WHEN_NOTHING_NEAR = ("neighbour_clearance_m", "finger_volume_clearance_m")
 
