@@ -4,7 +4,7 @@
 runs episodes on the simulated Baxter (:mod:`clients.baxter_sim`, in the sim's venv), seeds ``seed … seed + n − 1``;
 ``--spawn-service`` starts the service on its default model first (the repository's ``.venv``), for ``make demo``.
 
-Each episode: reset, capture, ``POST /grasp`` (intrinsics, ``camera_to_base``, ``gripper=rethink_electric``),
+Each episode: reset, capture, ``POST /grasp`` (intrinsics, ``camera_to_base``, the gripper: :data:`GRIPPER`),
 choose the grasp (``--selection``), execute it, record the outcome.
 
 ``--selection service`` (the default) executes the service's own best pose (``pose_base``) as it comes: the service
@@ -57,12 +57,14 @@ from clients.grasp_selection import ChosenGrasp, choose
 from clients.legacy_selection import choose_by_centring
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-GRIPPER = "rethink_electric"
-#: The simulated Baxter's gripper as its fingers really move, for ``--gripper``: robosuite's Rethink gripper
-#: (``rethink_gripper.xml``) gives each finger's position actuator the other finger's control range, so a finger
-#: travels only where the two ranges overlap, ±0.0115 m: the pads stand 0.0134–0.0596 m apart, not the 0.0145–0.079
-#: m of the joints' range that the ``rethink_electric`` preset takes (measured from the pads' geoms in the scene).
+#: The simulated Baxter's gripper as its fingers really move: robosuite's Rethink gripper (``rethink_gripper.xml``)
+#: gives each finger's position actuator the other finger's control range, so a finger travels only where the two
+#: ranges overlap, ±0.0115 m: the pads stand 0.0134–0.0596 m apart, not the 0.0145–0.079 m of the joints' range
+#: that the ``rethink_electric`` preset takes (``clients/baxter_sim/selfcheck.py`` measures it; a test holds it).
 SIM_GRIPPER = '{"max_opening_m": 0.0596, "plate_width_m": 0.008, "finger_depth_m": 0.075, "min_opening_m": 0.0134}'
+#: What every request sends unless ``--gripper`` says otherwise: the gripper this robot has. The default model's
+#: execution stage (v0009) was fitted on tries made with it (``reports/studies/true_span/``).
+GRIPPER = SIM_GRIPPER
 SELECTIONS = ("robot", "service", "legacy")
 #: Rectangles asked for when the robot chooses: the service's top probabilities on one object differ by a percent
 #: or two, so its top 20 hold several positions and angles to choose from.
@@ -470,8 +472,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--gripper",
         default=GRIPPER,
-        help=f"the gripper sent with every request: a preset name (default {GRIPPER}) or the service's JSON, e.g. "
-        f"'{SIM_GRIPPER}' (what the simulated Baxter's fingers reach: clients/baxter_sim/grasping.py)",
+        help="the gripper sent with every request: a preset name (e.g. rethink_electric) or the service's JSON; "
+        f"default '{GRIPPER}', what the simulated Baxter's fingers reach",
     )
     parser.add_argument(
         "--exclude-failed",

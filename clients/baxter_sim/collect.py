@@ -55,6 +55,7 @@ from clients.errors import GraspClientError
 from clients.grasp_client import GraspClient, RetryPolicy
 from clients.grasp_results import Grasp, GraspResult
 from clients.grasp_selection import TableView, as_drawn
+from clients.robot_client import GRIPPER
 
 #: Seeds below this would name samples as Cornell's own (pcd0100–pcd1034) and include the tuning seeds.
 MIN_SEED = 1100
@@ -64,7 +65,6 @@ ASKED = 20
 #: Two rectangles closer than this (pixels, centres) and this (degrees, closing axes) are one grasp.
 SAME_CENTRE_PX = 8.0
 SAME_ANGLE_DEG = 20.0
-GRIPPER = "rethink_electric"
 DATASET_NAME = "baxter-sim"
 
 
@@ -315,8 +315,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--gripper",
         default=GRIPPER,
-        help=f"the gripper each request sends: a preset (default {GRIPPER}) or the service's JSON (as the robot "
-        "client's --gripper)",
+        help="the gripper each request sends: a preset (e.g. rethink_electric, as the forest's trials were made) or "
+        "the service's JSON; default the robot client's, the simulated fingers' true span",
     )
     args = parser.parse_args(argv)
     seeds = list(range(args.seed, args.seed + args.episodes))

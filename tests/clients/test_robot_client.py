@@ -132,26 +132,26 @@ def test_polls_until_a_usable_grasp(responses, cause, polls, waits) -> None:
 
 
 def test_the_request_carries_intrinsics_camera_to_base_and_the_baxter_gripper() -> None:
+    """The simulated Baxter's gripper as its fingers really move, in metres, and the service's reader takes it."""
+    from app.api.fields import parse_gripper
+    from clients.robot_client import SIM_GRIPPER
+
     client, seen = service([(200, answer())])
     run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None)
     body = seen[0].content
-    assert b'name="gripper"\r\n\r\nrethink_electric' in body
+    assert f'name="gripper"\r\n\r\n{SIM_GRIPPER}'.encode() in body
+    gripper = parse_gripper(SIM_GRIPPER)
+    assert gripper is not None and (gripper.min_opening_m, gripper.max_opening_m) == (0.0134, 0.0596)
     assert b'name="intrinsics"\r\n\r\n60.0,60.0,31.5,23.5' in body
     assert b'name="camera_to_base"\r\n\r\n1.0,0.0,0.0,0.0,0.0,1.0' in body
     assert b'name="depth_kind"\r\n\r\nz' in body
 
 
 def test_another_gripper_is_sent_as_given() -> None:
-    """``--gripper``: the JSON of the simulated gripper's true span reaches the service as it is, and the service's
-    reader takes it (the same sizes in metres)."""
-    from app.api.fields import parse_gripper
-    from clients.robot_client import SIM_GRIPPER
-
+    """``--gripper rethink_electric``: a preset name reaches the service as it is."""
     client, seen = service([(200, answer())])
-    run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None, gripper=SIM_GRIPPER)
-    assert f'name="gripper"\r\n\r\n{SIM_GRIPPER}'.encode() in seen[0].content
-    gripper = parse_gripper(SIM_GRIPPER)
-    assert gripper is not None and (gripper.min_opening_m, gripper.max_opening_m) == (0.0134, 0.0596)
+    run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None, gripper="rethink_electric")
+    assert b'name="gripper"\r\n\r\nrethink_electric' in seen[0].content
 
 
 def test_writes_the_episode_frames(tmp_path: Path) -> None:
