@@ -380,7 +380,7 @@ def _finger_volume(
 ) -> NDArray[np.float64]:
     """(m,) the fingers' clearance in 3-D (:func:`app.core.finger_volume.finger_volume_clearance`) at the point
     the pose puts the grasp at: the re-centred centre pixel's ray at the median depth of the band's middle third
-    (:mod:`app.core.pose`: the middle strip's median camera z), or, without depth there, the slab's centre."""
+    (:mod:`app.core.pose`: the middle strip's median camera z), or, without depth there, the object's median depth."""
     assert scene.cloud is not None and scene.frame.intrinsics is not None
     k = scene.frame.intrinsics
     metres_per_px = scene.object_depth_m / math.sqrt(k.fx * k.fy)
