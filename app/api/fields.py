@@ -9,15 +9,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.core.features.maps import Region
-from app.core.gripper import Gripper
 from app.core.pose import check_transform
 from app.core.rgbd import CameraIntrinsics
-from app.errors import GripperError, IntrinsicsError, InvalidFrameError, RequestFieldError
-
-#: The longest gripper description read, characters (a JSON object of four numbers needs ~120).
-MAX_GRIPPER_TEXT = 400
-GRIPPER_KEYS = ("max_opening_m", "plate_width_m", "finger_depth_m", "min_opening_m")
-
+from app.errors import IntrinsicsError, InvalidFrameError, RequestFieldError
 
 #: The longest number field read, characters (16 numbers of a 4x4 transform need ~400).
 MAX_NUMBER_TEXT = 2000
@@ -124,35 +118,6 @@ def parse_transform(text: str | None) -> NDArray[np.float64] | None:
         return check_transform(np.reshape(values, (4, 4)))
     except InvalidFrameError as error:
         raise RequestFieldError(str(error)) from None
-
-
-def parse_gripper(text: str | None) -> Gripper | None:
-    """A preset name (``rethink_electric``) or a JSON object with ``max_opening_m`` and ``plate_width_m`` (metres),
-    optionally ``finger_depth_m`` and ``min_opening_m``; unknown keys, non-numbers and implausible sizes are
-    refused (:class:`GripperError`)."""
-    if text is None or not text.strip():
-        return None
-    text = text.strip()
-    if len(text) > MAX_GRIPPER_TEXT:
-        raise GripperError(f"gripper description is longer than {MAX_GRIPPER_TEXT} characters")
-    if re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", text):
-        return Gripper.preset(text)
-    try:
-        values = json.loads(text)
-    except (ValueError, RecursionError) as error:
-        raise GripperError(f"gripper: not a preset name or a JSON object ({error})") from None
-    if not isinstance(values, dict):
-        raise GripperError(f"gripper: expected a JSON object with {', '.join(GRIPPER_KEYS)}, got {text!r}")
-    unknown = sorted(set(values) - set(GRIPPER_KEYS))
-    if unknown:
-        raise GripperError(f"gripper: unknown keys {unknown}; known: {', '.join(GRIPPER_KEYS)}")
-    missing = [key for key in ("max_opening_m", "plate_width_m") if key not in values]
-    if missing:
-        raise GripperError(f"gripper: missing {', '.join(missing)} (metres)")
-    for key, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise GripperError(f"gripper {key} must be a number of metres, got {value!r}")
-    return Gripper(**{key: float(value) for key, value in values.items()})
 
 
 #: The most rectangles ``exclude`` takes, and its longest text, characters (five numbers of ~12 each a rectangle).

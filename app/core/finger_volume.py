@@ -45,26 +45,20 @@ TOP_HALF_ACROSS_M = 0.01
 @dataclass(frozen=True, eq=False)
 class ObjectCloud:
     """The object points near one object: ``lateral`` (P, 2) metres in the support plane's basis ``basis``
-    (2, 3), ``height`` (P,) metres above the plane (every point higher than the plane by ``min_height_m``)."""
+    (2, 3), ``height`` (P,) metres above the plane (only points above it)."""
 
     lateral: NDArray[np.float64]
     height: NDArray[np.float64]
     basis: NDArray[np.float64]
 
     @classmethod
-    def around(
-        cls,
-        frame_points: NDArray[np.float64],
-        up: NDArray[np.float64],
-        origin_height: float,
-        min_height_m: float = 0.0,
-    ) -> ObjectCloud:
+    def around(cls, frame_points: NDArray[np.float64], up: NDArray[np.float64], origin_height: float) -> ObjectCloud:
         """The cloud of ``frame_points`` (P, 3; camera optical frame, metres, NaN rows dropped) above the support
-        plane ``(up, origin_height)`` by more than ``min_height_m``."""
+        plane ``(up, origin_height)``."""
         points = frame_points[np.isfinite(frame_points).all(axis=1)]
         basis = lateral_basis(up)
         height = points @ up - origin_height
-        keep = height > min_height_m
+        keep = height > 0
         return cls(points[keep] @ basis.T, height[keep], basis)
 
 

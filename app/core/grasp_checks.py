@@ -322,8 +322,9 @@ def _check_many(
             theirs = neighbours.ravel()[np.maximum(pixels, 0)] & valid & obstacles
             neighbour = np.where(theirs, distances, np.inf).min(axis=(1, 2))
         if scene.cloud is not None:
+            third_m = np.maximum(params[:, 3] * metres_per_px / 6, step_m)  # the pose's middle strip, half of it
             volume = _finger_volume(
-                scene, profile, points, finite, along, middle, centre_px, axis, width, gripper, config
+                scene, points, finite, along, middle, third_m, centre_px, axis, width, gripper, config
             )
             volume = np.where(has_slab, volume, np.inf)
     checks = []
@@ -367,11 +368,11 @@ def _check_many(
 
 def _finger_volume(
     scene: _Scene,
-    profile: StripProfiles,
     points: NDArray[np.float64],
     finite: NDArray[np.bool_],
     along: NDArray[np.float64],
     middle: NDArray[np.float64],
+    third_m: NDArray[np.float64],
     centre_px: NDArray[np.float64],
     axis: NDArray[np.float64],
     width: NDArray[np.float64],
@@ -379,14 +380,12 @@ def _finger_volume(
     config: CheckConfig,
 ) -> NDArray[np.float64]:
     """(m,) the fingers' clearance in 3-D (:func:`app.core.finger_volume.finger_volume_clearance`) at the point
-    the pose puts the grasp at: the re-centred centre pixel's ray at the median depth of the band's middle third
-    (:mod:`app.core.pose`: the middle strip's median camera z), or, without depth there, the object's median depth."""
+    the pose puts the grasp at: the re-centred centre pixel's ray at the median depth of the band's samples within
+    ``third_m`` of the slab's middle along the axis (:mod:`app.core.pose`: the middle strip's median camera z), or,
+    without depth there, the object's median depth."""
     assert scene.cloud is not None and scene.frame.intrinsics is not None
     k = scene.frame.intrinsics
-    metres_per_px = scene.object_depth_m / math.sqrt(k.fx * k.fy)
-    step_m = np.abs(profile.along_px[:, 1] - profile.along_px[:, 0]) * metres_per_px
-    third = np.maximum(profile.params[:, 3] * metres_per_px / 6, step_m)
-    strip = finite & (np.abs(along - middle[:, None, None]) <= third[:, None, None])
+    strip = finite & (np.abs(along - middle[:, None, None]) <= third_m[:, None, None])
     depth = _row_percentile(points[..., 2], strip, 50.0)
     rays = np.stack([(centre_px[:, 0] - k.cx) / k.fx, (centre_px[:, 1] - k.cy) / k.fy, np.ones(len(depth))], axis=1)
     depth = np.where(np.isfinite(depth), depth, scene.object_depth_m)

@@ -22,7 +22,9 @@ jaw sizes of its training positives (:mod:`app.core.search`).
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -32,6 +34,10 @@ from app.errors import GripperError
 #: a unit mistake (millimetres, say).
 MIN_PLATE_M = 0.001
 MAX_OPENING_M = 0.5
+#: The longest gripper description :func:`parse_gripper` reads, characters (a JSON object of four numbers needs
+#: ~120), and the keys of its JSON form.
+MAX_GRIPPER_TEXT = 400
+GRIPPER_KEYS = ("max_opening_m", "plate_width_m", "finger_depth_m", "min_opening_m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,6 +102,35 @@ class Gripper:
             "plate_width_m": self.plate_width_m,
             "finger_depth_m": self.finger_depth_m,
         }
+
+
+def parse_gripper(text: str | None) -> Gripper | None:
+    """A preset name (``rethink_electric``) or a JSON object with ``max_opening_m`` and ``plate_width_m`` (metres),
+    optionally ``finger_depth_m`` and ``min_opening_m``; unknown keys, non-numbers and implausible sizes are
+    refused (:class:`GripperError`)."""
+    if text is None or not text.strip():
+        return None
+    text = text.strip()
+    if len(text) > MAX_GRIPPER_TEXT:
+        raise GripperError(f"gripper description is longer than {MAX_GRIPPER_TEXT} characters")
+    if re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", text):
+        return Gripper.preset(text)
+    try:
+        values = json.loads(text)
+    except (ValueError, RecursionError) as error:
+        raise GripperError(f"gripper: not a preset name or a JSON object ({error})") from None
+    if not isinstance(values, dict):
+        raise GripperError(f"gripper: expected a JSON object with {', '.join(GRIPPER_KEYS)}, got {text!r}")
+    unknown = sorted(set(values) - set(GRIPPER_KEYS))
+    if unknown:
+        raise GripperError(f"gripper: unknown keys {unknown}; known: {', '.join(GRIPPER_KEYS)}")
+    missing = [key for key in ("max_opening_m", "plate_width_m") if key not in values]
+    if missing:
+        raise GripperError(f"gripper: missing {', '.join(missing)} (metres)")
+    for key, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise GripperError(f"gripper {key} must be a number of metres, got {value!r}")
+    return Gripper(**{key: float(value) for key, value in values.items()})
 
 
 def metres_to_px(length_m: float, depth_m: float, focal_px: float) -> float:

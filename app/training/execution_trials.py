@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.core.execution_ranking import FEATURE_NAMES, ExecutionRanker, execution_features, fit_execution_ranker
-from app.core.gripper import Gripper
+from app.core.gripper import parse_gripper
 from app.errors import DatasetError, GripperError
 
 #: Folds of the grouped (by seed) cross-validation that says how well the stage tells lifts from failures.
@@ -61,9 +61,11 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
             'its dataset.json says "execution_trials": true)'
         )
     try:
-        gripper = _recorded_gripper(str(description.get("gripper", "rethink_electric")))
-    except (GripperError, ValueError, TypeError) as error:
+        # A preset name, or the JSON of its sizes (``collect --gripper``), as the API reads the field.
+        gripper = parse_gripper(str(description.get("gripper") or "rethink_electric"))
+    except GripperError as error:
         raise DatasetError(f"{description_path}: gripper: {error}") from error
+    assert gripper is not None  # (a non-empty text always names one)
     rows: list[NDArray[np.float64]] = []
     lifted: list[bool] = []
     seeds: list[int] = []
@@ -105,17 +107,6 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
         skipped,
         (str(root),),
     )
-
-
-def _recorded_gripper(text: str) -> Gripper:
-    """The gripper a collector's requests sent: a preset name, or the JSON object of its sizes in metres (the
-    ``--gripper`` of ``clients.baxter_sim.collect``)."""
-    if text.lstrip().startswith("{"):
-        values = json.loads(text)
-        if not isinstance(values, dict):
-            raise ValueError(f"expected a JSON object, got {text!r}")
-        return Gripper(**{key: float(value) for key, value in values.items()})
-    return Gripper.preset(text)
 
 
 def read_all_trials(folders: Sequence[Path]) -> ExecutionTrials:

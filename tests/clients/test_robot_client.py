@@ -133,7 +133,7 @@ def test_polls_until_a_usable_grasp(responses, cause, polls, waits) -> None:
 
 def test_the_request_carries_intrinsics_camera_to_base_and_the_baxter_gripper() -> None:
     """The simulated Baxter's gripper as its fingers really move, in metres, and the service's reader takes it."""
-    from app.api.fields import parse_gripper
+    from app.core.gripper import parse_gripper
     from clients.robot_client import SIM_GRIPPER
 
     client, seen = service([(200, answer())])

@@ -13,8 +13,9 @@ import tifffile
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from app.api.fields import parse_gripper, parse_intrinsics, parse_roi, parse_transform
+from app.api.fields import parse_intrinsics, parse_roi, parse_transform
 from app.core.decode import DepthKind, decode_depth, decode_mask, decode_rgb, image_size
+from app.core.gripper import parse_gripper
 from app.core.rgbd import CameraIntrinsics
 from app.errors import InvalidFrameError
 from tests.fuzz_inputs import png_claiming, uploads

@@ -14,7 +14,7 @@ from fastapi import APIRouter, File, Form, Request, UploadFile
 from fastapi.responses import Response
 
 from app.api.deps import MetricsDep, ServiceStateDep, SettingsDep
-from app.api.fields import parse_exclude, parse_gripper, parse_intrinsics, parse_roi, parse_transform
+from app.api.fields import parse_exclude, parse_intrinsics, parse_roi, parse_transform
 from app.api.schemas import (
     ChecksOut,
     ErrorResponse,
@@ -32,6 +32,7 @@ from app.core.decode import MAX_DEPTH_SCALE_M, DepthKind, decode_depth, decode_m
 from app.core.depth_cues import DepthCues
 from app.core.detection import DetectedObject, Detection, Grasp
 from app.core.detector import GraspDetector
+from app.core.gripper import parse_gripper
 from app.core.pose import GraspPose, grasp_pose
 from app.core.rectangles import GraspRectangle
 from app.core.rgbd import CameraIntrinsics, RGBDFrame, clean_depth
