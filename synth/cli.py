@@ -45,6 +45,9 @@ def parser() -> argparse.ArgumentParser:
         help="label for a robot's grasping policy: top_down, the simulated Baxter's (fully open, closing "
         "2.5 cm under the top); default: any height, open to the label's opening",
     )
+    p.add_argument("--max-lever-m", type=float, default=None,
+                   help="label as negative a pair whose closing axis passes farther than this (metres) from the "
+                   "object's centre of mass (default: not judged)")  # fmt: skip
     p.add_argument("--samples", type=int, default=LabelSettings.samples_per_object,
                    help="surface samples per object for contact pairs")  # fmt: skip
     p.add_argument("--min-objects", type=int, default=1)
@@ -64,7 +67,7 @@ def settings_from(args: argparse.Namespace) -> EngineSettings:
     weights = tuple(CAMERA_WEIGHTS.get(c, 0.25) for c in args.cameras)
     labels = replace(
         LabelSettings(), jaw_m=args.jaw_m, margin_m=args.margin_m, samples_per_object=args.samples,
-        executor=args.executor,
+        executor=args.executor, max_lever_m=args.max_lever_m,
     )  # fmt: skip
     return EngineSettings(
         seed=args.seed,

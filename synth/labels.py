@@ -3,9 +3,10 @@
 Per object (its closed surface in world, z up, table at z = 0): :func:`synth.antipodal.sample_contact_pairs`; pairs
 whose axis is more than ``max_axis_tilt_deg`` off the table plane are dropped (no top-down gripper closes along
 them). A pair is a **positive** when it is antipodal, its width lies in the gripper's range (at least the closest
-pad spacing, at most the widest less ``min_clearance_m``) and its grasp, open to the label's opening, is
-collision-free (:func:`synth.collision.check_grasps`); every other pair is a **negative** (the contacts slip, the
-object does not fit, or the hand collides), except one within ``negative_clearance_m`` of any positive pair whose
+pad spacing, at most the widest less ``min_clearance_m``), its closing axis passes within ``max_lever_m`` of the
+object's centre of mass (when set: :func:`lever_arms`) and its grasp, open to the label's opening, is collision-free
+(:func:`synth.collision.check_grasps`); every other pair is a **negative** (the contacts slip, the object does not
+fit or swings out, or the hand collides), except one within ``negative_clearance_m`` of any positive pair whose
 axis is within ``separation_angle_deg`` of its own: that rectangle works closed at another height, and two labels a
 rectangle metric cannot tell apart must not disagree.
 Positives are kept best first (by the larger of their contacts' angles off their normals), taking turns among the
@@ -63,6 +64,10 @@ class LabelSettings:
     tip_above_table_m: float = 0.012
     pad_height_m: float = 0.02
     top_radius_m: float = 0.02
+    #: Longest lever, metres, from the closing axis to the object's centre of mass (``None``: not judged). Gravity
+    #: turns an object about the closing axis with that lever, and only the pads' small contact patches resist it:
+    #: a long object held far from its middle swings out of the fingers as it is lifted.
+    max_lever_m: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.jaw_m <= 0.5:
@@ -71,6 +76,8 @@ class LabelSettings:
             raise ValueError(f"margin_m must be in [0, 0.5] metres, got {self.margin_m}")
         if self.samples_per_object < 1 or self.max_positives < 0 or self.max_negatives < 0:
             raise ValueError("samples_per_object must be positive and the label caps not negative")
+        if self.max_lever_m is not None and not 0.0 < self.max_lever_m <= 1.0:
+            raise ValueError(f"max_lever_m must be in (0, 1] metres or None, got {self.max_lever_m}")
         if self.executor not in EXECUTORS:
             raise ValueError(f"executor must be one of {EXECUTORS}, got {self.executor!r}")
 
@@ -148,6 +155,13 @@ def executor_band(
     return (centres[:, 2] >= tip) & (centres[:, 2] <= tip + settings.pad_height_m)
 
 
+def lever_arms(pairs: ContactPairs, centre_of_mass: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each pair's lever (n,), metres: gravity's torque about its closing axis (through the contacts' midpoint) over
+    the object's weight, ``|(a × (c_m − p))·ẑ|`` (world, z up); zero for a pair whose axis is vertical."""
+    r = np.asarray(centre_of_mass, dtype=np.float64)[None, :] - pairs.centre
+    return np.abs(pairs.axis[:, 0] * r[:, 1] - pairs.axis[:, 1] * r[:, 0])
+
+
 def _spread(
     centres: NDArray[np.float64], axes: NDArray[np.float64], order: NDArray[np.int64], cap: int, settings: LabelSettings
 ) -> list[int]:
@@ -199,10 +213,14 @@ def label_scene(
         counts["antipodal"] += int(pairs.antipodal.sum())
         counts["too_narrow"] += int((pairs.antipodal & narrow).sum())
         counts["too_wide"] += int((pairs.antipodal & wide).sum())
+        levered = np.zeros(len(pairs), dtype=bool)
+        if settings.max_lever_m is not None:
+            levered = lever_arms(pairs, surface.volume_centroid) > settings.max_lever_m
+            counts["lever_too_long"] = counts.get("lever_too_long", 0) + int((pairs.antipodal & levered).sum())
         opening = np.minimum(pairs.width + settings.margin_m, gripper.max_opening_m)
         # The fingers come down as wide as the executor opens them: a top-down robot's fully open.
         approach = np.full(len(pairs), gripper.max_opening_m) if settings.executor == "top_down" else opening
-        candidate = pairs.antipodal & ~narrow & ~wide
+        candidate = pairs.antipodal & ~narrow & ~wide & ~levered
         reason = np.full(len(pairs), FREE)
         if candidate.any():
             frames = grasp_frames(pairs.c1[candidate], pairs.c2[candidate])

@@ -70,6 +70,18 @@ class TriMesh:
         norm = np.linalg.norm(self._cross, axis=1, keepdims=True)
         return np.divide(self._cross, norm, out=np.zeros_like(self._cross), where=norm > 0)
 
+    @cached_property
+    def volume_centroid(self) -> NDArray[np.float64]:
+        """Centre of mass (3,) of the solid the closed, outward-wound mesh bounds, at uniform density: the signed
+        tetrahedra from the origin to each face, weighted by volume (the divergence theorem). A mesh of several closed
+        parts counts a region where parts overlap twice. Falls back to the vertices' mean for a mesh without volume."""
+        tri = self.triangles
+        volumes = np.einsum("fk,fk->f", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+        total = volumes.sum()
+        if abs(total) <= 1e-12 * float(np.abs(volumes).sum()):
+            return self.vertices.mean(axis=0)
+        return (volumes[:, None] * tri.sum(axis=1)).sum(axis=0) / (4.0 * total)
+
     @property
     def area(self) -> float:
         return float(self.face_areas.sum())

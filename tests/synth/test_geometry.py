@@ -48,6 +48,19 @@ def test_primitives_are_closed_and_wound_outwards(mesh: TriMesh, volume: float) 
     assert {tuple(e) for e in edges.tolist()} == {tuple(e) for e in edges[:, ::-1].tolist()}
 
 
+def test_volume_centroid_is_the_solids_centre_of_mass() -> None:
+    """An L of two boxes, 10 × 2 × 2 cm along x and 2 × 8 × 2 cm along y, joined at the corner without overlap: its
+    centre of mass is the boxes' centres weighted by volume, not its bounding box's centre."""
+    arm_a = box_mesh((0.05, 0.01, 0.01), (0.05, 0.01, 0.01))
+    arm_b = box_mesh((0.01, 0.04, 0.01), (0.01, 0.06, 0.01))
+    ell = TriMesh.concatenate([arm_a, arm_b])
+    expected = (0.1 * np.array([0.05, 0.01, 0.01]) + 0.08 * np.array([0.01, 0.06, 0.01])) / 0.18
+    assert ell.volume_centroid == pytest.approx(expected, abs=1e-9)
+    assert not np.allclose(ell.volume_centroid, ell.bounds.mean(axis=0), atol=0.005)
+    shifted = cylinder_mesh(0.02, 0.05).transformed(np.eye(3), np.array([0.1, -0.2, 0.3]))
+    assert shifted.volume_centroid == pytest.approx([0.1, -0.2, 0.3], abs=1e-9)
+
+
 @pytest.mark.parametrize("kind", SHAPE_KINDS)
 def test_every_shape_kind_is_solid_and_names_its_size(kind: str) -> None:
     shape = draw_shape(np.random.default_rng(3), kind)

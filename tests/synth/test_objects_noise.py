@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from synth.antipodal import ContactPairs
 from synth.camera import PRESETS, Camera, look_at
 from synth.collision import GripperGeometry
-from synth.labels import LabelSettings, corners, label_scene
+from synth.labels import LabelSettings, corners, label_scene, lever_arms
 from synth.library import LibraryError, ObjectLibrary, user_entries
 from synth.noise import NoiseSettings, add_depth_noise, axial_sigma_m, projector_shadow
 from synth.shapes import box_mesh
@@ -190,6 +191,41 @@ def test_a_low_object_is_closed_on_as_near_the_table_as_the_fingertips_go() -> N
     grasps = np.concatenate([labels.positive_grasps, labels.negative_grasps])
     assert len(grasps) >= 1 and labels.counts["off_executor_height"] > 0
     assert (grasps[:, 2] >= 0.012 - 1e-9).all() and (grasps[:, 2] <= 0.02 + 1e-9).all()
+
+
+def test_a_long_stick_is_labelled_near_its_middle_when_the_lever_is_judged() -> None:
+    """A 24 × 2 × 2 cm stick (centre of mass at the origin): with ``max_lever_m`` 4 cm every positive closes within
+    4 cm of the middle (a little more where the 15° cone tilts the axis off the stick's width) and the pairs beyond
+    are counted; without it some positive closes farther out."""
+    stick = box_mesh((0.12, 0.01, 0.01), (0.0, 0.0, 0.01))
+    depth = np.full((480, 640), 0.8, dtype=np.float32)
+    gripper = GripperGeometry.preset("baxter_sim")
+    judged = label_scene(
+        [stick], _flat_camera(), depth, gripper, LabelSettings(executor="top_down", max_lever_m=0.04),
+        np.random.default_rng(0),
+    )  # fmt: skip
+    free = label_scene(
+        [stick], _flat_camera(), depth, gripper, LabelSettings(executor="top_down"), np.random.default_rng(0)
+    )
+    assert len(judged.positive_grasps) >= 1 and judged.counts["lever_too_long"] > 0
+    assert (np.abs(judged.positive_grasps[:, 0]) <= 0.04 / math.cos(math.radians(15.0)) + 0.0005).all()
+    assert "lever_too_long" not in free.counts
+    assert (np.abs(free.positive_grasps[:, 0]) > 0.05).any()
+    with pytest.raises(ValueError, match="max_lever_m"):
+        LabelSettings(max_lever_m=0.0)
+
+
+def test_lever_is_the_horizontal_distance_from_the_closing_axis_to_the_centre_of_mass() -> None:
+    """Contacts 2 cm apart across y at x = 0.05, a centre of mass at the origin: a lever of 5 cm; the same pair
+    closing along x, through the centre of mass's line, has none."""
+    across = ContactPairs(
+        c1=np.array([[0.05, -0.01, 0.01]]), c2=np.array([[0.05, 0.01, 0.01]]), n1=np.zeros((1, 3)),
+        n2=np.zeros((1, 3)), axis=np.array([[0.0, 1.0, 0.0]]), width=np.array([0.02]), angle1=np.zeros(1),
+        angle2=np.zeros(1), antipodal=np.ones(1, dtype=bool),
+    )  # fmt: skip
+    along = replace(across, axis=np.array([[1.0, 0.0, 0.0]]))
+    assert lever_arms(across, np.zeros(3)) == pytest.approx([0.05])
+    assert lever_arms(along, np.array([0.0, 0.0, 0.3])) == pytest.approx([0.0])
 
 
 def test_depth_noise_grows_with_distance_squared() -> None:
