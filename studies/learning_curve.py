@@ -60,9 +60,12 @@ def leave_one_out_folds(samples: list[GraspSample]) -> Folds:
     ]
 
 
-def held_out_outcomes(train: list[GraspSample], test: list[GraspSample], seed: int) -> list[dict]:
-    """Train the shipped recipe on ``train`` and judge the served best grasp of each ``test`` image."""
-    model, _ = train_model(train, TrainingConfig(seed=seed))
+def held_out_outcomes(
+    train: list[GraspSample], test: list[GraspSample], seed: int, config: TrainingConfig | None = None
+) -> list[dict]:
+    """Train the shipped recipe (or ``config``) on ``train`` and judge the served best grasp of each ``test``
+    image."""
+    model, _ = train_model(train, TrainingConfig(seed=seed) if config is None else config)
     detector = GraspDetector(model)
     outcomes = []
     for sample in test:

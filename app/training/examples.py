@@ -48,6 +48,15 @@ class ExampleConfig:
     shifted_per_positive: int = 1
     scaled_per_positive: int = 1
     max_positive_rows: int = 24
+    #: The share of a synthetic engine's image's rows that is kept (:attr:`GraspSample.synthetic`), each row drawn
+    #: with this chance after all the mining, from the image's own generator: the rows, and so the features computed
+    #: and held, of many synthetic frames at the cost of fewer (issue #33). 1: every row, no draw.
+    synthetic_row_share: float = 1.0
+
+    def __post_init__(self) -> None:
+        share = self.synthetic_row_share
+        if isinstance(share, bool) or not (isinstance(share, int | float) and 0.0 < share <= 1.0):
+            raise ValueError(f"synthetic_row_share must be a share of the rows in (0, 1], got {share!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,4 +126,8 @@ def image_examples(
             params.append(rects)
             labels.append(CORNELL_METRIC.match_matrix(rects, positives).any(axis=1).astype(np.int8))
             kinds.append(np.full(len(rects), kind))
-    return ImageExamples(params=np.concatenate(params), labels=np.concatenate(labels), kinds=np.concatenate(kinds))
+    examples = ImageExamples(np.concatenate(params), np.concatenate(labels), np.concatenate(kinds))
+    if sample.synthetic and config.synthetic_row_share < 1.0:
+        keep = rng.random(len(examples.labels)) < config.synthetic_row_share
+        examples = ImageExamples(examples.params[keep], examples.labels[keep], examples.kinds[keep])
+    return examples

@@ -49,6 +49,22 @@ def test_search_candidates_are_added_and_labelled(sample) -> None:
     assert examples.labels[rows].tolist() == [1, 0]
 
 
+def test_a_synthetic_images_rows_are_thinned_to_their_share_and_a_real_ones_are_not(sample) -> None:
+    """``synthetic_row_share``: a synthetic frame keeps a random subset of exactly the rows it would have had (the
+    same draws before it), about that share of them; a real frame keeps every row, whatever the share."""
+    synthetic = replace(sample, synthetic=True)
+    every = image_examples(synthetic, np.random.default_rng(4))
+    third = image_examples(synthetic, np.random.default_rng(4), ExampleConfig(synthetic_row_share=0.3))
+    full = {tuple(row) for row in np.round(every.params, 9).tolist()}
+    assert {tuple(row) for row in np.round(third.params, 9).tolist()} <= full
+    assert 0.1 * len(every.labels) <= len(third.labels) <= 0.5 * len(every.labels)
+    real = image_examples(sample, np.random.default_rng(4), ExampleConfig(synthetic_row_share=0.3))
+    np.testing.assert_array_equal(real.params, image_examples(sample, np.random.default_rng(4)).params)
+    for share in (0.0, 1.5, True):
+        with pytest.raises(ValueError, match="synthetic_row_share"):
+            ExampleConfig(synthetic_row_share=share)
+
+
 def test_training_rows_are_deterministic_and_mirrored(sample) -> None:
     first = training_rows([sample], seed=5)
     second = training_rows([sample], seed=5)
