@@ -48,6 +48,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--max-lever-m", type=float, default=None,
                    help="label as negative a pair whose closing axis passes farther than this (metres) from the "
                    "object's centre of mass (default: not judged)")  # fmt: skip
+    p.add_argument("--pad-edge-margin-m", type=float, default=LabelSettings.pad_edge_margin_m,
+                   help="with --executor top_down: leave out pairs nearer than this (metres) to the "
+                   "fingertips")  # fmt: skip
     p.add_argument("--samples", type=int, default=LabelSettings.samples_per_object,
                    help="surface samples per object for contact pairs")  # fmt: skip
     p.add_argument("--min-objects", type=int, default=1)
@@ -67,7 +70,7 @@ def settings_from(args: argparse.Namespace) -> EngineSettings:
     weights = tuple(CAMERA_WEIGHTS.get(c, 0.25) for c in args.cameras)
     labels = replace(
         LabelSettings(), jaw_m=args.jaw_m, margin_m=args.margin_m, samples_per_object=args.samples,
-        executor=args.executor, max_lever_m=args.max_lever_m,
+        executor=args.executor, max_lever_m=args.max_lever_m, pad_edge_margin_m=args.pad_edge_margin_m,
     )  # fmt: skip
     return EngineSettings(
         seed=args.seed,

@@ -68,6 +68,9 @@ class LabelSettings:
     #: turns an object about the closing axis with that lever, and only the pads' small contact patches resist it:
     #: a long object held far from its middle swings out of the fingers as it is lifted.
     max_lever_m: float | None = None
+    #: How far (metres) above the top-down executor's fingertips a pair must lie: a contact at the pads' very end is
+    #: held by their edge, and a low, round object rolls out from under it. 0: anywhere on the pads.
+    pad_edge_margin_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.jaw_m <= 0.5:
@@ -78,6 +81,8 @@ class LabelSettings:
             raise ValueError("samples_per_object must be positive and the label caps not negative")
         if self.max_lever_m is not None and not 0.0 < self.max_lever_m <= 1.0:
             raise ValueError(f"max_lever_m must be in (0, 1] metres or None, got {self.max_lever_m}")
+        if not 0.0 <= self.pad_edge_margin_m < self.pad_height_m:
+            raise ValueError(f"pad_edge_margin_m must be in [0, pad_height_m) metres, got {self.pad_edge_margin_m}")
         if self.executor not in EXECUTORS:
             raise ValueError(f"executor must be one of {EXECUTORS}, got {self.executor!r}")
 
@@ -147,12 +152,13 @@ def executor_band(
     """Whether each pair's midpoint (n, 3, world, table z = 0) lies where a top-down executor's pads close: from its
     fingertips, ``close_below_top_m`` under the highest of the object's ``surface_points`` within ``top_radius_m``
     (horizontally) of the midpoint but never under ``tip_above_table_m``, up ``pad_height_m``. Such a robot closes
-    there whatever the pair's own height, so a pair elsewhere says nothing of its grasp."""
+    there whatever the pair's own height, so a pair elsewhere says nothing of its grasp. A pair within
+    ``pad_edge_margin_m`` of the fingertips is left out too: only the pads' edge would hold it."""
     gap = np.linalg.norm(centres[:, None, :2] - surface_points[None, :, :2], axis=2)
     heights = np.where(gap <= settings.top_radius_m, surface_points[None, :, 2], -np.inf).max(axis=1)
     heights = np.where(np.isfinite(heights), heights, centres[:, 2])
     tip = np.maximum(heights - settings.close_below_top_m, settings.tip_above_table_m)
-    return (centres[:, 2] >= tip) & (centres[:, 2] <= tip + settings.pad_height_m)
+    return (centres[:, 2] >= tip + settings.pad_edge_margin_m) & (centres[:, 2] <= tip + settings.pad_height_m)
 
 
 def lever_arms(pairs: ContactPairs, centre_of_mass: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -193,6 +193,26 @@ def test_a_low_object_is_closed_on_as_near_the_table_as_the_fingertips_go() -> N
     assert (grasps[:, 2] >= 0.012 - 1e-9).all() and (grasps[:, 2] <= 0.02 + 1e-9).all()
 
 
+def test_a_pad_edge_margin_keeps_pairs_off_the_fingertips() -> None:
+    """The 2 cm stick again: with ``pad_edge_margin_m`` 4 mm no label lies within 4 mm of the fingertips' 1.2 cm,
+    where some did without it; a margin as tall as the pads is refused."""
+    stick = box_mesh((0.08, 0.01, 0.01), (0.0, 0.0, 0.01))
+    depth = np.full((480, 640), 0.8, dtype=np.float32)
+    gripper = GripperGeometry.preset("rethink_electric")
+    grasps = {}
+    for margin in (0.0, 0.004):
+        labels = label_scene(
+            [stick], _flat_camera(), depth, gripper, LabelSettings(executor="top_down", pad_edge_margin_m=margin),
+            np.random.default_rng(0),
+        )  # fmt: skip
+        grasps[margin] = np.concatenate([labels.positive_grasps, labels.negative_grasps])
+        assert len(labels.positive_grasps) >= 1, margin
+    assert (grasps[0.0][:, 2] < 0.012 + 0.004).any()
+    assert (grasps[0.004][:, 2] >= 0.012 + 0.004 - 1e-9).all()
+    with pytest.raises(ValueError, match="pad_edge_margin_m"):
+        LabelSettings(pad_edge_margin_m=0.02)
+
+
 def test_a_long_stick_is_labelled_near_its_middle_when_the_lever_is_judged() -> None:
     """A 24 × 2 × 2 cm stick (centre of mass at the origin): with ``max_lever_m`` 4 cm every positive closes within
     4 cm of the middle (a little more where the 15° cone tilts the axis off the stick's width) and the pairs beyond
