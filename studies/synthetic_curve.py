@@ -176,7 +176,7 @@ def summary() -> dict[str, dict[int, dict]]:
 def plot(table: dict[str, dict[int, dict]], path: str) -> None:
     """Real development top-1 (%) against the synthetic objects added, one point per seed and dataset, the mean of
     the seeds joined (the arms that keep every row); arms with fewer than three seeds drawn hollow, arms that keep
-    a share of the synthetic rows as squares."""
+    a share of the synthetic rows as squares (their mean outlined)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -196,6 +196,10 @@ def plot(table: dict[str, dict[int, dict]], path: str) -> None:
             if arm == str(n):
                 xs.append(n)
                 means.append(float(np.mean(rates)))
+            else:
+                share = arm.split()[1][1:]
+                axis.scatter([n], [float(np.mean(rates))], color=colour, marker="s", s=90, edgecolors="black",
+                             label=f"{dataset}, {share} % of the synthetic rows (mean)")  # fmt: skip
         axis.plot(xs, means, color=colour, marker="o", label=f"{dataset} (mean of the seeds)")
     axis.set_xscale("symlog", linthresh=100)
     ticks = sorted({objects_of(arm) for arm in table})
@@ -205,7 +209,7 @@ def plot(table: dict[str, dict[int, dict]], path: str) -> None:
     axis.set_ylabel("top-1 on the held-out real images (%)")
     axis.set_title("Object-wise 5-fold CV, real development images only")
     axis.grid(alpha=0.3)
-    axis.legend()
+    axis.legend(fontsize="small")
     figure.tight_layout()
     figure.savefig(path, dpi=120)
 
