@@ -189,8 +189,9 @@ test: sim-venv
 # seeds 2200–2259 and 2260–2319 by two collectors, 4 tries each (as v0009's were made: reports/studies/true_span/);
 # (5) the same recipe again, with the execution stage fitted on (4)'s trials (its forest is (3)'s, fingerprint for
 # fingerprint), published as the next version of `grasp-forest` in $(MODEL_STORE). Another processor's BLAS
-# kernels may train another model (README, Models). The fingers' volume veto stays off while collecting
-# (GRASP_FINGER_VOLUME_VETO, app/core/finger_volume.py): with it the service offers other candidates.
+# kernels may train another model (README, Models). The fingers' volume veto (GRASP_FINGER_VOLUME_VETO,
+# app/core/finger_volume.py, on by default) stays off while collecting, as v0009's tries were made: with it the
+# service offers other candidates.
 .PHONY: model
 MODEL_DATA ?= ../shared/data
 MODEL_BUILD ?= build/model

@@ -91,10 +91,10 @@ class Settings(BaseSettings):
         "has a gripper and intrinsics; false: the forest's ranking, as models without the stage answer.",
     )
     finger_volume_veto: bool = Field(
-        default=False,
+        default=True,
         description="Veto a grasp whose fingers' volumes in 3-D hold an object point (app/core/finger_volume.py), "
-        "with a gripper and intrinsics; false (the default: it did not clear its study's bar, "
-        "reports/studies/finger_volume/): finger_volume_clearance_m is reported only.",
+        "with a gripper and intrinsics (the default since its study on v0009, reports/studies/finger_volume_v0009/); "
+        "false: finger_volume_clearance_m is reported only.",
     )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(

@@ -92,7 +92,7 @@ class CheckConfig:
     top_band_m: float = 0.008
     obstacle_height_m: float = 0.003
     finger_volume: bool = True
-    finger_volume_veto: bool = False
+    finger_volume_veto: bool = True
 
 
 @dataclass(frozen=True)

@@ -103,7 +103,9 @@ def test_no_answered_grasp_has_a_finger_in_an_object_in_3d(served_store: Path) -
 
 
 def test_an_operator_can_turn_the_finger_volume_veto_off(served_store: Path) -> None:
-    """``GRASP_FINGER_VOLUME_VETO`` (off by default) reaches the detector's checks."""
+    """``GRASP_FINGER_VOLUME_VETO`` (on by default) reaches the detector's checks."""
+    with TestClient(create_app(Settings(model_store_dir=served_store))) as served:
+        assert served.app.state.service.detector.config.checks.finger_volume_veto is True
     for enabled in (True, False):
         with TestClient(create_app(Settings(model_store_dir=served_store, finger_volume_veto=enabled))) as served:
             detector = served.app.state.service.detector
