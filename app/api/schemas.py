@@ -74,6 +74,12 @@ class ChecksOut(BaseModel):
     centre_offset_m: float | None = Field(
         description="Lateral distance from the grasp's centre to the centroid of the object's top.", examples=[0.011]
     )
+    edge_margin_m: float | None = Field(
+        description="How far inside the object's edge, across the closing axis, the plates' nearer side closes: "
+        "negative when a plate hangs over the edge (the pads squeeze a rim or a corner). Null without a gripper "
+        "(it needs the plate's width), depth or intrinsics, or when no point of the object lies between the pads.",
+        examples=[0.012],
+    )
     vetoed: str | None = Field(
         description="Why the gripper cannot execute it (null when it can, or without a gripper). A vetoed grasp is "
         "only returned when every candidate was vetoed.",

@@ -4,12 +4,15 @@ robot's trials.
 The forest judges a rectangle by how it looks against labels drawn by people; among its top twenty on one object
 the ranking scores differ little, and what decides whether a robot lifts the object is often what the
 checks in metres measure (:mod:`app.core.grasp_checks`): how far the grasp is from the object's top centre, how much
-of the opening the object fills, how antipodal the contacts are, how much room the fingers have. The execution
-stage reads those beside the ranking score in one logistic model of "lifted and held":
+of the opening the object fills, how antipodal the contacts are, how much room the fingers have, how far inside the
+object's edge the plates close. The execution stage reads those beside the ranking score in one logistic model of
+"lifted and held":
 
-    P(lifted) = σ(bias + Σ wₖ · (featureₖ − meanₖ) / scaleₖ),  features = :data:`FEATURE_NAMES`
+    P(lifted) = σ(bias + Σ wₖ · (featureₖ − meanₖ) / scaleₖ),  features ⊆ :data:`FEATURE_NAMES`
 
-A check that could not be made (``None``) reads as its mean, so it moves nothing. Its weights are fitted in
+A check that could not be made (``None``) reads as its mean, so it moves nothing. A stage reads the features it
+was fitted on (``feature_names``, in :data:`FEATURE_NAMES`' order): one published before a check existed (v0009's
+has no ``edge_margin_m``) keeps ranking as it did. Its weights are fitted in
 training (:mod:`app.training.execution_trials`) on trials a robot made of a previous model's candidates spread
 over its top twenty (``python -m clients.baxter_sim.collect --pick spread``), never on the seeds that then measure
 it. It needs metres: with a gripper and intrinsics the detector re-orders its best :data:`POOL` executable
@@ -35,11 +38,14 @@ FEATURE_NAMES: tuple[str, ...] = (
     "width_fraction",
     "antipodal_deg",
     "clearance_m",
+    "edge_margin_m",
 )
 #: How many of the best executable candidates (after thinning) the stage re-orders.
 POOL = 20
 #: Clearances beyond this many metres either way tell nothing more (and an unbounded one would dominate).
 CLEARANCE_CLIP_M = 0.05
+#: The features a stage fitted before ``edge_margin_m`` existed reads (v0009's).
+FEATURES_BEFORE_EDGE_MARGIN: tuple[str, ...] = FEATURE_NAMES[:5]
 
 
 def execution_features(
@@ -67,6 +73,7 @@ def execution_features(
                 width / max_opening_m,
                 value(check, "antipodal_deg"),
                 np.clip(clearance, -CLEARANCE_CLIP_M, CLEARANCE_CLIP_M),
+                value(check, "edge_margin_m"),  # (bounded by app.core.plate_edge.EDGE_REACH_M)
             ]
         )
     geometry = np.asarray(rows, dtype=np.float64).reshape(-1, len(FEATURE_NAMES) - 1)
@@ -78,7 +85,8 @@ def execution_features(
 
 @dataclass(eq=False)
 class ExecutionRanker:
-    """The fitted stage: ``weights`` and ``bias`` over the standardised features (``means``, ``scales``)."""
+    """The fitted stage: ``weights`` and ``bias`` over the standardised features ``feature_names`` (``means``,
+    ``scales``), a subset of :data:`FEATURE_NAMES` in its order."""
 
     weights: NDArray[np.float64]
     bias: float
@@ -87,8 +95,9 @@ class ExecutionRanker:
     feature_names: tuple[str, ...] = FEATURE_NAMES
 
     def __post_init__(self) -> None:
-        size = len(FEATURE_NAMES)
-        if tuple(self.feature_names) != FEATURE_NAMES:
+        self.feature_names = tuple(self.feature_names)
+        size = len(self.feature_names)
+        if not size or self.feature_names != tuple(n for n in FEATURE_NAMES if n in self.feature_names):
             raise ValueError(f"a stage of the features {self.feature_names} cannot read {FEATURE_NAMES}")
         for name in ("weights", "means", "scales"):
             array = np.asarray(getattr(self, name), dtype=np.float64)
@@ -101,8 +110,10 @@ class ExecutionRanker:
             raise ValueError("bias must be finite")
 
     def probability(self, features: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(n,) P(lifted) for features (n, k) of :func:`execution_features`; a missing one reads as its mean."""
+        """(n,) P(lifted) for features (n, k) of :func:`execution_features` (the columns of this stage's features
+        are read); a missing one reads as its mean."""
         x = np.asarray(features, dtype=np.float64).reshape(-1, len(FEATURE_NAMES))
+        x = x[:, [FEATURE_NAMES.index(name) for name in self.feature_names]]
         x = np.where(np.isnan(x), self.means, x)
         z = ((x - self.means) / self.scales) @ self.weights + self.bias
         return 1.0 / (1.0 + np.exp(-z))
@@ -120,12 +131,20 @@ class ExecutionRanker:
         )
 
 
-def fit_execution_ranker(features: NDArray[np.float64], lifted: NDArray[np.bool_], c: float = 1.0) -> ExecutionRanker:
-    """Logistic regression (L2, inverse strength ``c``) of ``lifted`` on standardised ``features`` (n, k), a
-    missing value filled with its column's mean; ``ValueError`` with one outcome only or a column never measured."""
+def fit_execution_ranker(
+    features: NDArray[np.float64],
+    lifted: NDArray[np.bool_],
+    c: float = 1.0,
+    names: tuple[str, ...] = FEATURE_NAMES,
+) -> ExecutionRanker:
+    """Logistic regression (L2, inverse strength ``c``) of ``lifted`` on the standardised columns ``names`` of
+    ``features`` (n, len(:data:`FEATURE_NAMES`)), a missing value filled with its column's mean; ``ValueError`` with
+    one outcome only or a column never measured."""
     from sklearn.linear_model import LogisticRegression  # (training only: the service never fits)
 
+    names = tuple(n for n in FEATURE_NAMES if n in names)
     x = np.asarray(features, dtype=np.float64).reshape(-1, len(FEATURE_NAMES))
+    x = x[:, [FEATURE_NAMES.index(name) for name in names]]
     labels = np.asarray(lifted, dtype=bool).reshape(-1)
     if labels.size != x.shape[0]:
         raise ValueError(f"{labels.size} outcomes for {x.shape[0]} candidates")
@@ -133,7 +152,7 @@ def fit_execution_ranker(features: NDArray[np.float64], lifted: NDArray[np.bool_
         raise ValueError("the execution stage needs lifted and failed trials to learn from")
     measured = ~np.isnan(x)
     if not measured.any(axis=0).all():
-        never = [n for n, m in zip(FEATURE_NAMES, measured.any(axis=0), strict=True) if not m]
+        never = [n for n, m in zip(names, measured.any(axis=0), strict=True) if not m]
         raise ValueError(f"the trials never measured {', '.join(never)}")
     means = np.nanmean(x, axis=0)
     filled = np.where(measured, x, means)
@@ -141,5 +160,9 @@ def fit_execution_ranker(features: NDArray[np.float64], lifted: NDArray[np.bool_
     scales = np.where(scales > 1e-12, scales, 1.0)
     fitted = LogisticRegression(C=c, max_iter=1000).fit((filled - means) / scales, labels)
     return ExecutionRanker(
-        weights=fitted.coef_[0].astype(np.float64), bias=float(fitted.intercept_[0]), means=means, scales=scales
+        weights=fitted.coef_[0].astype(np.float64),
+        bias=float(fitted.intercept_[0]),
+        means=means,
+        scales=scales,
+        feature_names=names,
     )

@@ -33,7 +33,10 @@ For each candidate, from its samples' camera-frame points (metres):
   points within ``top_band_m`` of its highest: seen obliquely, a tall object's side would pull a plain mean off the
   middle);
 * ``antipodal_deg`` — the outline normals' angle at the contacts (:mod:`app.core.strip_profile`; the image's
-  outline of the object, which from above is the sides the pads meet).
+  outline of the object, which from above is the sides the pads meet);
+* ``edge_margin_m`` — how far inside the object's edge, across the closing axis, the plates' nearer side is
+  (negative: a plate hangs over the edge and the pads squeeze a rim; :mod:`app.core.plate_edge`), from the
+  object's own points wherever the camera sees them; with a gripper only (it needs the plate's width).
 
 **Vetoes** (physics, no weight): with a gripper, a rectangle with no object between its jaws, an object wider than
 the opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
@@ -52,6 +55,7 @@ from numpy.typing import NDArray
 
 from app.core.finger_volume import MAX_POINTS, FingerGeometry, ObjectCloud, finger_volume_clearance
 from app.core.gripper import Gripper
+from app.core.plate_edge import edge_margins
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
 
@@ -73,6 +77,7 @@ CHECK_NAMES = (
     "width_m",
     "antipodal_deg",
     "centre_offset_m",
+    "edge_margin_m",
 )
 
 
@@ -100,7 +105,9 @@ class GraspCheck:
     """One candidate's checks (metres and degrees; ``None`` where skipped), ``vetoed`` the reason it cannot be
     executed (``None`` when it can, or nothing was checked), ``recentred`` its rectangle (x, y, angle, opening,
     jaw) moved onto the object's middle along its closing axis, and ``finger_volume_clearance_m`` the fingers'
-    clearance in 3-D (:mod:`app.core.finger_volume`; ``None`` where skipped or no object point is near a finger)."""
+    clearance in 3-D (:mod:`app.core.finger_volume`; ``None`` where skipped or no object point is near a finger),
+    ``edge_margin_m`` the plates' margin inside the object's edge (:mod:`app.core.plate_edge`; ``None`` where
+    skipped or no point of the object lies between the pads)."""
 
     clearance_m: float | None
     neighbour_clearance_m: float | None
@@ -110,6 +117,7 @@ class GraspCheck:
     vetoed: str | None
     recentred: tuple[float, float, float, float, float]
     finger_volume_clearance_m: float | None = None
+    edge_margin_m: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +133,8 @@ class GraspChecks:
 @dataclass(frozen=True, eq=False)
 class _Scene:
     """Per object, once: the frame, the support plane (``up``, and ``up`` · a point of it), the object's top, and
-    (with a gripper) the object points near it, for the fingers' volumes."""
+    (with a gripper) the object points near it, for the fingers' volumes, and its own points, for the plates' edge
+    margin."""
 
     frame: RGBDFrame
     up: NDArray[np.float64]
@@ -134,6 +143,7 @@ class _Scene:
     top_centroid: NDArray[np.float64] | None
     object_depth_m: float
     cloud: ObjectCloud | None = None
+    own: ObjectCloud | None = None
 
     def points(self, flat: NDArray[np.integer]) -> NDArray[np.float64]:
         """(..., 3) camera-frame points (metres) of the pixels at flat indices ``flat`` (NaN without depth or
@@ -189,9 +199,10 @@ def _scene(
     pad_px: int,
     config: CheckConfig,
     cloud_pad_px: int | None = None,
+    own_points: bool = False,
 ) -> _Scene:
     """The object's :class:`_Scene`; its cloud holds the object pixels within ``cloud_pad_px`` of its box (none
-    when ``None``)."""
+    when ``None``), and with ``own_points`` its own cloud the object's pixels."""
     plane = _support_plane(frame, objects, shape, pad_px)
     flat = np.flatnonzero(shape.mask.ravel())
     own = camera_points(frame, flat[:: max(1, flat.size // PLANE_SAMPLES)])
@@ -212,7 +223,8 @@ def _scene(
     cloud = None
     if cloud_pad_px is not None:
         cloud = ObjectCloud.around(_window_points(frame, objects | shape.mask, shape, cloud_pad_px), up, origin)
-    return _Scene(frame, up, origin, approach, centroid, depth, cloud)
+    own_cloud = ObjectCloud.around(_window_points(frame, shape.mask, shape, 0), up, origin) if own_points else None
+    return _Scene(frame, up, origin, approach, centroid, depth, cloud, own_cloud)
 
 
 def _window_points(
@@ -309,7 +321,11 @@ def _check_many(
         lateral = centre - scene.top_centroid
         lateral -= (lateral @ scene.up)[:, None] * scene.up
         offset = np.linalg.norm(lateral, axis=1)
-    clearance = neighbour = volume = None
+    clearance = neighbour = volume = edge = None
+    if gripper is not None and scene.own is not None:
+        depth_m = min(config.grasp_depth_m, finger)
+        edge = edge_margins(scene.own, centre, axis, width, gripper.plate_width_m, depth_m, config.tip_clearance_m)
+        edge = np.where(has_slab, edge, np.nan)
     if gripper is not None:
         obstacles = finite & (heights > tip[:, None, None] + config.obstacle_height_m)
         half = gripper.max_opening_m / 2
@@ -338,6 +354,7 @@ def _check_many(
         finger_gap = None if clearance is None or not np.isfinite(clearance[i]) else float(clearance[i])
         near = None if neighbour is None or not np.isfinite(neighbour[i]) else float(neighbour[i])
         in_3d = None if volume is None or not np.isfinite(volume[i]) else float(volume[i])
+        inside = None if edge is None or not np.isfinite(edge[i]) else float(edge[i])
         vetoed = None
         if gripper is not None:
             across = f"the object is {width[i] * 100:.1f} cm across"
@@ -361,6 +378,7 @@ def _check_many(
                 vetoed=vetoed,
                 recentred=(*moved, *(float(v) for v in params[i, 2:])),  # type: ignore[arg-type]
                 finger_volume_clearance_m=in_3d,
+                edge_margin_m=inside,
             )
         )
     return checks
@@ -433,6 +451,7 @@ class GraspChecker:
             self.skipped["clearance_m"] = "no gripper given: the fingers' clearance needs its opening and fingers"
             self.skipped.setdefault("neighbour_clearance_m", self.skipped["clearance_m"])
             self.skipped["finger_volume_clearance_m"] = self.skipped["clearance_m"]
+            self.skipped["edge_margin_m"] = "no gripper given: the plates' edge margin needs their width"
         if not self.config.finger_volume:
             self.skipped.setdefault("finger_volume_clearance_m", "the fingers' volume check is turned off")
         self._scene: _Scene | None = None
@@ -468,7 +487,8 @@ class GraspChecker:
                 self._reach_px = reach_m * math.sqrt(k.fx * k.fy) / depth
             wanted = self.gripper is not None and self.config.finger_volume
             cloud_pad = math.ceil(CLOUD_PAD_REACHES * self._reach_px) if wanted else None
-            self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad)
+            own = self.gripper is not None
+            self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad, own)
         return self._scene
 
     def check(self, params: NDArray[np.float64]) -> GraspChecks:

@@ -7,7 +7,10 @@ service answered for it, and whether the simulated Baxter lifted and held the ob
 data (``python -m app.training --execution-trials DIR`` reads it beside the ``--dataset`` folders).
 
 The ranking scores are those of the model that answered the collection: the stage fits what that model's scores
-say beside the checks. Training the same recipe on the same data gives the same model (the fingerprint says so),
+say beside the checks. A check added to the service after a folder was recorded (:data:`RECHECKED`, e.g.
+``edge_margin_m``) is computed here from the record's own frame, as the service computes it (its automatic
+foreground, :class:`app.core.grasp_checks.GraspChecker` with the folder's gripper); the checks the record holds are
+kept as they are. Training the same recipe on the same data gives the same model (the fingerprint says so),
 and :func:`fit_from_trials` records whether it did (``trials_model_matches``).
 """
 
@@ -22,14 +25,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.core.execution_ranking import FEATURE_NAMES, ExecutionRanker, execution_features, fit_execution_ranker
-from app.core.gripper import parse_gripper
-from app.errors import DatasetError, GripperError
+from app.core.gripper import Gripper, parse_gripper
+from app.errors import DatasetError, GraspError, GripperError
 
 #: Folds of the grouped (by seed) cross-validation that says how well the stage tells lifts from failures.
 CV_FOLDS = 5
 #: Outcomes that say nothing of the grasp: the arm could not reach the pose (a matter of the robot's base and
 #: reach, which a robot's own selection handles: ``clients/grasp_selection.py``), or there was no depth to place it.
 NOT_THE_GRASP = ("unreachable", "no_depth")
+#: Checks a record made before they existed lacks, computed from its frame when read.
+RECHECKED = ("edge_margin_m",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,7 +42,8 @@ class ExecutionTrials:
     """Every trial with measured checks whose outcome judged the grasp: ``features`` (n, k), ``lifted`` (n,),
     ``seeds`` (n,) the scene each came from; ``model_fingerprint`` of the model that answered (``None`` when the
     folder does not say); ``skipped``: trials left out, by why (no checks, or an outcome in
-    :data:`NOT_THE_GRASP`); ``folders`` they were read from."""
+    :data:`NOT_THE_GRASP`); ``folders`` they were read from; ``rechecked``: trials whose :data:`RECHECKED` checks
+    were computed from their frames."""
 
     features: NDArray[np.float64]
     lifted: NDArray[np.bool_]
@@ -45,6 +51,30 @@ class ExecutionTrials:
     model_fingerprint: str | None
     skipped: dict[str, int]
     folders: tuple[str, ...] = ()
+    rechecked: int = 0
+
+
+def _recheck(root: Path, sample_id: str, trials: list[dict], gripper: Gripper) -> int:
+    """Fill in the :data:`RECHECKED` checks that ``trials`` (of frame ``sample_id``) lack, computed on the folder's
+    frame; returns how many trials were; :class:`DatasetError` when the frame cannot be read."""
+    from app.core.foreground import find_foreground
+    from app.core.grasp_checks import GraspChecker
+    from app.core.strip_profile import ObjectShape
+    from app.datasets.cornell import CornellDataset
+
+    lacking = [t for t in trials if any(name not in t["checks"] for name in RECHECKED)]
+    if not lacking:
+        return 0
+    try:
+        frame = CornellDataset(root).load(sample_id).frame
+        foreground = find_foreground(frame)
+    except (GraspError, OSError) as error:
+        raise DatasetError(f"{root / sample_id}: its frame is needed for {', '.join(RECHECKED)} ({error})") from error
+    params = np.array([[t["x"], t["y"], t["angle_rad"], t["opening_px"], t["jaw_px"]] for t in lacking], dtype=float)
+    checker = GraspChecker(frame, ObjectShape.of(foreground.mask), foreground.objects, gripper)
+    for trial, check in zip(lacking, checker.check(params).checks, strict=True):
+        trial["checks"] = {**{name: getattr(check, name) for name in RECHECKED}, **trial["checks"]}
+    return len(lacking)
 
 
 def read_execution_trials(root: Path) -> ExecutionTrials:
@@ -70,6 +100,7 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
     lifted: list[bool] = []
     seeds: list[int] = []
     skipped: dict[str, int] = {}
+    rechecked = 0
     for path in sorted(root.glob("pcd[0-9][0-9][0-9][0-9].json")):
         try:
             record = json.loads(path.read_text())
@@ -85,6 +116,7 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
                 skipped[why] = skipped.get(why, 0) + 1
             if not trials:
                 continue
+            rechecked += _recheck(root, path.stem, trials, gripper)
             features = execution_features(
                 [float(t["ranking_score"]) for t in trials], [dict(t["checks"]) for t in trials], gripper.max_opening_m
             )
@@ -106,6 +138,7 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
         fingerprint,
         skipped,
         (str(root),),
+        rechecked,
     )
 
 
@@ -121,7 +154,14 @@ def read_all_trials(folders: Sequence[Path]) -> ExecutionTrials:
         parts[0].model_fingerprint if len({p.model_fingerprint for p in parts}) == 1 else None,
         {why: sum(p.skipped.get(why, 0) for p in parts) for why in sorted({w for p in parts for w in p.skipped})},
         tuple(f for p in parts for f in p.folders),
+        sum(p.rechecked for p in parts),
     )
+
+
+def measured_features(trials: ExecutionTrials) -> tuple[str, ...]:
+    """The features some trial measured (in :data:`FEATURE_NAMES`' order): what the stage is fitted on."""
+    measured = ~np.isnan(trials.features).all(axis=0)
+    return tuple(name for name, seen in zip(FEATURE_NAMES, measured, strict=True) if seen)
 
 
 def _grouped_auc(trials: ExecutionTrials) -> dict[str, float | None]:
@@ -136,7 +176,8 @@ def _grouped_auc(trials: ExecutionTrials) -> dict[str, float | None]:
     for train, test in GroupKFold(n_splits=CV_FOLDS).split(trials.features, trials.lifted, trials.seeds):
         if trials.lifted[train].all() or not trials.lifted[train].any():
             continue
-        out[test] = fit_execution_ranker(trials.features[train], trials.lifted[train]).probability(
+        names = measured_features(trials)
+        out[test] = fit_execution_ranker(trials.features[train], trials.lifted[train], names=names).probability(
             trials.features[test]
         )
     known = ~np.isnan(out)
@@ -149,13 +190,13 @@ def _grouped_auc(trials: ExecutionTrials) -> dict[str, float | None]:
 def fit_from_trials(
     trials: ExecutionTrials | Sequence[Path], model_fingerprint: str | None
 ) -> tuple[ExecutionRanker, dict]:
-    """The stage fitted on ``trials`` (or every trial of these folders: :func:`read_all_trials`), and its evidence
-    (plain data for the metadata): counts, the grouped CV's AUC, the weights per standard deviation, and whether the
-    trials' model is this one."""
+    """The stage fitted on ``trials`` (or every trial of these folders: :func:`read_all_trials`) over the features
+    they measured, and its evidence (plain data for the metadata): counts, the features and those never measured,
+    the grouped CV's AUC, the weights per standard deviation, and whether the trials' model is this one."""
     if not isinstance(trials, ExecutionTrials):
         trials = read_all_trials(trials)
     try:
-        ranker = fit_execution_ranker(trials.features, trials.lifted)
+        ranker = fit_execution_ranker(trials.features, trials.lifted, names=measured_features(trials))
     except ValueError as error:
         raise DatasetError(f"{', '.join(trials.folders)}: {error}") from error
     evidence = {
@@ -164,7 +205,9 @@ def fit_from_trials(
         "lifted": int(trials.lifted.sum()),
         "seeds": int(np.unique(trials.seeds).size),
         "left_out": trials.skipped,
-        "features": list(FEATURE_NAMES),
+        "rechecked": trials.rechecked,
+        "features": list(ranker.feature_names),
+        "features_never_measured": [name for name in FEATURE_NAMES if name not in ranker.feature_names],
         "weights_per_sd": ranker.describe(),
         "cv_auc_by_seed": _grouped_auc(trials),
         "model_fingerprint_without_stage": model_fingerprint,

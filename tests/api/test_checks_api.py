@@ -57,6 +57,7 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
         assert set(checks["skipped"]) <= {"neighbour_clearance_m"}
         assert checks["width_m"] is not None and 0 < checks["width_m"] < 0.3
         assert checks["clearance_m"] is not None and checks["centre_offset_m"] is not None
+        assert checks["edge_margin_m"] is not None and -0.05 < checks["edge_margin_m"] <= 0.05
     # The pose is the re-centred rectangle's: its pixel is where the pose projects.
     pose, best = body["pose"], body["best"]["recentred"]
     x, y, z = pose["position_m"]
@@ -69,7 +70,10 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
     [
         pytest.param({}, {"clearance_m", "width_m", "centre_offset_m"}, "no intrinsics", id="no-intrinsics"),
         pytest.param(
-            {"intrinsics": "kinect_v1"}, {"clearance_m", "finger_volume_clearance_m"}, "no gripper", id="no-gripper"
+            {"intrinsics": "kinect_v1"},
+            {"clearance_m", "finger_volume_clearance_m", "edge_margin_m"},
+            "no gripper",
+            id="no-gripper",
         ),
     ],
 )

@@ -11,6 +11,7 @@ import pytest
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.execution_ranking import (
     FEATURE_NAMES,
+    FEATURES_BEFORE_EDGE_MARGIN,
     ExecutionRanker,
     execution_features,
     fit_execution_ranker,
@@ -31,6 +32,7 @@ def _check(**values: float | None) -> GraspCheck:
         "width_m": 0.04,
         "antipodal_deg": 10.0,
         "centre_offset_m": 0.005,
+        "edge_margin_m": 0.01,
         "vetoed": None,
         "recentred": (0.0, 0.0, 0.0, 1.0, 1.0),
     }
@@ -41,7 +43,17 @@ def test_features_read_checks_and_the_api_objects_alike() -> None:
     check = _check(width_m=0.0395, clearance_m=0.2, antipodal_deg=None)
     as_object = execution_features([0.5], [check], RETHINK.max_opening_m)
     as_json = execution_features(
-        [0.5], [{"width_m": 0.0395, "clearance_m": 0.2, "antipodal_deg": None, "centre_offset_m": 0.005}], 0.079
+        [0.5],
+        [
+            {
+                "width_m": 0.0395,
+                "clearance_m": 0.2,
+                "antipodal_deg": None,
+                "centre_offset_m": 0.005,
+                "edge_margin_m": 0.01,
+            }
+        ],
+        0.079,
     )
     np.testing.assert_array_equal(np.isnan(as_object), np.isnan(as_json))
     np.testing.assert_allclose(np.nan_to_num(as_object), np.nan_to_num(as_json))
@@ -49,7 +61,7 @@ def test_features_read_checks_and_the_api_objects_alike() -> None:
     assert row["ranking_log_odds"] == pytest.approx(0.0)
     assert row["width_fraction"] == pytest.approx(0.5)
     assert row["clearance_m"] == pytest.approx(0.05)  # clipped
-    assert np.isnan(row["antipodal_deg"])
+    assert np.isnan(row["antipodal_deg"]) and row["edge_margin_m"] == pytest.approx(0.01)
     with pytest.raises(ValueError, match="2 ranking scores for 1 checks"):
         execution_features([0.5, 0.4], [check], 0.079)
 
@@ -93,10 +105,26 @@ def test_the_fit_refuses_what_it_cannot_learn_from() -> None:
     never[:, OFFSET] = np.nan
     with pytest.raises(ValueError, match="never measured centre_offset_m"):
         fit_execution_ranker(never, lifted)
-    with pytest.raises(ValueError, match="must be 5 finite numbers"):
-        ExecutionRanker(weights=np.zeros(4), bias=0.0, means=np.zeros(5), scales=np.ones(5))
+    size = len(FEATURE_NAMES)
+    with pytest.raises(ValueError, match=f"must be {size} finite numbers"):
+        ExecutionRanker(weights=np.zeros(size - 1), bias=0.0, means=np.zeros(size), scales=np.ones(size))
     with pytest.raises(ValueError, match="scales must be positive"):
-        ExecutionRanker(weights=np.zeros(5), bias=0.0, means=np.zeros(5), scales=np.zeros(5))
+        ExecutionRanker(weights=np.zeros(size), bias=0.0, means=np.zeros(size), scales=np.zeros(size))
+    for names in (("clearance_m", "ranking_log_odds"), ("ranking_log_odds", "grip_force_n"), ()):
+        k = len(names)
+        with pytest.raises(ValueError, match="cannot read"):
+            ExecutionRanker(weights=np.zeros(k), bias=0.0, means=np.zeros(k), scales=np.ones(k), feature_names=names)
+
+
+def test_a_stage_fitted_before_a_check_existed_reads_its_own_features_alone() -> None:
+    """v0009's stage has no ``edge_margin_m``: it reads the five columns it was fitted on, whatever the sixth."""
+    features, lifted = _trials(300, 3)
+    earlier = fit_execution_ranker(features, lifted, names=FEATURES_BEFORE_EDGE_MARGIN)
+    assert earlier.feature_names == FEATURES_BEFORE_EDGE_MARGIN and earlier.weights.shape == (5,)
+    other = features.copy()
+    other[:, FEATURE_NAMES.index("edge_margin_m")] = -0.02
+    np.testing.assert_array_equal(earlier.probability(features), earlier.probability(other))
+    assert fit_execution_ranker(features, lifted).feature_names == FEATURE_NAMES
 
 
 def _centring_stage() -> ExecutionRanker:

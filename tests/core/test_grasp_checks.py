@@ -117,7 +117,12 @@ def test_skipped_checks_are_named() -> None:
     frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)])
     rectangle = _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06)[None]
     no_gripper = _checks(frame, labels, rectangle, gripper=None)
-    assert set(no_gripper.skipped) == {"clearance_m", "neighbour_clearance_m", "finger_volume_clearance_m"}
+    assert set(no_gripper.skipped) == {
+        "clearance_m",
+        "neighbour_clearance_m",
+        "finger_volume_clearance_m",
+        "edge_margin_m",
+    }
     assert "no gripper" in no_gripper.skipped["clearance_m"]
     assert no_gripper.checks[0].clearance_m is None and no_gripper.checks[0].width_m is not None
     blind = RGBDFrame(rgb=frame.rgb, depth_m=frame.depth_m)  # no intrinsics
@@ -140,3 +145,20 @@ def test_the_object_top_centre_is_its_top_faces_middle_seen_obliquely() -> None:
     assert math.hypot(centre[0] - top[0], centre[1] - top[1]) < 3.0
     mask_centroid = ObjectShape.of(labels == 1).centroid  # the mask's own lies down the box's side
     assert math.hypot(mask_centroid[0] - top[0], mask_centroid[1] - top[1]) > 10.0
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 25.0])
+def test_the_plates_margin_inside_the_objects_edge_is_measured_in_metres(tilt_deg: float) -> None:
+    """A 5 × 12 cm box closed across its width at several points along it: the margin is how far the plates'
+    nearer side (4 mm from the centre line) is from the box's end, negative once a plate hangs over it."""
+    frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)], tilt_deg=tilt_deg)
+    along_m = np.array([0.0, 0.03, 0.05, 0.058])
+    rectangles = np.array([_rectangle((0.0, y), 0.0, 0.075, top_m=0.06, tilt_deg=tilt_deg) for y in along_m])
+    margins = np.array([c.edge_margin_m for c in _checks(frame, labels, rectangles).checks], dtype=float)
+    half_plate = RETHINK.plate_width_m / 2
+    assert margins[0] == pytest.approx(0.05 - half_plate, abs=0.003)  # the reach caps it at 5 cm from the line
+    np.testing.assert_allclose(margins[1:3], 0.06 - along_m[1:3] - half_plate, atol=0.003)
+    assert margins[3] < 0  # the plate's side is 2 mm past the box's end
+    assert np.all(np.diff(margins) < 0)
+    without = _checks(frame, labels, rectangles, gripper=None)
+    assert all(c.edge_margin_m is None for c in without.checks) and "edge_margin_m" in without.skipped

@@ -47,6 +47,9 @@ def test_a_spread_collection_reads_back_as_the_stages_data(trials_dir: Path) -> 
     assert json.loads((trials_dir / "dataset.json").read_text())["execution_trials"] is True
     trials = read_execution_trials(trials_dir)
     assert trials.features.shape == (30, len(FEATURE_NAMES)) and trials.skipped == {}
+    # Recorded before the plates' edge margin existed: it is computed from each record's frame.
+    assert trials.rechecked == 30
+    assert np.isfinite(trials.features[:, FEATURE_NAMES.index("edge_margin_m")]).any()
     assert sorted(set(trials.seeds.tolist())) == list(range(2000, 2010)) and trials.model_fingerprint == "abc"
     offsets = trials.features[:, FEATURE_NAMES.index("centre_offset_m")]
     # The block scene lifts what is over the block: every trial 4 cm off (beside it) missed, the rest lifted.
@@ -126,3 +129,9 @@ def test_trials_the_arm_could_not_reach_say_nothing_of_the_grasp(trials_dir: Pat
     path.write_text(json.dumps(record))
     trials = read_execution_trials(trials_dir)
     assert trials.features.shape[0] == 28 and trials.skipped == {"no checks": 1, "unreachable": 1}
+
+
+def test_a_record_whose_frame_is_gone_cannot_be_rechecked(trials_dir: Path) -> None:
+    (trials_dir / "pcd2003r.png").unlink()
+    with pytest.raises(DatasetError, match=r"pcd2003.*frame is needed for edge_margin_m"):
+        read_execution_trials(trials_dir)

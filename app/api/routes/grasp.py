@@ -105,6 +105,7 @@ def _checks_out(grasp: Grasp, found: DetectedObject) -> ChecksOut:
         width_m=None if check is None else check.width_m,
         antipodal_deg=None if check is None else check.antipodal_deg,
         centre_offset_m=None if check is None else check.centre_offset_m,
+        edge_margin_m=None if check is None else check.edge_margin_m,
         vetoed=None if check is None else check.vetoed,
         approach=found.checks_approach,
         skipped=dict(found.checks_skipped),

@@ -1,0 +1,78 @@
+"""How far inside the object's edge the gripper's plates close, across the closing axis.
+
+A parallel gripper's plate is ``plate_width_m`` wide across its closing axis. Closed on a grasp whose centre line
+runs near the object's edge, part of each plate hangs beside the object. The pads then squeeze a sliver (a box's
+rim, a corner), and the object pivots out of the grip as the arm rises. Such grasps are common where the
+middle is out of reach: a box almost as wide as the opening has every grasp across its middle vetoed, and its
+rims are what is left. The robot's tries show them lifted far less often than grasps with the plates well
+inside the object (``reports/studies/edge_margin_probe/``).
+
+Frames and units are those of :mod:`app.core.finger_volume`: lateral metres in the support plane (``s`` along the
+closing axis from the grasp's centre, ``t`` across it), heights above the plane. For each candidate, among the
+object's **own** points (its mask's, not its neighbours') between the pads (``|s| ≤ width / 2``) and within
+:data:`EDGE_REACH_M` across:
+
+* the **top** is the 95th percentile height of those within ``max(plate / 2, TOP_HALF_ACROSS_M)`` of the centre
+  line, and the fingertips ``grasp_depth_m`` below it (never lower than ``tip_clearance_m``), as the fingers' volume
+  check places them;
+* the object's extent across the axis is that of the points at or above the fingertips (what the pads close on);
+* ``edge_margin_m`` = min(t_max, −t_min) − plate / 2: positive when both sides of both plates lie on the object
+  (by how much the nearer side is inside its edge), negative when a plate hangs over the edge (by how far).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.finger_volume import TOP_HALF_ACROSS_M, ObjectCloud, grouped_percentile
+
+#: How far across the closing axis (metres, each side of the centre line) the object's extent is looked for:
+#: beyond it the margin reads as this far, enough to tell a plate well inside from one near an edge.
+EDGE_REACH_M = 0.05
+
+
+def edge_margins(
+    cloud: ObjectCloud,
+    grasp_points: NDArray[np.float64],
+    axes: NDArray[np.float64],
+    widths_m: NDArray[np.float64],
+    plate_width_m: float,
+    grasp_depth_m: float,
+    tip_clearance_m: float,
+) -> NDArray[np.float64]:
+    """(m,) each candidate's ``edge_margin_m`` (NaN where none of the object's points lies between its pads) for
+    grasp points ``grasp_points`` (m, 3) and closing axes ``axes`` (m, 3, perpendicular to the support's normal),
+    camera optical frame, the object's widths ``widths_m`` (m,) between the pads, over ``cloud``, the object's own
+    points (see the module docstring)."""
+    m = grasp_points.shape[0]
+    margins = np.full(m, np.nan)
+    if cloud.height.size == 0 or m == 0:
+        return margins
+    centre = grasp_points @ cloud.basis.T
+    axis = axes @ cloud.basis.T
+    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+    across = np.stack([-axis[:, 1], axis[:, 0]], axis=1)
+    half = np.nan_to_num(widths_m, nan=0.0) / 2
+    # Only the (candidate, point) pairs within reach of the candidate's centre are computed on.
+    reach = math.hypot(float(half.max()), EDGE_REACH_M)
+    offsets = cloud.lateral[None, :, :] - centre[:, None, :]
+    rows, index = np.nonzero(np.einsum("mpk,mpk->mp", offsets, offsets) <= reach**2)
+    offset = offsets[rows, index]
+    s = np.einsum("pk,pk->p", offset, axis[rows])
+    t = np.einsum("pk,pk->p", offset, across[rows])
+    height = cloud.height[index]
+    between = (np.abs(s) <= half[rows]) & (np.abs(t) <= EDGE_REACH_M)
+    centre_line = between & (np.abs(t) <= max(plate_width_m / 2, TOP_HALF_ACROSS_M))
+    top = grouped_percentile(height[centre_line], rows[centre_line], m, 95.0)
+    tip = np.maximum(top - grasp_depth_m, tip_clearance_m)
+    closed_on = between & (height >= np.nan_to_num(tip, nan=np.inf)[rows])
+    high = np.full(m, -np.inf)
+    low = np.full(m, np.inf)
+    np.maximum.at(high, rows[closed_on], t[closed_on])
+    np.minimum.at(low, rows[closed_on], t[closed_on])
+    found = np.isfinite(high)
+    margins[found] = np.minimum(high[found], -low[found]) - plate_width_m / 2
+    return margins
