@@ -113,7 +113,9 @@ class ExecutionRanker:
         """(n,) P(lifted) for features (n, k) of :func:`execution_features` (the columns of this stage's features
         are read); a missing one reads as its mean."""
         x = np.asarray(features, dtype=np.float64).reshape(-1, len(FEATURE_NAMES))
-        x = x[:, [FEATURE_NAMES.index(name) for name in self.feature_names]]
+        # (C order, as the rows were: a column selection comes out in Fortran order, whose sums differ in their last
+        # bits, and a stage fitted before the selection existed must give the same probabilities bit for bit)
+        x = np.ascontiguousarray(x[:, [FEATURE_NAMES.index(name) for name in self.feature_names]])
         x = np.where(np.isnan(x), self.means, x)
         z = ((x - self.means) / self.scales) @ self.weights + self.bias
         return 1.0 / (1.0 + np.exp(-z))
@@ -144,7 +146,7 @@ def fit_execution_ranker(
 
     names = tuple(n for n in FEATURE_NAMES if n in names)
     x = np.asarray(features, dtype=np.float64).reshape(-1, len(FEATURE_NAMES))
-    x = x[:, [FEATURE_NAMES.index(name) for name in names]]
+    x = np.ascontiguousarray(x[:, [FEATURE_NAMES.index(name) for name in names]])  # (C order: see probability)
     labels = np.asarray(lifted, dtype=bool).reshape(-1)
     if labels.size != x.shape[0]:
         raise ValueError(f"{labels.size} outcomes for {x.shape[0]} candidates")

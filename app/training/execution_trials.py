@@ -8,10 +8,10 @@ data (``python -m app.training --execution-trials DIR`` reads it beside the ``--
 
 The ranking scores are those of the model that answered the collection: the stage fits what that model's scores
 say beside the checks. A check added to the service after a folder was recorded (:data:`RECHECKED`, e.g.
-``edge_margin_m``) is computed here from the record's own frame, as the service computes it (its automatic
-foreground, :class:`app.core.grasp_checks.GraspChecker` with the folder's gripper); the checks the record holds are
-kept as they are. Training the same recipe on the same data gives the same model (the fingerprint says so),
-and :func:`fit_from_trials` records whether it did (``trials_model_matches``).
+``edge_margin_m``) is computed, when the stage is to read it, from the record's own frame as the service computes
+it (its automatic foreground, :class:`app.core.grasp_checks.GraspChecker` with the folder's gripper); the checks the
+record holds are kept as they are. Training the same recipe on the same data gives the same model (the
+fingerprint says so), and :func:`fit_from_trials` records whether it did (``trials_model_matches``).
 """
 
 from __future__ import annotations
@@ -24,7 +24,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.execution_ranking import FEATURE_NAMES, ExecutionRanker, execution_features, fit_execution_ranker
+from app.core.execution_ranking import (
+    FEATURES_BEFORE_EDGE_MARGIN,
+    ExecutionRanker,
+    execution_features,
+    fit_execution_ranker,
+)
 from app.core.gripper import Gripper, parse_gripper
 from app.errors import DatasetError, GraspError, GripperError
 
@@ -77,9 +82,10 @@ def _recheck(root: Path, sample_id: str, trials: list[dict], gripper: Gripper) -
     return len(lacking)
 
 
-def read_execution_trials(root: Path) -> ExecutionTrials:
-    """The trials of one folder; :class:`DatasetError` naming the file when it is not an execution-trials folder or
-    a record does not parse."""
+def read_execution_trials(root: Path, recheck: bool = False) -> ExecutionTrials:
+    """The trials of one folder (with ``recheck``, the :data:`RECHECKED` checks a record lacks computed from its
+    frame; else they read as not measured); :class:`DatasetError` naming the file when it is not an execution-trials
+    folder, a record does not parse, or a frame to recheck cannot be read."""
     description_path = root / "dataset.json"
     try:
         description = json.loads(description_path.read_text())
@@ -116,7 +122,7 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
                 skipped[why] = skipped.get(why, 0) + 1
             if not trials:
                 continue
-            rechecked += _recheck(root, path.stem, trials, gripper)
+            rechecked += _recheck(root, path.stem, trials, gripper) if recheck else 0
             features = execution_features(
                 [float(t["ranking_score"]) for t in trials], [dict(t["checks"]) for t in trials], gripper.max_opening_m
             )
@@ -142,11 +148,11 @@ def read_execution_trials(root: Path) -> ExecutionTrials:
     )
 
 
-def read_all_trials(folders: Sequence[Path]) -> ExecutionTrials:
+def read_all_trials(folders: Sequence[Path], recheck: bool = False) -> ExecutionTrials:
     """The trials of every folder, as one (``model_fingerprint`` ``None`` unless every folder names the same);
-    :class:`DatasetError` as :func:`read_execution_trials` raises it. The training job reads them before it trains,
-    so a bad folder fails at once."""
-    parts = [read_execution_trials(Path(folder)) for folder in folders]
+    ``recheck`` and :class:`DatasetError` as :func:`read_execution_trials` has them. The training job reads them
+    before it trains, so a bad folder fails at once."""
+    parts = [read_execution_trials(Path(folder), recheck) for folder in folders]
     return ExecutionTrials(
         np.vstack([p.features for p in parts]),
         np.concatenate([p.lifted for p in parts]),
@@ -158,14 +164,14 @@ def read_all_trials(folders: Sequence[Path]) -> ExecutionTrials:
     )
 
 
-def measured_features(trials: ExecutionTrials) -> tuple[str, ...]:
-    """The features some trial measured (in :data:`FEATURE_NAMES`' order): what the stage is fitted on."""
-    measured = ~np.isnan(trials.features).all(axis=0)
-    return tuple(name for name, seen in zip(FEATURE_NAMES, measured, strict=True) if seen)
+def needs_recheck(names: Sequence[str]) -> bool:
+    """Whether a stage of the features ``names`` reads a check that older records lack (:data:`RECHECKED`)."""
+    return any(name in RECHECKED for name in names)
 
 
-def _grouped_auc(trials: ExecutionTrials) -> dict[str, float | None]:
-    """Out-of-fold AUC (folds by seed) of the stage and of the ranking score alone: whether the checks add."""
+def grouped_auc(trials: ExecutionTrials, names: Sequence[str]) -> dict[str, float | None]:
+    """Out-of-fold AUC (folds by seed) of a stage of the features ``names`` and of the ranking score alone: whether
+    the checks add."""
     from sklearn.metrics import roc_auc_score
     from sklearn.model_selection import GroupKFold
 
@@ -176,10 +182,8 @@ def _grouped_auc(trials: ExecutionTrials) -> dict[str, float | None]:
     for train, test in GroupKFold(n_splits=CV_FOLDS).split(trials.features, trials.lifted, trials.seeds):
         if trials.lifted[train].all() or not trials.lifted[train].any():
             continue
-        names = measured_features(trials)
-        out[test] = fit_execution_ranker(trials.features[train], trials.lifted[train], names=names).probability(
-            trials.features[test]
-        )
+        fitted = fit_execution_ranker(trials.features[train], trials.lifted[train], names=tuple(names))
+        out[test] = fitted.probability(trials.features[test])
     known = ~np.isnan(out)
     return {
         "stage": round(float(roc_auc_score(trials.lifted[known], out[known])), 4),
@@ -188,15 +192,18 @@ def _grouped_auc(trials: ExecutionTrials) -> dict[str, float | None]:
 
 
 def fit_from_trials(
-    trials: ExecutionTrials | Sequence[Path], model_fingerprint: str | None
+    trials: ExecutionTrials | Sequence[Path],
+    model_fingerprint: str | None,
+    names: Sequence[str] = FEATURES_BEFORE_EDGE_MARGIN,
 ) -> tuple[ExecutionRanker, dict]:
-    """The stage fitted on ``trials`` (or every trial of these folders: :func:`read_all_trials`) over the features
-    they measured, and its evidence (plain data for the metadata): counts, the features and those never measured,
-    the grouped CV's AUC, the weights per standard deviation, and whether the trials' model is this one."""
+    """The stage of the features ``names`` (the default: v0009's five) fitted on ``trials`` (or every trial of these
+    folders, rechecked where ``names`` need it: :func:`read_all_trials`), and its evidence (plain data for the
+    metadata): counts, the features, the grouped CV's AUC, the weights per standard deviation, and whether the
+    trials' model is this one."""
     if not isinstance(trials, ExecutionTrials):
-        trials = read_all_trials(trials)
+        trials = read_all_trials(trials, recheck=needs_recheck(names))
     try:
-        ranker = fit_execution_ranker(trials.features, trials.lifted, names=measured_features(trials))
+        ranker = fit_execution_ranker(trials.features, trials.lifted, names=tuple(names))
     except ValueError as error:
         raise DatasetError(f"{', '.join(trials.folders)}: {error}") from error
     evidence = {
@@ -207,9 +214,8 @@ def fit_from_trials(
         "left_out": trials.skipped,
         "rechecked": trials.rechecked,
         "features": list(ranker.feature_names),
-        "features_never_measured": [name for name in FEATURE_NAMES if name not in ranker.feature_names],
         "weights_per_sd": ranker.describe(),
-        "cv_auc_by_seed": _grouped_auc(trials),
+        "cv_auc_by_seed": grouped_auc(trials, ranker.feature_names),
         "model_fingerprint_without_stage": model_fingerprint,
         "trials_model_fingerprint": trials.model_fingerprint,
         "trials_model_matches": None

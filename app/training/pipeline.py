@@ -19,7 +19,7 @@ from app.errors import DatasetError
 from app.store import ModelStore, StoredModel
 from app.training.cross_validation import cross_validate
 from app.training.detection_cv import cross_validated_rows, cv_split_for, detection_summary
-from app.training.execution_trials import fit_from_trials, read_all_trials
+from app.training.execution_trials import fit_from_trials, needs_recheck, read_all_trials
 from app.training.samples import load_samples
 from app.training.train import TrainingConfig, selected_per_group, train_model, training_stages
 
@@ -98,12 +98,15 @@ def train_and_publish(
         raise DatasetError(f"{', '.join(map(str, dataset_paths))}: no labelled positive rectangle")
     logger.info("read %d images from %s", len(samples), ", ".join(map(str, dataset_paths)))
     by_path = [(path, set(open_dataset(path).sample_ids)) for path in dataset_paths]
-    trials = read_all_trials(execution_trials) if execution_trials else None  # (a bad folder fails before training)
+    trials = None  # (read before training: a bad folder fails at once)
+    if execution_trials:
+        trials = read_all_trials(execution_trials, recheck=needs_recheck(config.execution_stage_features))
     model, rows = train_model(samples, config, progress=progress, on_stage=report)
     execution_stage = None
     if trials is not None:
         forest_fingerprint = model.fingerprint()  # (before the stage: the fingerprint the trials' model had)
-        model.execution_ranker, execution_stage = fit_from_trials(trials, forest_fingerprint)
+        stage_features = config.execution_stage_features
+        model.execution_ranker, execution_stage = fit_from_trials(trials, forest_fingerprint, stage_features)
         logger.info("execution stage from %d trials: %s", execution_stage["trials"], execution_stage["cv_auc_by_seed"])
     kinds = {k: int(v) for k, v in Counter(rows.kinds.tolist()).items()}
     logger.info("%d rows (%d graspable): %s", len(rows.labels), int(rows.labels.sum()), kinds)

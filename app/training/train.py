@@ -29,6 +29,8 @@ from threadpoolctl import threadpool_limits
 from app.core.boosting import BoostedTrees, BoosterSettings
 from app.core.calibration import CalibrationMethod
 from app.core.detector import DetectorConfig, GraspDetector
+from app.core.execution_ranking import FEATURE_NAMES as EXECUTION_FEATURES
+from app.core.execution_ranking import FEATURES_BEFORE_EDGE_MARGIN
 from app.core.features.registry import feature_groups, feature_set
 from app.core.foreground import Foreground, ForegroundConfig
 from app.core.forest import WeightedRandomForestClassifier
@@ -154,6 +156,10 @@ class TrainingConfig:
     # out-of-fold candidates worse at top-1 than the blend (0.828 against 0.860 of 93 labelled images), and the
     # simulator's service top-1 was 54 against 55 of 60 tuning seeds (reports/studies/executable/).
     geometric_ranking: bool = False
+    # The execution stage's features (app.core.execution_ranking.FEATURE_NAMES, in its order) when the training is
+    # given a robot's trials: v0009's five. With the plates' edge margin beside them the stage's CV on the trials
+    # improved, but it lost on the simulator's tuning tables (reports/studies/edge_margin_probe/).
+    execution_stage_features: tuple[str, ...] = FEATURES_BEFORE_EDGE_MARGIN
 
     def __post_init__(self) -> None:
         """Values a run could only fail on later (a job minutes in), refused when the config is made."""
@@ -176,6 +182,11 @@ class TrainingConfig:
             raise ValueError(f"excluded_feature_groups must name groups of the feature set ({known}), got {excluded!r}")
         if set(excluded) >= set(groups):
             raise ValueError("excluded_feature_groups leaves the forest no feature")
+        stage = self.execution_stage_features
+        if not isinstance(stage, tuple) or not stage or stage != tuple(n for n in EXECUTION_FEATURES if n in stage):
+            raise ValueError(
+                f"execution_stage_features must be some of {', '.join(EXECUTION_FEATURES)} in that order, got {stage!r}"
+            )
         if self.booster is not None and not isinstance(self.booster, BoosterSettings):
             raise ValueError(f"booster must be null or the booster's settings, got {self.booster!r}")
         _check_choice("calibration", self.calibration, ("platt", "isotonic"))
@@ -223,8 +234,9 @@ class TrainingConfig:
         for key in ("opening_percentiles", "jaw_percentiles"):
             if key in values:
                 values[key] = tuple(float(v) for v in values[key])
-        if isinstance(values.get("excluded_feature_groups"), list):  # anything else is refused by the check
-            values["excluded_feature_groups"] = tuple(values["excluded_feature_groups"])
+        for key in ("excluded_feature_groups", "execution_stage_features"):
+            if isinstance(values.get(key), list):  # anything else is refused by the check
+                values[key] = tuple(values[key])
         if "scale_augment" in values:
             values["scale_augment"] = tuple(float(f) for f in values["scale_augment"])
         return cls(**values)

@@ -124,6 +124,10 @@ def test_a_stage_fitted_before_a_check_existed_reads_its_own_features_alone() ->
     other = features.copy()
     other[:, FEATURE_NAMES.index("edge_margin_m")] = -0.02
     np.testing.assert_array_equal(earlier.probability(features), earlier.probability(other))
+    # Bit for bit what a stage of those five alone computes on rows of those five (v0009's fingerprint and answers).
+    rows = np.ascontiguousarray(features[:, : len(FEATURES_BEFORE_EDGE_MARGIN)])
+    z = ((rows - earlier.means) / earlier.scales) @ earlier.weights + earlier.bias
+    np.testing.assert_array_equal(earlier.probability(features), 1.0 / (1.0 + np.exp(-z)))
     assert fit_execution_ranker(features, lifted).feature_names == FEATURE_NAMES
 
 

@@ -11,7 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
-from app.core.execution_ranking import FEATURE_NAMES
+from app.core.execution_ranking import FEATURE_NAMES, FEATURES_BEFORE_EDGE_MARGIN
 from app.errors import DatasetError
 from app.training.execution_trials import fit_from_trials, read_execution_trials
 from clients.baxter_sim.collect import collect
@@ -47,9 +47,12 @@ def test_a_spread_collection_reads_back_as_the_stages_data(trials_dir: Path) -> 
     assert json.loads((trials_dir / "dataset.json").read_text())["execution_trials"] is True
     trials = read_execution_trials(trials_dir)
     assert trials.features.shape == (30, len(FEATURE_NAMES)) and trials.skipped == {}
-    # Recorded before the plates' edge margin existed: it is computed from each record's frame.
-    assert trials.rechecked == 30
-    assert np.isfinite(trials.features[:, FEATURE_NAMES.index("edge_margin_m")]).any()
+    # Recorded before the plates' edge margin existed: not measured, unless computed from each record's frame.
+    margin = FEATURE_NAMES.index("edge_margin_m")
+    assert trials.rechecked == 0 and np.isnan(trials.features[:, margin]).all()
+    rechecked = read_execution_trials(trials_dir, recheck=True)
+    assert rechecked.rechecked == 30 and np.isfinite(rechecked.features[:, margin]).any()
+    np.testing.assert_array_equal(np.delete(rechecked.features, margin, 1), np.delete(trials.features, margin, 1))
     assert sorted(set(trials.seeds.tolist())) == list(range(2000, 2010)) and trials.model_fingerprint == "abc"
     offsets = trials.features[:, FEATURE_NAMES.index("centre_offset_m")]
     # The block scene lifts what is over the block: every trial 4 cm off (beside it) missed, the rest lifted.
@@ -133,5 +136,15 @@ def test_trials_the_arm_could_not_reach_say_nothing_of_the_grasp(trials_dir: Pat
 
 def test_a_record_whose_frame_is_gone_cannot_be_rechecked(trials_dir: Path) -> None:
     (trials_dir / "pcd2003r.png").unlink()
+    read_execution_trials(trials_dir)  # (the frame is needed only to recheck)
     with pytest.raises(DatasetError, match=r"pcd2003.*frame is needed for edge_margin_m"):
-        read_execution_trials(trials_dir)
+        read_execution_trials(trials_dir, recheck=True)
+
+
+def test_the_stage_reads_v0009s_five_features_unless_told_more(trials_dir: Path) -> None:
+    ranker, evidence = fit_from_trials([trials_dir], model_fingerprint="abc")
+    assert ranker.feature_names == FEATURES_BEFORE_EDGE_MARGIN and evidence["rechecked"] == 0
+    wider, more = fit_from_trials([trials_dir], model_fingerprint="abc", names=FEATURE_NAMES)
+    assert wider.feature_names == FEATURE_NAMES and more["rechecked"] == 30 and more["features"] == list(FEATURE_NAMES)
+    with pytest.raises(DatasetError, match="never measured edge_margin_m"):
+        fit_from_trials(read_execution_trials(trials_dir), model_fingerprint="abc", names=FEATURE_NAMES)
