@@ -82,6 +82,40 @@ class FingerGeometry:
     obstacle_height_m: float
 
 
+@dataclass(frozen=True, eq=False)
+class NearPairs:
+    """The (candidate, point) pairs of a cloud within a reach of each candidate's grasp centre, laterally: ``rows``
+    the candidate and ``index`` the point of each pair (grouped by candidate, in order), ``s`` and ``t`` the point's
+    offsets (metres) along and across (signed) the candidate's closing axis, ``height`` its height."""
+
+    rows: NDArray[np.intp]
+    index: NDArray[np.intp]
+    s: NDArray[np.float64]
+    t: NDArray[np.float64]
+    height: NDArray[np.float64]
+
+    @classmethod
+    def of(
+        cls, cloud: ObjectCloud, grasp_points: NDArray[np.float64], axes: NDArray[np.float64], reach_m: float
+    ) -> NearPairs:
+        """The pairs within ``reach_m`` of grasp points ``grasp_points`` (m, 3) with closing axes ``axes`` (m, 3,
+        perpendicular to ``up``), camera optical frame. Only those pairs matter to a check of the fingers or the
+        plates: a few in a hundred of the window's points, so the rest is computed on them alone."""
+        centre = grasp_points @ cloud.basis.T  # (m, 2)
+        axis = axes @ cloud.basis.T
+        axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+        across = np.stack([-axis[:, 1], axis[:, 0]], axis=1)
+        lateral = cloud.lateral
+        rows, index = np.nonzero(
+            ((lateral[None, :, 0] - centre[:, None, 0]) ** 2 + (lateral[None, :, 1] - centre[:, None, 1]) ** 2)
+            <= reach_m**2
+        )
+        offset = lateral[index] - centre[rows]
+        s = np.einsum("pk,pk->p", offset, axis[rows])
+        t = np.einsum("pk,pk->p", offset, across[rows])
+        return cls(rows, index, s, t, cloud.height[index])
+
+
 def finger_volume_clearance(
     cloud: ObjectCloud,
     grasp_points: NDArray[np.float64],
@@ -96,22 +130,9 @@ def finger_volume_clearance(
     m = grasp_points.shape[0]
     if cloud.height.size == 0 or m == 0:
         return np.full(m, np.inf), np.full(m, np.nan)
-    centre = grasp_points @ cloud.basis.T  # (m, 2)
-    axis = axes @ cloud.basis.T
-    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
-    across = np.stack([-axis[:, 1], axis[:, 0]], axis=1)
     half, top_half = fingers.max_opening_m / 2, max(fingers.plate_width_m / 2, TOP_HALF_ACROSS_M)
-    # Only the (candidate, point) pairs within reach of the candidate's centre matter: a few in a hundred of the
-    # window's points, so the rest is computed on those pairs alone (grouped by candidate, in order).
-    reach = math.hypot(half + fingers.thickness_m, top_half)
-    rows, index = np.nonzero(
-        ((cloud.lateral[None, :, 0] - centre[:, None, 0]) ** 2 + (cloud.lateral[None, :, 1] - centre[:, None, 1]) ** 2)
-        <= reach**2
-    )
-    offset = cloud.lateral[index] - centre[rows]
-    s = np.einsum("pk,pk->p", offset, axis[rows])
-    t = np.abs(np.einsum("pk,pk->p", offset, across[rows]))
-    height = cloud.height[index]
+    pairs = NearPairs.of(cloud, grasp_points, axes, math.hypot(half + fingers.thickness_m, top_half))
+    rows, s, t, height = pairs.rows, pairs.s, np.abs(pairs.t), pairs.height
     between = (np.abs(s) <= widths_m[rows] / 2) & (t <= top_half)
     top = grouped_percentile(height[between], rows[between], m, 95.0)
     tip = np.maximum(top - fingers.grasp_depth_m, fingers.tip_clearance_m)

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.finger_volume import TOP_HALF_ACROSS_M, ObjectCloud, grouped_percentile
+from app.core.finger_volume import TOP_HALF_ACROSS_M, NearPairs, ObjectCloud, grouped_percentile
 
 #: How far across the closing axis (metres, each side of the centre line) the object's extent is looked for:
 #: beyond it the margin reads as this far, enough to tell a plate well inside from one near an edge.
@@ -51,19 +51,9 @@ def edge_margins(
     margins = np.full(m, np.nan)
     if cloud.height.size == 0 or m == 0:
         return margins
-    centre = grasp_points @ cloud.basis.T
-    axis = axes @ cloud.basis.T
-    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
-    across = np.stack([-axis[:, 1], axis[:, 0]], axis=1)
     half = np.nan_to_num(widths_m, nan=0.0) / 2
-    # Only the (candidate, point) pairs within reach of the candidate's centre are computed on.
-    reach = math.hypot(float(half.max()), EDGE_REACH_M)
-    offsets = cloud.lateral[None, :, :] - centre[:, None, :]
-    rows, index = np.nonzero(np.einsum("mpk,mpk->mp", offsets, offsets) <= reach**2)
-    offset = offsets[rows, index]
-    s = np.einsum("pk,pk->p", offset, axis[rows])
-    t = np.einsum("pk,pk->p", offset, across[rows])
-    height = cloud.height[index]
+    pairs = NearPairs.of(cloud, grasp_points, axes, math.hypot(float(half.max()), EDGE_REACH_M))
+    rows, s, t, height = pairs.rows, pairs.s, pairs.t, pairs.height
     between = (np.abs(s) <= half[rows]) & (np.abs(t) <= EDGE_REACH_M)
     centre_line = between & (np.abs(t) <= max(plate_width_m / 2, TOP_HALF_ACROSS_M))
     top = grouped_percentile(height[centre_line], rows[centre_line], m, 95.0)
