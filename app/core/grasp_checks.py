@@ -88,7 +88,8 @@ class CheckConfig:
     a centimetre for the presets), the free space wanted on each side of the object, the top band of the centroid,
     and the height above the fingertips from which a sample is an obstacle. ``finger_volume``: check the fingers'
     volumes in 3-D at all (:mod:`app.core.finger_volume`; false: the checks as before it, e.g. to time it);
-    ``finger_volume_veto``: veto a grasp whose fingers' volumes hold an object point (it is reported either way)."""
+    ``finger_volume_veto``: veto a grasp whose fingers' volumes hold an object point (it is reported either way);
+    ``edge_margin``: measure the plates' edge margin (:mod:`app.core.plate_edge`; false: not, e.g. to time it)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -98,6 +99,7 @@ class CheckConfig:
     obstacle_height_m: float = 0.003
     finger_volume: bool = True
     finger_volume_veto: bool = True
+    edge_margin: bool = True
 
 
 @dataclass(frozen=True)
@@ -454,6 +456,8 @@ class GraspChecker:
             self.skipped["edge_margin_m"] = "no gripper given: the plates' edge margin needs their width"
         if not self.config.finger_volume:
             self.skipped.setdefault("finger_volume_clearance_m", "the fingers' volume check is turned off")
+        if not self.config.edge_margin:
+            self.skipped.setdefault("edge_margin_m", "the plates' edge margin check is turned off")
         self._scene: _Scene | None = None
         self._reach_px = 0.0
 
@@ -487,7 +491,7 @@ class GraspChecker:
                 self._reach_px = reach_m * math.sqrt(k.fx * k.fy) / depth
             wanted = self.gripper is not None and self.config.finger_volume
             cloud_pad = math.ceil(CLOUD_PAD_REACHES * self._reach_px) if wanted else None
-            own = self.gripper is not None
+            own = self.gripper is not None and self.config.edge_margin
             self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad, own)
         return self._scene
 

@@ -3,12 +3,13 @@ ray-cast without noise (tests/scene_geometry.py), seen from above and obliquely.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from app.core.grasp_checks import GraspChecker, check_grasps
+from app.core.grasp_checks import CheckConfig, GraspChecker, check_grasps
 from app.core.gripper import Gripper
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape
@@ -162,3 +163,15 @@ def test_the_plates_margin_inside_the_objects_edge_is_measured_in_metres(tilt_de
     assert np.all(np.diff(margins) < 0)
     without = _checks(frame, labels, rectangles, gripper=None)
     assert all(c.edge_margin_m is None for c in without.checks) and "edge_margin_m" in without.skipped
+
+
+def test_the_edge_margin_turned_off_is_named_as_skipped_and_leaves_the_rest() -> None:
+    frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)])
+    rectangle = _rectangle((0.0, 0.03), 0.0, 0.075, top_m=0.06)[None]
+    on = _checks(frame, labels, rectangle)
+    off = check_grasps(
+        frame, ObjectShape.of(labels == 1), labels > 0, rectangle, RETHINK, CheckConfig(edge_margin=False)
+    )
+    assert on.checks[0].edge_margin_m is not None and off.checks[0].edge_margin_m is None
+    assert "turned off" in off.skipped["edge_margin_m"] and "edge_margin_m" not in on.skipped
+    assert dataclasses.replace(off.checks[0], edge_margin_m=on.checks[0].edge_margin_m) == on.checks[0]
