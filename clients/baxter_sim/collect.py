@@ -25,6 +25,13 @@ The folder is in the project's Cornell layout, which ``python -m app.training --
   so its id is its kind; a box or cylinder has its own size and colour per seed, so its id is ``kind-seed``;
 * ``pcdSSSS.json``: the episode's trials (each rectangle, its rank and probability, the outcome).
 
+**On a cluttered table** (``--objects-per-scene N``, 2–4: the robot client's tables,
+:mod:`clients.baxter_sim.clutter`) each seed is a table of N objects, the request searches them all
+(``max_objects`` N) and the rectangles are those of the object the service answers for, as its top-1 chooses from
+them; a try is lifted when any object was lifted and held. Its record's ``spec`` is the table (``kind`` ``table``,
+every object's spec), and its object id ``table-SSSS``. These are execution trials only (with ``--pick spread``):
+the clutter's frames are not the forest's data.
+
 Sample ids must not meet Cornell's (``pcd0100``–``pcd1034`` in the full dataset), so seeds start at
 :data:`MIN_SEED`; this also keeps the evaluation seeds (0–29) and the robot side's tuning seeds (1000–1099) out of
 every collection. A folder is resumable: a seed whose sidecar exists is skipped, and the index files are rewritten
@@ -51,6 +58,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
 from clients.errors import GraspClientError
 from clients.grasp_client import GraspClient, RetryPolicy
 from clients.grasp_results import Grasp, GraspResult
@@ -136,10 +144,26 @@ def spread(grasps: Sequence[Grasp], tries: int, seed: int) -> list[int]:
 PICKS = ("best", "spread")
 
 
+#: The kind of a cluttered table's record.
+TABLE = "table"
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """A cluttered table's objects, as one record's ``spec``."""
+
+    objects: tuple[Any, ...]
+    kind: str = TABLE
+
+    def to_json(self) -> dict[str, Any]:
+        return {"kind": self.kind, "objects": [o.to_json() for o in self.objects]}
+
+
 def object_id(spec: Any, seed: int) -> str:
-    """A mesh object is one object at every seed; a primitive is drawn anew (size, colour) each time."""
+    """A mesh object is one object at every seed; a primitive is drawn anew (size, colour) each time, and so is a
+    table."""
     kind = str(getattr(spec, "kind", "unknown"))
-    return kind if getattr(spec, "size", None) is None else f"{kind}-{seed}"
+    return kind if getattr(spec, "size", None) is None and kind != TABLE else f"{kind}-{seed}"
 
 
 def try_rectangles(
@@ -254,10 +278,12 @@ def collect(
     provenance: dict[str, Any],
     pick: str = "best",
     gripper: str = GRIPPER,
+    objects_per_scene: int = 1,
 ) -> dict[str, Any]:
     """Try ``tries`` rectangles per seed, picked by ``pick`` (skipping seeds already in ``out``) and write the
     dataset; returns the folder's counts (:func:`write_index`), ``{}`` when it holds no frame. ``gripper``: the
-    preset name or JSON each request sends."""
+    preset name or JSON each request sends; ``objects_per_scene`` above 1: ``scene`` is a cluttered table of that
+    many objects (see the module docstring)."""
     check_seeds(seeds)
     out.mkdir(parents=True, exist_ok=True)
     skipped = done_seeds(out)
@@ -267,11 +293,20 @@ def collect(
         for seed in bar:
             start = time.perf_counter()
             spec = scene.reset(seed)
+            if objects_per_scene > 1:
+                spec = TableSpec(tuple(scene.object_specs))
             capture = scene.capture()
             intrinsics = capture[2]
+            several = objects_per_scene if objects_per_scene > 1 else None  # (one: the request as it always was)
             try:
                 result = client.grasp(
-                    capture[0], capture[1], capture[2], camera_to_base=capture[3], gripper=gripper, top_k=ASKED
+                    capture[0],
+                    capture[1],
+                    capture[2],
+                    camera_to_base=capture[3],
+                    gripper=gripper,
+                    top_k=ASKED,
+                    max_objects=several,
                 )
             except GraspClientError as error:  # no object, or the service failed: this seed has nothing to label
                 tqdm.write(f"seed {seed}: no rectangles ({error})")
@@ -313,6 +348,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="the dataset folder (created, or resumed)")
     parser.add_argument("--api-key", default=None)
     parser.add_argument(
+        "--objects-per-scene",
+        type=int,
+        default=1,
+        choices=range(1, MAX_OBJECTS_PER_SCENE + 1),
+        metavar="N",
+        help=f"1 (default): one object a seed; 2..{MAX_OBJECTS_PER_SCENE}: a cluttered table of N (with --pick spread)",
+    )
+    parser.add_argument(
         "--gripper",
         default=GRIPPER,
         help="the gripper each request sends: a preset (e.g. rethink_electric, as the forest's trials were made) or "
@@ -326,6 +369,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     if args.tries < 1:
         parser.error("--tries must be at least 1")
+    if args.objects_per_scene > 1 and args.pick != "spread":
+        parser.error("a cluttered table's tries are execution trials: --objects-per-scene needs --pick spread")
 
     from clients.baxter_sim.scene import BaxterScene  # robosuite: only in the sim's venv
     from clients.robot_client import client_model, spawned_service
@@ -342,8 +387,9 @@ def main(argv: list[str] | None = None) -> int:
             "asked_top_k": ASKED,
             "gripper": args.gripper,
             "service": model,
+            **({"objects_per_scene": args.objects_per_scene} if args.objects_per_scene > 1 else {}),
         }
-        scene = BaxterScene(seeds[0])
+        scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene)
         try:
             counts = collect(
                 scene,
@@ -354,6 +400,7 @@ def main(argv: list[str] | None = None) -> int:
                 provenance=provenance,
                 pick=args.pick,
                 gripper=args.gripper,
+                objects_per_scene=args.objects_per_scene,
             )
         finally:
             scene.close()

@@ -198,3 +198,47 @@ def test_spread_tries_the_best_and_a_seeded_draw_from_the_rest() -> None:
     assert spread(grasps, tries=4, seed=2000) == picked  # deterministic by seed
     assert any(spread(grasps, tries=4, seed=s) != picked for s in range(2001, 2011))  # and varies with it
     assert spread([Grasp.from_json(r) for r in RECTANGLES], tries=5, seed=2000) == [0, 2, 3]  # fewer than tries
+
+
+@dataclass
+class TableScene(BlockScene):
+    """The block scene as a cluttered table: three objects' specs, the first returned by ``reset``."""
+
+    def reset(self, seed: int) -> Spec:
+        self.resets.append(seed)
+        return self.object_specs[0]
+
+    @property
+    def object_specs(self) -> tuple[Spec, ...]:
+        return (Spec("milk"), Spec("box", [0.02, 0.02, 0.02]), Spec("lemon"))
+
+
+def test_a_cluttered_table_is_asked_about_all_its_objects_and_recorded_as_a_table(tmp_path: Path) -> None:
+    asked: list[bytes] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        asked.append(request.content)
+        return httpx.Response(200, json=answer())
+
+    http = httpx.Client(transport=httpx.MockTransport(handler))
+    client = GraspClient("http://grasp.test", http=http, retry=RetryPolicy(attempts=1), sleep=lambda _: None)
+    scene = TableScene()
+    counts = collect(scene, client, [2000], tmp_path, tries=3, provenance={}, pick="spread", objects_per_scene=3)
+    assert b'name="max_objects"\r\n\r\n3' in asked[0] and counts["by_kind"] == {
+        "table": {"frames": 1, "tried": 3, "lifted": 2}
+    }
+    record = json.loads((tmp_path / "pcd2000.json").read_text())
+    assert record["object"] == "table-2000"
+    assert record["spec"] == {"kind": "table", "objects": [s.to_json() for s in scene.object_specs]}
+    assert scene.resets == [2000] * 4  # the table reset before the capture and before each try
+    # One object a seed: the request as it always was, no max_objects.
+    asked.clear()
+    collect(BlockScene(), client, [2001], tmp_path / "one", tries=1, provenance={})
+    assert b'name="max_objects"' not in asked[0]
+
+
+def test_a_cluttered_tables_tries_are_execution_trials_only(tmp_path: Path) -> None:
+    from clients.baxter_sim.collect import main
+
+    with pytest.raises(SystemExit):
+        main(["--objects-per-scene", "3", "--out", str(tmp_path)])  # --pick best: the forest's data
