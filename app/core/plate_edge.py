@@ -2,10 +2,11 @@
 
 A parallel gripper's plate is ``plate_width_m`` wide across its closing axis. Closed on a grasp whose centre line
 runs near the object's edge, part of each plate hangs beside the object. The pads then squeeze a sliver (a box's
-rim, a corner), and the object pivots out of the grip as the arm rises. Such grasps are common where the
+rim, a corner), and the object can pivot out of the grip as the arm rises. Such grasps are common where the
 middle is out of reach: a box almost as wide as the opening has every grasp across its middle vetoed, and its
-rims are what is left. The robot's tries show them lifted far less often than grasps with the plates well
-inside the object (``reports/studies/edge_margin_probe/``).
+rims are what is left. The robot's tries of single objects show them lifted far less often than grasps with the
+plates well inside the object (``reports/studies/edge_margin_probe/``). Objects that touch may share one mask
+(the foreground's), and the margin is then the shared mask's: on cluttered tables it says less.
 
 Frames and units are those of :mod:`app.core.finger_volume`: lateral metres in the support plane (``s`` along the
 closing axis from the grasp's centre, ``t`` across it), heights above the plane. For each candidate, among the
