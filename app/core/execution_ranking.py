@@ -48,6 +48,11 @@ CLEARANCE_CLIP_M = 0.05
 FEATURES_BEFORE_EDGE_MARGIN: tuple[str, ...] = FEATURE_NAMES[:5]
 
 
+def readable_features(names: object) -> bool:
+    """Whether ``names`` (a tuple) can be a stage's features: some of :data:`FEATURE_NAMES`, each once, in its order."""
+    return isinstance(names, tuple) and bool(names) and names == tuple(n for n in FEATURE_NAMES if n in names)
+
+
 def execution_features(
     ranking_scores: Sequence[float] | NDArray[np.float64],
     checks: Sequence[GraspCheck | dict],
@@ -97,7 +102,7 @@ class ExecutionRanker:
     def __post_init__(self) -> None:
         self.feature_names = tuple(self.feature_names)
         size = len(self.feature_names)
-        if not size or self.feature_names != tuple(n for n in FEATURE_NAMES if n in self.feature_names):
+        if not readable_features(self.feature_names):
             raise ValueError(f"a stage of the features {self.feature_names} cannot read {FEATURE_NAMES}")
         for name in ("weights", "means", "scales"):
             array = np.asarray(getattr(self, name), dtype=np.float64)

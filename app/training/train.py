@@ -30,7 +30,7 @@ from app.core.boosting import BoostedTrees, BoosterSettings
 from app.core.calibration import CalibrationMethod
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.execution_ranking import FEATURE_NAMES as EXECUTION_FEATURES
-from app.core.execution_ranking import FEATURES_BEFORE_EDGE_MARGIN
+from app.core.execution_ranking import FEATURES_BEFORE_EDGE_MARGIN, readable_features
 from app.core.features.registry import feature_groups, feature_set
 from app.core.foreground import Foreground, ForegroundConfig
 from app.core.forest import WeightedRandomForestClassifier
@@ -183,7 +183,7 @@ class TrainingConfig:
         if set(excluded) >= set(groups):
             raise ValueError("excluded_feature_groups leaves the forest no feature")
         stage = self.execution_stage_features
-        if not isinstance(stage, tuple) or not stage or stage != tuple(n for n in EXECUTION_FEATURES if n in stage):
+        if not readable_features(stage):
             raise ValueError(
                 f"execution_stage_features must be some of {', '.join(EXECUTION_FEATURES)} in that order, got {stage!r}"
             )

@@ -237,8 +237,9 @@ def test_a_cluttered_table_is_asked_about_all_its_objects_and_recorded_as_a_tabl
     assert b'name="max_objects"' not in asked[0]
 
 
-def test_a_cluttered_tables_tries_are_execution_trials_only(tmp_path: Path) -> None:
+def test_a_cluttered_tables_tries_are_execution_trials_only(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     from clients.baxter_sim.collect import main
 
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as refused:
         main(["--objects-per-scene", "3", "--out", str(tmp_path)])  # --pick best: the forest's data
+    assert refused.value.code == 2 and "--objects-per-scene needs --pick spread" in capsys.readouterr().err
