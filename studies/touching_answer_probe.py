@@ -1,0 +1,79 @@
+"""What the service answers about touching objects, with and without ``separate_touching``, on one frame.
+
+Run in the simulator's venv, on tuning seeds only::
+
+    MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/touching_answer_probe.py SEED:ATTEMPTS [SEED:ATTEMPTS …]
+
+For each table (three objects, the default client and model): reset to SEED, run the clutter loop for ATTEMPTS
+attempts (:func:`clients.baxter_sim.clutter.clear_table`), capture the table as they left it and ask the service
+about that one frame twice, as the clutter loop asks (``max_objects`` 3, the simulated gripper), with
+``separate_touching`` off and on. Prints, per answer, every object the service found (its label, pixel box and
+area) with its best grasp's probability, execution probability, antipodal angle and edge margin, to stdout
+(``reports/studies/lift_trace_probe/``). Nothing is executed after the capture.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from clients.baxter_sim import clutter
+from clients.baxter_sim.scene import BaxterScene
+from clients.baxter_sim.tune import TUNING_SEEDS
+from clients.grasp_client import GraspClient
+from clients.robot_client import GRIPPER, PollPolicy, spawned_service
+
+OBJECTS = 3
+
+
+def _describe(grasp: dict) -> str:
+    checks = grasp.get("checks") or {}
+    execution = grasp.get("execution_probability")
+    antipodal, edge = checks.get("antipodal_deg"), checks.get("edge_margin_m")
+    return (
+        f"probability {grasp['probability']:.3f}, execution {'—' if execution is None else f'{execution:.3f}'}, "
+        f"antipodal {'—' if antipodal is None else f'{antipodal:.1f}°'}, "
+        f"edge margin {'—' if edge is None else f'{edge * 100:.1f} cm'}"
+    )
+
+
+def main(tables: list[tuple[int, int]]) -> None:
+    outside = [seed for seed, _ in tables if seed not in TUNING_SEEDS]
+    if not tables or outside:
+        raise SystemExit(f"tuning seeds only ({TUNING_SEEDS.start}–{TUNING_SEEDS.stop - 1}); got {outside or 'none'}")
+    with spawned_service() as url:
+        client = GraspClient(url, timeout=60.0)
+        scene = BaxterScene(tables[0][0], objects_per_scene=OBJECTS)
+        try:
+            for seed, attempts in tables:
+                if attempts:
+                    table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=attempts)
+                    done = [(a.kind, a.cause) for a in table.attempts]
+                else:
+                    scene.reset(seed)
+                    done = []
+                left = [scene.object_specs[k].kind for k in scene.on_table()]
+                print(f"table {seed} after {attempts} attempts {done}: on the table {left}", flush=True)
+                rgb, depth_m, intrinsics, camera_to_base = scene.capture()
+                for separate in (False, True):
+                    answer = client.grasp(
+                        rgb,
+                        depth_m,
+                        intrinsics,
+                        camera_to_base=camera_to_base,
+                        gripper=GRIPPER,
+                        max_objects=OBJECTS,
+                        separate_touching=separate,
+                    )
+                    print(f"  separate_touching {str(separate).lower()}: top-1 {_describe(answer.raw['best'])}")
+                    for found in answer.raw.get("objects", []):
+                        print(
+                            f"    object {found['label']}, box {found['bbox']}, {found['area_px']} px: best "
+                            f"{_describe(found['best'])}",
+                            flush=True,
+                        )
+        finally:
+            scene.close()
+
+
+if __name__ == "__main__":
+    main([(int(seed), int(attempts)) for seed, attempts in (arg.split(":") for arg in sys.argv[1:])])
