@@ -19,13 +19,12 @@ import sys
 
 import mujoco
 import numpy as np
+from tuning_tables import tuning_tables  # studies/tuning_tables.py, the script's own folder
 
 import clients.baxter_sim.clutter as clutter
 import clients.baxter_sim.grasping as grasping
 from clients.baxter_sim.scene import TABLE_TOP_Z, BaxterScene
-from clients.baxter_sim.tune import TUNING_SEEDS
-from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy, spawned_service
+from clients.robot_client import PollPolicy
 
 ATTEMPTS = 4
 HALF_SPAN_M = 0.03
@@ -63,9 +62,6 @@ def _tops_under_pads(scene: BaxterScene, centre_xy: np.ndarray, closing_xy: np.n
 
 
 def main(seeds: list[int]) -> None:
-    outside = [seed for seed in seeds if seed not in TUNING_SEEDS]
-    if not seeds or outside:
-        raise SystemExit(f"tuning seeds only ({TUNING_SEEDS.start}–{TUNING_SEEDS.stop - 1}); got {outside or 'none'}")
     target = grasping.grasp_target
     chosen: list[dict[str, float]] = []
 
@@ -84,24 +80,19 @@ def main(seeds: list[int]) -> None:
 
     grasping.grasp_target = watched_target
     rows: list[tuple[str, dict[str, float]]] = []
-    with spawned_service() as url:
-        client = GraspClient(url, timeout=60.0)
-        scene = BaxterScene(seeds[0], objects_per_scene=3)
-        try:
-            for seed in seeds:
-                chosen.clear()
-                table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
-                heights = iter(chosen)
-                for attempt in table.attempts:
-                    if attempt.cause == "no_detection":
-                        continue
-                    h = {k: (v - TABLE_TOP_Z) * 100 for k, v in next(heights).items()}
-                    rows.append((attempt.cause, h))
-                    print(f"table {seed} attempt {attempt.number} {attempt.kind} {attempt.cause}: cm above the table: "
-                          f"pose {h['pose']:.1f}, seen {h['seen']:.1f}, tips {h['tip']:.1f}, true top {h['own']:.1f}, "
-                          f"other {h['other']:.1f}; overlap {h['own'] - h['tip']:.1f}", flush=True)  # fmt: skip
-        finally:
-            scene.close()
+    with tuning_tables(seeds) as (client, scene):
+        for seed in seeds:
+            chosen.clear()
+            table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
+            heights = iter(chosen)
+            for attempt in table.attempts:
+                if attempt.cause == "no_detection":
+                    continue
+                h = {k: (v - TABLE_TOP_Z) * 100 for k, v in next(heights).items()}
+                rows.append((attempt.cause, h))
+                print(f"table {seed} attempt {attempt.number} {attempt.kind} {attempt.cause}: cm above the table: "
+                      f"pose {h['pose']:.1f}, seen {h['seen']:.1f}, tips {h['tip']:.1f}, true top {h['own']:.1f}, "
+                      f"other {h['other']:.1f}; overlap {h['own'] - h['tip']:.1f}", flush=True)  # fmt: skip
     print("overlap (true top − fingertips, cm) by outcome:")
     for cause in sorted({c for c, _ in rows}):
         overlaps = np.array([h["own"] - h["tip"] for c, h in rows if c == cause])

@@ -18,13 +18,13 @@ import sys
 
 import mujoco
 import numpy as np
+from tuning_tables import tuning_tables  # studies/tuning_tables.py, the script's own folder
 
 import clients.baxter_sim.clutter as clutter
 import clients.baxter_sim.grasping as grasping
 from clients.baxter_sim.scene import BaxterScene
-from clients.baxter_sim.tune import TUNING_SEEDS
 from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy, spawned_service
+from clients.robot_client import PollPolicy
 
 ATTEMPTS = 4
 #: robosuite's Rethink finger joints, open: the left at +this many metres, the right at −this; each closes towards
@@ -59,9 +59,6 @@ def _finger_state(scene: BaxterScene, arm: str) -> tuple[float, float, float, fl
 
 
 def main(seeds: list[int]) -> None:
-    outside = [seed for seed in seeds if seed not in TUNING_SEEDS]
-    if not seeds or outside:
-        raise SystemExit(f"tuning seeds only ({TUNING_SEEDS.start}–{TUNING_SEEDS.stop - 1}); got {outside or 'none'}")
     move, grasp_from_above, step, ask = grasping._move, grasping._grasp_from_above, BaxterScene.step, GraspClient.grasp
     answers: list = []
 
@@ -118,17 +115,12 @@ def main(seeds: list[int]) -> None:
 
     grasping._move, grasping._grasp_from_above, BaxterScene.step = watched_move, watched_grasp, recording_step
     GraspClient.grasp = recording_ask
-    with spawned_service() as url:
-        client = GraspClient(url, timeout=60.0)
-        scene = BaxterScene(seeds[0], objects_per_scene=3)
-        try:
-            for seed in seeds:
-                print(f"table {seed}", flush=True)
-                table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
-                print(f"  objects {[spec.kind for spec in scene.object_specs]}; attempts "
-                      f"{[(a.kind, a.cause) for a in table.attempts]}", flush=True)  # fmt: skip
-        finally:
-            scene.close()
+    with tuning_tables(seeds) as (client, scene):
+        for seed in seeds:
+            print(f"table {seed}", flush=True)
+            table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
+            print(f"  objects {[spec.kind for spec in scene.object_specs]}; attempts "
+                  f"{[(a.kind, a.cause) for a in table.attempts]}", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -16,13 +16,12 @@ import sys
 
 import mujoco
 import numpy as np
+from tuning_tables import tuning_tables  # studies/tuning_tables.py, the script's own folder
 
 import clients.baxter_sim.clutter as clutter
 import clients.baxter_sim.grasping as grasping
 from clients.baxter_sim.scene import BaxterScene
-from clients.baxter_sim.tune import TUNING_SEEDS
-from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy, spawned_service
+from clients.robot_client import PollPolicy
 
 ATTEMPTS = 4
 
@@ -57,9 +56,6 @@ def _report_grip(scene: BaxterScene, arm: str) -> dict[str, float]:
 
 
 def main(seeds: list[int]) -> None:
-    outside = [seed for seed in seeds if seed not in TUNING_SEEDS]
-    if not seeds or outside:
-        raise SystemExit(f"tuning seeds only ({TUNING_SEEDS.start}–{TUNING_SEEDS.stop - 1}); got {outside or 'none'}")
     move = grasping._move
     grips: list[dict[str, float]] = []
     by_outcome: dict[str, list[float]] = {}
@@ -70,26 +66,21 @@ def main(seeds: list[int]) -> None:
         return move(scene, arm, position, rotation, steps, settle, watch)
 
     grasping._move = watched_move
-    with spawned_service() as url:
-        client = GraspClient(url, timeout=60.0)
-        scene = BaxterScene(seeds[0], objects_per_scene=3)
-        try:
-            for seed in seeds:
-                print(f"table {seed}", flush=True)
-                grips.clear()
-                table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
-                print(f"  objects {[spec.kind for spec in scene.object_specs]}")
-                closed = iter(grips)  # one grip per attempt that reached the lift, in order
-                for attempt in table.attempts:
-                    detail = attempt.outcome.get("detail") if attempt.outcome else None
-                    grip = next(closed) if attempt.cause in ("success", "slip", "miss") else None
-                    weaker = min(grip.values()) if grip else None
-                    if weaker is not None:
-                        by_outcome.setdefault(attempt.cause, []).append(weaker)
-                    print(f"  attempt {attempt.number}: {attempt.kind} {attempt.cause} ({detail}); weaker finger "
-                          f"{'—' if weaker is None else f'{weaker:.1f} N'}", flush=True)  # fmt: skip
-        finally:
-            scene.close()
+    with tuning_tables(seeds) as (client, scene):
+        for seed in seeds:
+            print(f"table {seed}", flush=True)
+            grips.clear()
+            table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
+            print(f"  objects {[spec.kind for spec in scene.object_specs]}")
+            closed = iter(grips)  # one grip per attempt that reached the lift, in order
+            for attempt in table.attempts:
+                detail = attempt.outcome.get("detail") if attempt.outcome else None
+                grip = next(closed) if attempt.cause in ("success", "slip", "miss") else None
+                weaker = min(grip.values()) if grip else None
+                if weaker is not None:
+                    by_outcome.setdefault(attempt.cause, []).append(weaker)
+                print(f"  attempt {attempt.number}: {attempt.kind} {attempt.cause} ({detail}); weaker finger "
+                      f"{'—' if weaker is None else f'{weaker:.1f} N'}", flush=True)  # fmt: skip
     print("the weaker finger's normal force before the lift (N), by outcome:")
     for cause, forces in sorted(by_outcome.items()):
         bands = [sum(lo <= f < hi for f in forces) for lo, hi in ((0, 5), (5, 10), (10, 15), (15, 20), (20, 1e9))]

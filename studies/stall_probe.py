@@ -16,13 +16,12 @@ import json
 import sys
 
 import numpy as np
+from tuning_tables import tuning_tables  # studies/tuning_tables.py, the script's own folder
 
 import clients.baxter_sim.clutter as clutter
 import clients.baxter_sim.grasping as grasping
 from clients.baxter_sim.scene import BaxterScene
-from clients.baxter_sim.tune import TUNING_SEEDS
-from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy, spawned_service
+from clients.robot_client import PollPolicy
 
 ATTEMPTS = 4
 
@@ -39,9 +38,6 @@ def _gripper_contacts(scene: BaxterScene) -> list[tuple[str, str, list[float]]]:
 
 
 def main(seeds: list[int]) -> None:
-    outside = [seed for seed in seeds if seed not in TUNING_SEEDS]
-    if not seeds or outside:
-        raise SystemExit(f"tuning seeds only ({TUNING_SEEDS.start}–{TUNING_SEEDS.stop - 1}); got {outside or 'none'}")
     move = grasping._move
 
     def watched_move(scene, arm, position, rotation, steps, settle, watch=None):
@@ -65,19 +61,14 @@ def main(seeds: list[int]) -> None:
         return chosen
 
     grasping._move, clutter.select = watched_move, shown_select
-    with spawned_service() as url:
-        client = GraspClient(url, timeout=60.0)
-        scene = BaxterScene(seeds[0], objects_per_scene=3)
-        try:
-            for seed in seeds:
-                print(f"table {seed}")
-                table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
-                print(f"  objects {[spec.kind for spec in scene.object_specs]}")
-                for attempt in table.attempts:
-                    detail = attempt.outcome.get("detail") if attempt.outcome else None
-                    print(f"  attempt {attempt.number}: {attempt.kind} {attempt.cause} ({detail})")
-        finally:
-            scene.close()
+    with tuning_tables(seeds) as (client, scene):
+        for seed in seeds:
+            print(f"table {seed}")
+            table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
+            print(f"  objects {[spec.kind for spec in scene.object_specs]}")
+            for attempt in table.attempts:
+                detail = attempt.outcome.get("detail") if attempt.outcome else None
+                print(f"  attempt {attempt.number}: {attempt.kind} {attempt.cause} ({detail})")
 
 
 if __name__ == "__main__":

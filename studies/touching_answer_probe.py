@@ -16,13 +16,10 @@ from __future__ import annotations
 
 import sys
 
-from clients.baxter_sim import clutter
-from clients.baxter_sim.scene import BaxterScene
-from clients.baxter_sim.tune import TUNING_SEEDS
-from clients.grasp_client import GraspClient
-from clients.robot_client import GRIPPER, PollPolicy, spawned_service
+from tuning_tables import OBJECTS, tuning_tables  # studies/tuning_tables.py, the script's own folder
 
-OBJECTS = 3
+from clients.baxter_sim import clutter
+from clients.robot_client import GRIPPER, PollPolicy
 
 
 def _describe(grasp: dict) -> str:
@@ -37,42 +34,34 @@ def _describe(grasp: dict) -> str:
 
 
 def main(tables: list[tuple[int, int]]) -> None:
-    outside = [seed for seed, _ in tables if seed not in TUNING_SEEDS]
-    if not tables or outside:
-        raise SystemExit(f"tuning seeds only ({TUNING_SEEDS.start}–{TUNING_SEEDS.stop - 1}); got {outside or 'none'}")
-    with spawned_service() as url:
-        client = GraspClient(url, timeout=60.0)
-        scene = BaxterScene(tables[0][0], objects_per_scene=OBJECTS)
-        try:
-            for seed, attempts in tables:
-                if attempts:
-                    table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=attempts)
-                    done = [(a.kind, a.cause) for a in table.attempts]
-                else:
-                    scene.reset(seed)
-                    done = []
-                left = [scene.object_specs[k].kind for k in scene.on_table()]
-                print(f"table {seed} after {attempts} attempts {done}: on the table {left}", flush=True)
-                rgb, depth_m, intrinsics, camera_to_base = scene.capture()
-                for separate in (False, True):
-                    answer = client.grasp(
-                        rgb,
-                        depth_m,
-                        intrinsics,
-                        camera_to_base=camera_to_base,
-                        gripper=GRIPPER,
-                        max_objects=OBJECTS,
-                        separate_touching=separate,
+    with tuning_tables([seed for seed, _ in tables]) as (client, scene):
+        for seed, attempts in tables:
+            if attempts:
+                table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=attempts)
+                done = [(a.kind, a.cause) for a in table.attempts]
+            else:
+                scene.reset(seed)
+                done = []
+            left = [scene.object_specs[k].kind for k in scene.on_table()]
+            print(f"table {seed} after {attempts} attempts {done}: on the table {left}", flush=True)
+            rgb, depth_m, intrinsics, camera_to_base = scene.capture()
+            for separate in (False, True):
+                answer = client.grasp(
+                    rgb,
+                    depth_m,
+                    intrinsics,
+                    camera_to_base=camera_to_base,
+                    gripper=GRIPPER,
+                    max_objects=OBJECTS,
+                    separate_touching=separate,
+                )
+                print(f"  separate_touching {str(separate).lower()}: top-1 {_describe(answer.raw['best'])}")
+                for found in answer.raw.get("objects", []):
+                    print(
+                        f"    object {found['label']}, box {found['bbox']}, {found['area_px']} px: best "
+                        f"{_describe(found['best'])}",
+                        flush=True,
                     )
-                    print(f"  separate_touching {str(separate).lower()}: top-1 {_describe(answer.raw['best'])}")
-                    for found in answer.raw.get("objects", []):
-                        print(
-                            f"    object {found['label']}, box {found['bbox']}, {found['area_px']} px: best "
-                            f"{_describe(found['best'])}",
-                            flush=True,
-                        )
-        finally:
-            scene.close()
 
 
 if __name__ == "__main__":
