@@ -96,6 +96,11 @@ class Settings(BaseSettings):
         "with a gripper and intrinsics (the default since its study on v0009, reports/studies/finger_volume_v0009/); "
         "false: finger_volume_clearance_m is reported only.",
     )
+    unseen_veto: bool = Field(
+        default=False,
+        description="Veto a grasp whose fingers' volumes another object hides from the camera "
+        "(app/core/unseen_volume.py), with a gripper and intrinsics; false: unseen_share is reported only.",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

@@ -26,10 +26,12 @@ def _describe(grasp: dict) -> str:
     checks = grasp.get("checks") or {}
     execution = grasp.get("execution_probability")
     antipodal, edge = checks.get("antipodal_deg"), checks.get("edge_margin_m")
+    unseen = checks.get("unseen_share")
     return (
         f"probability {grasp['probability']:.3f}, execution {'—' if execution is None else f'{execution:.3f}'}, "
         f"antipodal {'—' if antipodal is None else f'{antipodal:.1f}°'}, "
-        f"edge margin {'—' if edge is None else f'{edge * 100:.1f} cm'}"
+        f"edge margin {'—' if edge is None else f'{edge * 100:.1f} cm'}, "
+        f"unseen {'—' if unseen is None else f'{unseen * 100:.0f} %'}"
     )
 
 

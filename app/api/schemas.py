@@ -63,6 +63,12 @@ class ChecksOut(BaseModel):
         "is near a finger.",
         examples=[0.009],
     )
+    unseen_share: float | None = Field(
+        description="The share (0-1) of the fingers' volumes that another object hides from the camera: space "
+        "the volume check cannot see into, and may be that object's own hidden side. 0 with no other object; null "
+        "where the volumes were not checked.",
+        examples=[0.0],
+    )
     width_m: float | None = Field(
         description="The object's width along the closing axis in the strip the pads close on.", examples=[0.048]
     )

@@ -29,6 +29,8 @@ For each candidate, from its samples' camera-frame points (metres):
 * ``finger_volume_clearance_m`` — the same signed distance in 3-D: the fingers' boxes against every object point
   near the object, wherever the camera sees it (:mod:`app.core.finger_volume`; seen obliquely, and with touching
   objects in one mask, the band's pixels can miss part of a tall object that a finger's volume holds);
+* ``unseen_share`` — the share of the fingers' volumes that another object hides from the camera
+  (:mod:`app.core.unseen_volume`: what the volume check cannot see, it cannot find; 0 with no other object);
 * ``centre_offset_m`` — the lateral distance from the grasp's centre to the centroid of the object's top (its
   points within ``top_band_m`` of its highest: seen obliquely, a tall object's side would pull a plain mean off the
   middle);
@@ -41,7 +43,8 @@ For each candidate, from its samples' camera-frame points (metres):
 **Vetoes** (physics, no weight): with a gripper, a rectangle with no object between its jaws, an object wider than
 the opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
 (clearance below zero) cannot be executed, nor can one whose fingers' volumes in 3-D hold an object point
-(``CheckConfig.finger_volume_veto``). Without a gripper nothing is vetoed; without depth or intrinsics the checks
+(``CheckConfig.finger_volume_veto``), and, when ``CheckConfig.unseen_veto`` asks, one whose unseen share exceeds
+``unseen_veto_share``. Without a gripper nothing is vetoed; without depth or intrinsics the checks
 in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
 """
 
@@ -58,6 +61,7 @@ from app.core.gripper import Gripper
 from app.core.plate_edge import edge_margins
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
+from app.core.unseen_volume import DepthView, unseen_shares
 
 #: Samples of the support in a candidate's band needed to take its height there rather than the plane's.
 MIN_SUPPORT_SAMPLES = 10
@@ -78,6 +82,7 @@ CHECK_NAMES = (
     "antipodal_deg",
     "centre_offset_m",
     "edge_margin_m",
+    "unseen_share",
 )
 
 
@@ -89,7 +94,10 @@ class CheckConfig:
     and the height above the fingertips from which a sample is an obstacle. ``finger_volume``: check the fingers'
     volumes in 3-D at all (:mod:`app.core.finger_volume`; false: the checks as before it, e.g. to time it);
     ``finger_volume_veto``: veto a grasp whose fingers' volumes hold an object point (it is reported either way);
-    ``edge_margin``: measure the plates' edge margin (:mod:`app.core.plate_edge`; false: not, e.g. to time it)."""
+    ``edge_margin``: measure the plates' edge margin (:mod:`app.core.plate_edge`; false: not, e.g. to time it);
+    ``unseen``: measure the fingers' unseen share (:mod:`app.core.unseen_volume`; false: not, e.g. to time it);
+    ``unseen_tolerance_m``: how much nearer than a finger's sample another object's pixel must be to hide it;
+    ``unseen_veto``: veto a grasp whose unseen share exceeds ``unseen_veto_share`` (reported either way)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -100,6 +108,10 @@ class CheckConfig:
     finger_volume: bool = True
     finger_volume_veto: bool = True
     edge_margin: bool = True
+    unseen: bool = True
+    unseen_tolerance_m: float = 0.01
+    unseen_veto: bool = False
+    unseen_veto_share: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -109,7 +121,8 @@ class GraspCheck:
     jaw) moved onto the object's middle along its closing axis, and ``finger_volume_clearance_m`` the fingers'
     clearance in 3-D (:mod:`app.core.finger_volume`; ``None`` where skipped or no object point is near a finger),
     ``edge_margin_m`` the plates' margin inside the object's edge (:mod:`app.core.plate_edge`; ``None`` where
-    skipped or no point of the object lies between the pads)."""
+    skipped or no point of the object lies between the pads), and ``unseen_share`` the share of the fingers'
+    volumes another object hides (:mod:`app.core.unseen_volume`; ``None`` where the volumes were not checked)."""
 
     clearance_m: float | None
     neighbour_clearance_m: float | None
@@ -120,6 +133,7 @@ class GraspCheck:
     recentred: tuple[float, float, float, float, float]
     finger_volume_clearance_m: float | None = None
     edge_margin_m: float | None = None
+    unseen_share: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -323,7 +337,7 @@ def _check_many(
         lateral = centre - scene.top_centroid
         lateral -= (lateral @ scene.up)[:, None] * scene.up
         offset = np.linalg.norm(lateral, axis=1)
-    clearance = neighbour = volume = edge = None
+    clearance = neighbour = volume = edge = unseen = None
     if gripper is not None and scene.own is not None:
         depth_m = min(config.grasp_depth_m, finger)
         edge = edge_margins(scene.own, centre, axis, width, gripper.plate_width_m, depth_m, config.tip_clearance_m)
@@ -341,10 +355,11 @@ def _check_many(
             neighbour = np.where(theirs, distances, np.inf).min(axis=(1, 2))
         if scene.cloud is not None:
             third_m = np.maximum(params[:, 3] * metres_per_px / 6, step_m)  # the pose's middle strip, half of it
-            volume = _finger_volume(
-                scene, points, finite, along, middle, third_m, centre_px, axis, width, gripper, config
+            volume, unseen = _finger_volume(
+                scene, neighbours, points, finite, along, middle, third_m, centre_px, axis, width, gripper, config
             )
             volume = np.where(has_slab, volume, np.inf)
+            unseen = np.where(has_slab, unseen, np.nan)
     checks = []
     for i in range(m):
         antipodal = None if not np.isfinite(profile.antipodal_deg[i]) else float(profile.antipodal_deg[i])
@@ -357,6 +372,7 @@ def _check_many(
         near = None if neighbour is None or not np.isfinite(neighbour[i]) else float(neighbour[i])
         in_3d = None if volume is None or not np.isfinite(volume[i]) else float(volume[i])
         inside = None if edge is None or not np.isfinite(edge[i]) else float(edge[i])
+        hidden = None if unseen is None or not np.isfinite(unseen[i]) else float(unseen[i])
         vetoed = None
         if gripper is not None:
             across = f"the object is {width[i] * 100:.1f} cm across"
@@ -369,6 +385,8 @@ def _check_many(
                 vetoed = f"a finger meets {who} on the way down ({finger_gap * 100:.1f} cm)"
             elif config.finger_volume_veto and in_3d is not None and in_3d < 0:
                 vetoed = f"a finger's volume holds an object point, seen in 3-D ({in_3d * 100:.1f} cm)"
+            elif config.unseen_veto and hidden is not None and hidden > config.unseen_veto_share:
+                vetoed = f"another object hides {hidden * 100:.0f} % of the fingers' volumes from the camera"
         moved = (float(centre_px[i, 0]), float(centre_px[i, 1]))
         checks.append(
             GraspCheck(
@@ -381,6 +399,7 @@ def _check_many(
                 recentred=(*moved, *(float(v) for v in params[i, 2:])),  # type: ignore[arg-type]
                 finger_volume_clearance_m=in_3d,
                 edge_margin_m=inside,
+                unseen_share=hidden,
             )
         )
     return checks
@@ -388,6 +407,7 @@ def _check_many(
 
 def _finger_volume(
     scene: _Scene,
+    neighbours: NDArray[np.bool_] | None,
     points: NDArray[np.float64],
     finite: NDArray[np.bool_],
     along: NDArray[np.float64],
@@ -398,11 +418,12 @@ def _finger_volume(
     width: NDArray[np.float64],
     gripper: Gripper,
     config: CheckConfig,
-) -> NDArray[np.float64]:
-    """(m,) the fingers' clearance in 3-D (:func:`app.core.finger_volume.finger_volume_clearance`) at the point
-    the pose puts the grasp at: the re-centred centre pixel's ray at the median depth of the band's samples within
-    ``third_m`` of the slab's middle along the axis (:mod:`app.core.pose`: the middle strip's median camera z), or,
-    without depth there, the object's median depth."""
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(m,) the fingers' clearance in 3-D (:func:`app.core.finger_volume.finger_volume_clearance`) and (m,) their
+    unseen share (:func:`app.core.unseen_volume.unseen_shares`, hidden by ``neighbours``; NaN where no object point
+    lies between the pads) at the point the pose puts the grasp at: the re-centred centre pixel's ray at the median
+    depth of the band's samples within ``third_m`` of the slab's middle along the axis (:mod:`app.core.pose`: the
+    middle strip's median camera z), or, without depth there, the object's median depth."""
     assert scene.cloud is not None and scene.frame.intrinsics is not None
     k = scene.frame.intrinsics
     strip = finite & (np.abs(along - middle[:, None, None]) <= third_m[:, None, None])
@@ -419,8 +440,18 @@ def _finger_volume(
         tip_clearance_m=config.tip_clearance_m,
         obstacle_height_m=config.obstacle_height_m,
     )
-    clearance, _ = finger_volume_clearance(scene.cloud, grasp_points, axis, width, fingers)
-    return clearance
+    clearance, top = finger_volume_clearance(scene.cloud, grasp_points, axis, width, fingers)
+    if not config.unseen:
+        return clearance, np.full(len(clearance), np.nan)
+    frame = scene.frame
+    assert frame.depth_m is not None
+    hidden_by = neighbours if neighbours is not None else np.zeros(frame.shape, dtype=bool)
+    view = DepthView(frame.depth_m, k, hidden_by)
+    tips = np.maximum(np.nan_to_num(top, nan=0.0) - fingers.grasp_depth_m, fingers.tip_clearance_m)
+    unseen = unseen_shares(
+        view, scene.up, scene.origin_height, grasp_points, axis, tips, fingers, finger, config.unseen_tolerance_m
+    )
+    return clearance, np.where(np.isfinite(top), unseen, np.nan)
 
 
 class GraspChecker:
@@ -454,10 +485,14 @@ class GraspChecker:
             self.skipped.setdefault("neighbour_clearance_m", self.skipped["clearance_m"])
             self.skipped["finger_volume_clearance_m"] = self.skipped["clearance_m"]
             self.skipped["edge_margin_m"] = "no gripper given: the plates' edge margin needs their width"
+            self.skipped["unseen_share"] = self.skipped["clearance_m"]
         if not self.config.finger_volume:
             self.skipped.setdefault("finger_volume_clearance_m", "the fingers' volume check is turned off")
+            self.skipped.setdefault("unseen_share", "the fingers' volume check is turned off")
         if not self.config.edge_margin:
             self.skipped.setdefault("edge_margin_m", "the plates' edge margin check is turned off")
+        if not self.config.unseen:
+            self.skipped.setdefault("unseen_share", "the fingers' unseen share is turned off")
         self._scene: _Scene | None = None
         self._reach_px = 0.0
 

@@ -71,7 +71,7 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
         pytest.param({}, {"clearance_m", "width_m", "centre_offset_m"}, "no intrinsics", id="no-intrinsics"),
         pytest.param(
             {"intrinsics": "kinect_v1"},
-            {"clearance_m", "finger_volume_clearance_m", "edge_margin_m"},
+            {"clearance_m", "finger_volume_clearance_m", "edge_margin_m", "unseen_share"},
             "no gripper",
             id="no-gripper",
         ),
@@ -114,6 +114,39 @@ def test_an_operator_can_turn_the_finger_volume_veto_off(served_store: Path) -> 
         with TestClient(create_app(Settings(model_store_dir=served_store, finger_volume_veto=enabled))) as served:
             detector = served.app.state.service.detector
             assert detector is not None and detector.config.checks.finger_volume_veto is enabled
+
+
+def test_an_operator_can_turn_the_unseen_veto_on_and_a_hidden_finger_is_then_vetoed(served_store: Path) -> None:
+    """``GRASP_UNSEEN_VETO`` (off by default) reaches the detector's checks, and with it no answered grasp sends a
+    finger into space another object hides, unless every candidate was vetoed. A box 6 cm high behind one 8 cm
+    high, seen at 30°, split by ``separate_touching`` (one blob to the foreground)."""
+    from tests.scene_geometry import Box, box_scene
+
+    frame, _ = box_scene([Box((0.0, 0.05), (0.04, 0.03), 0.06), Box((0.0, -0.02), (0.12, 0.02), 0.08)], tilt_deg=30.0)
+    rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+    files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
+    data = {
+        "intrinsics": "kinect_v1",
+        "gripper": "rethink_electric",
+        "top_k": "5",
+        "max_objects": "2",
+        "separate_touching": "true",
+    }
+    with TestClient(create_app(Settings(model_store_dir=served_store))) as served:
+        assert served.app.state.service.detector.config.checks.unseen_veto is False
+        reported = served.post("/grasp", files=files, data=data).json()
+    with TestClient(create_app(Settings(model_store_dir=served_store, unseen_veto=True))) as served:
+        assert served.app.state.service.detector.config.checks.unseen_veto is True
+        vetoing = served.post("/grasp", files=files, data=data).json()
+    assert len(reported["objects"]) == 2
+    shares = [grasp["checks"]["unseen_share"] for grasp in reported["grasps"]]
+    shares += [found["best"]["checks"]["unseen_share"] for found in reported["objects"]]
+    assert all(isinstance(share, float) and 0.0 <= share <= 1.0 for share in shares)
+    assert max(shares) > 0  # reported, not vetoed: the low box's best sends a finger behind the tall one
+    for grasp in [*vetoing["grasps"], *(found["best"] for found in vetoing["objects"])]:
+        _assert_typed(grasp)
+        assert grasp["checks"]["unseen_share"] == 0.0 or grasp["checks"]["vetoed"] is not None
 
 
 @pytest.fixture(scope="module")

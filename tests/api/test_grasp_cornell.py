@@ -9,6 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.config import Settings
+from app.core.grasp_checks import CheckConfig
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import rectangles_to_array
 from app.datasets.cornell import CornellDataset
@@ -76,3 +77,36 @@ def test_the_shipped_default_orders_by_its_execution_stage_with_a_gripper(cornel
     assert all(g["execution_probability"] is None for g in plain["grasps"])
     scores = [g["ranking_score"] for g in plain["grasps"]]
     assert scores == sorted(scores, reverse=True)
+
+
+@pytest.mark.real_data
+def test_every_check_is_made_and_physically_consistent_on_real_frames(cornell_dir: Path) -> None:
+    """With Baxter's gripper on real Cornell frames (one object on a table each) every check of every answered
+    grasp is made: the table gives the support plane, the width fits the gripper's span, the fingers' clearances
+    are not negative (an answered grasp is not vetoed), and with no other object nothing hides a finger."""
+    gripper_m = {"max_opening_m": 0.079, "min_opening_m": 0.0145}
+    margin_m = CheckConfig().width_margin_m
+    data = {"intrinsics": "kinect_v1", "depth_kind": "range", "gripper": "rethink_electric", "top_k": "5"}
+    with TestClient(create_app(Settings(model_store_dir=SHIPPED_STORE))) as client:
+        for sample_id in FRAMES:
+            files = {
+                "rgb": ("r.png", (cornell_dir / f"{sample_id}r.png").read_bytes(), "image/png"),
+                "depth": ("d.tiff", (cornell_dir / f"{sample_id}d.tiff").read_bytes(), "image/tiff"),
+            }
+            body = client.post("/grasp", files=files, data=data).json()
+            assert not body["objects"][0]["all_vetoed"], sample_id
+            for grasp in body["grasps"]:
+                checks = grasp["checks"]
+                assert checks["approach"] == "support_normal", sample_id
+                assert set(checks["skipped"]) <= {"neighbour_clearance_m"}, (sample_id, checks["skipped"])
+                assert checks["vetoed"] is None, (sample_id, checks["vetoed"])
+                width = checks["width_m"]
+                assert gripper_m["min_opening_m"] <= width <= gripper_m["max_opening_m"] - 2 * margin_m, sample_id
+                assert 0.0 <= checks["antipodal_deg"] <= 90.0
+                assert 0.0 <= checks["centre_offset_m"] < 0.5
+                for clearance in (checks["clearance_m"], checks["finger_volume_clearance_m"]):
+                    assert clearance is None or clearance >= 0.0, (sample_id, checks)
+                assert checks["edge_margin_m"] is None or abs(checks["edge_margin_m"]) <= 0.05
+                assert 0.0 <= checks["unseen_share"] <= 1.0
+                if "neighbour_clearance_m" in checks["skipped"]:  # one object in the frame: none to hide a finger
+                    assert checks["unseen_share"] == 0.0, sample_id

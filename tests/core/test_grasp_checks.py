@@ -123,6 +123,7 @@ def test_skipped_checks_are_named() -> None:
         "neighbour_clearance_m",
         "finger_volume_clearance_m",
         "edge_margin_m",
+        "unseen_share",
     }
     assert "no gripper" in no_gripper.skipped["clearance_m"]
     assert no_gripper.checks[0].clearance_m is None and no_gripper.checks[0].width_m is not None
