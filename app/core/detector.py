@@ -19,8 +19,9 @@
    is vetoed and the next one ranked takes its place.
 
 With several objects in the frame (``Foreground.labels``) up to ``max_objects`` of them are searched, each in
-its own view at its own scale; the detection's grasps are those of the object with the best-ranked grasp, and
-every object's best grasp is reported beside them (:class:`app.core.detection.DetectedObject`). The result types
+its own view at its own scale; the detection's grasps are those of the object with the best-ranked grasp (among
+the objects with a grasp the gripper can execute, when any has one), and every object's best grasp is reported
+beside them (:class:`app.core.detection.DetectedObject`). The result types
 and the ranking are in :mod:`app.core.detection`.
 
 **Excluded rectangles** (``exclude``: grasps a robot already tried on this scene, and failed): a candidate that is
@@ -310,7 +311,11 @@ class GraspDetector:
             raise NoObjectFound(
                 f"every candidate of the {passed_over} object(s) searched matches an excluded rectangle"
             )
-        chosen = max(range(len(results)), key=lambda k: (results[k][0].best.order_score, -k))
+        # An object with a grasp the gripper can execute comes before one whose every candidate was vetoed, whatever
+        # their scores (an all-vetoed object's grasps are ordered by the ranking score, not the stage's).
+        chosen = max(
+            range(len(results)), key=lambda k: (not results[k][0].all_vetoed, results[k][0].best.order_score, -k)
+        )
         best, candidates = results[chosen]
         timings["total"] = time.perf_counter() - start
         detection = Detection(

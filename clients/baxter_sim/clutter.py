@@ -72,7 +72,8 @@ class Attempt:
     """One try at a table. ``number`` counts from 1; ``on_table`` objects were left before it; ``cause`` is one of
     the outcome causes (``no_detection`` without a usable answer); ``object`` the index (in the table's objects) of
     the one lifted, else the one aimed at, and ``kind`` its kind; ``removed`` the objects put aside after it;
-    ``excluded`` how many rectangles (earlier failures) the request told the service not to answer."""
+    ``excluded`` how many rectangles (earlier failures) the request told the service not to answer; ``checks`` the
+    service's checks of the grasp executed (the API's ``checks``, ``vetoed`` included; empty without an answer)."""
 
     number: int
     on_table: int
@@ -87,6 +88,7 @@ class Attempt:
     opening_m: float | None = None
     outcome: dict[str, Any] = field(default_factory=dict)
     excluded: int = 0
+    checks: dict[str, Any] = field(default_factory=dict)
 
     def line(self) -> str:
         what = "-" if self.object is None else f"{self.object} {self.kind}"
@@ -176,6 +178,7 @@ def clear_table(
         if result is not None:
             chosen = select(capture, result, "service")
             corners = result.best.executed.corners
+            attempt.checks = dict(result.best.checks or {})
             attempt.latency_ms, attempt.probability, attempt.opening_m = (
                 result.latency_ms,
                 chosen.probability,

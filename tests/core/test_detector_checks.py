@@ -66,6 +66,29 @@ def test_when_every_candidate_is_vetoed_the_best_come_back_saying_why(detector, 
     assert all(g.check is not None and g.check.vetoed for g in detection.grasps)
 
 
+def test_an_object_with_an_executable_grasp_comes_before_one_whose_every_candidate_was_vetoed(
+    detector, monkeypatch
+) -> None:
+    two = box_scene([Box((-0.08, 0.0), (0.05, 0.12), 0.06), Box((0.08, 0.0), (0.04, 0.10), 0.05)])[0]
+    plain = detector.detect(two, top_k=3, gripper=RETHINK, max_objects=2)
+    assert len(plain.objects) == 2
+    x, y = (round(v) for v in plain.grasps[0].rectangle.as_array()[:2])
+
+    class VetoingTheWinner(GraspChecker):
+        def check(self, params: np.ndarray) -> GraspChecks:
+            found = super().check(params)
+            if not self.shape.mask[y, x]:
+                return found
+            vetoed = [dataclasses.replace(c, vetoed="a test's veto") for c in found.checks]
+            return GraspChecks(vetoed, found.skipped, found.approach)
+
+    monkeypatch.setattr(detector_module, "GraspChecker", VetoingTheWinner)
+    detection = detector.detect(two, top_k=3, gripper=RETHINK, max_objects=2)
+    assert [found.all_vetoed for found in detection.objects].count(True) == 1
+    assert all(g.check is not None and g.check.vetoed is None for g in detection.grasps)
+    assert detection.grasps[0].rectangle != plain.grasps[0].rectangle
+
+
 def test_a_model_with_a_second_stage_ranks_by_it(scene) -> None:
     """The learnt second stage (off by default in training) replaces the blend as the ranking score; the config's
     ``geometric_ranking=False`` ranks by the blend as models without one do."""
