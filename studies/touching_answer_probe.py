@@ -8,8 +8,9 @@ For each table (three objects, the default client and model): reset to SEED, run
 attempts (:func:`clients.baxter_sim.clutter.clear_table`), capture the table as they left it and ask the service
 about that one frame twice, as the clutter loop asks (``max_objects`` 3, the simulated gripper), with
 ``separate_touching`` off and on. Prints, per answer, every object the service found (its label, pixel box and
-area) with its best grasp's probability, execution probability, antipodal angle and edge margin, to stdout
-(``reports/studies/lift_trace_probe/``). Nothing is executed after the capture.
+area) with its best grasp's probability, execution probability, antipodal angle, edge margin and unseen share (the
+last added after ``reports/studies/lift_trace_probe/touching_answer_probe.txt`` was made), to stdout
+(``reports/studies/lift_trace_probe/``, ``reports/studies/unseen_veto/``). Nothing is executed after the capture.
 """
 
 from __future__ import annotations

@@ -9,8 +9,9 @@ no object is left on it or :data:`ATTEMPTS_PER_OBJECT` × N attempts are used, a
    this table's failed attempts so far (asked again about a table its last try left as it was, the service would
    answer the grasp that just failed: the robot knows what it tried, the service is stateless), and with
    ``separate_touching`` the service splits the objects that touch (:mod:`app.core.touching`). Both are off by
-   default: neither cleared its study's bar (``reports/studies/clutter_retry/``). No usable answer after the polls
-   is a ``no_detection`` attempt;
+   default: neither cleared its study's bar (``reports/studies/clutter_retry/``; the split with the service's
+   ``GRASP_UNSEEN_VETO``, ``reports/studies/unseen_veto/``). No usable answer after the polls is a
+   ``no_detection`` attempt;
 2. execute the service's best pose (``pose_base``) and judge which object, if any, was lifted and held
    (:mod:`clients.baxter_sim.grasping`: a neighbour pushed or knocked over on the way down is a ``collision``);
 3. an object lifted and held is **teleported off the table** once judged (the scene's ``put_aside``), not carried;
