@@ -23,3 +23,18 @@ def test_the_learning_curve_fit_reproduces_its_committed_output() -> None:
 def test_a_study_without_arguments_says_how_to_run_it(script: str) -> None:
     done = subprocess.run([sys.executable, f"studies/{script}"], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode != 0 and "studies/" in (done.stdout + done.stderr)
+
+
+def test_the_clutter_collisions_count_reproduces_its_committed_output() -> None:
+    """The runs it counted are the ones its committed table names (a run reported later does not change it)."""
+    expected = (ROOT / "reports" / "studies" / "collision_probe" / "clutter_collisions.md").read_text()
+    summaries = [line.split("`")[1] for line in expected.splitlines() if line.startswith("| `")]
+    assert len(summaries) >= 17
+    done = subprocess.run(
+        [sys.executable, "studies/clutter_collisions.py", *summaries],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert done.stdout == expected
