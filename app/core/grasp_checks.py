@@ -19,8 +19,9 @@ For each candidate, from its samples' camera-frame points (metres):
   finger depth), never lower than ``tip_clearance_m`` above the support;
 * ``width_m`` — the lateral extent along the closing axis of the object's samples in the run that lie above the
   fingertips (the slab the pads close on), plus one sample step;
-* the **fingers** stand fully open, centred on that slab: each a box ``finger_thickness_m`` along the axis beyond
-  ±``max_opening_m`` / 2, over the band's width (the plate), from the fingertips up. Every sample above the
+* the **fingers** stand fully open, centred on that slab: each a box ``finger_thickness_m`` (the gripper's own
+  where it gives one, else the config's) along the axis beyond ±``max_opening_m`` / 2, over the band's width (the
+  plate), from the fingertips up. Every sample above the
   fingertips (object, neighbour or anything else: not the table) is an **obstacle**;
 * ``clearance_m`` — the signed distance, along the closing axis, from the fingers' boxes to the nearest obstacle:
   positive when both fit in free space (the margin to the object's sides, or to a neighbour outside), negative when
@@ -346,8 +347,9 @@ def _check_many(
         obstacles = finite & (heights > tip[:, None, None] + config.obstacle_height_m)
         half = gripper.max_opening_m / 2
         s = along - middle[:, None, None]
-        plus = np.maximum(half - s, s - half - config.finger_thickness_m)
-        minus = np.maximum(s + half, -half - config.finger_thickness_m - s)
+        thickness = finger_thickness_m(gripper, config)
+        plus = np.maximum(half - s, s - half - thickness)
+        minus = np.maximum(s + half, -half - thickness - s)
         distances = np.minimum(plus, minus)
         clearance = np.where(obstacles, distances, np.inf).min(axis=(1, 2))
         if neighbours is not None:
@@ -405,6 +407,11 @@ def _check_many(
     return checks
 
 
+def finger_thickness_m(gripper: Gripper, config: CheckConfig) -> float:
+    """The fingers' thickness along the closing axis (metres): the gripper's own where it says, else the checks'."""
+    return config.finger_thickness_m if gripper.finger_thickness_m is None else gripper.finger_thickness_m
+
+
 def _finger_volume(
     scene: _Scene,
     neighbours: NDArray[np.bool_] | None,
@@ -435,7 +442,7 @@ def _finger_volume(
     fingers = FingerGeometry(
         max_opening_m=gripper.max_opening_m,
         plate_width_m=gripper.plate_width_m,
-        thickness_m=config.finger_thickness_m,
+        thickness_m=finger_thickness_m(gripper, config),
         grasp_depth_m=min(config.grasp_depth_m, finger),
         tip_clearance_m=config.tip_clearance_m,
         obstacle_height_m=config.obstacle_height_m,
@@ -522,7 +529,7 @@ class GraspChecker:
             depth = float(np.median(depths)) if depths.size else math.nan
             if self.gripper is not None and math.isfinite(depth):
                 k = frame.intrinsics
-                reach_m = self.gripper.max_opening_m / 2 + self.config.finger_thickness_m + 0.01
+                reach_m = self.gripper.max_opening_m / 2 + finger_thickness_m(self.gripper, self.config) + 0.01
                 self._reach_px = reach_m * math.sqrt(k.fx * k.fy) / depth
             wanted = self.gripper is not None and self.config.finger_volume
             cloud_pad = math.ceil(CLOUD_PAD_REACHES * self._reach_px) if wanted else None

@@ -37,19 +37,22 @@ MAX_OPENING_M = 0.5
 #: The longest gripper description :func:`parse_gripper` reads, characters (a JSON object of four numbers needs
 #: ~120), and the keys of its JSON form.
 MAX_GRIPPER_TEXT = 400
-GRIPPER_KEYS = ("max_opening_m", "plate_width_m", "finger_depth_m", "min_opening_m")
+GRIPPER_KEYS = ("max_opening_m", "plate_width_m", "finger_depth_m", "min_opening_m", "finger_thickness_m")
 
 
 @dataclass(frozen=True, slots=True)
 class Gripper:
     """A parallel-plate gripper: the widest opening and the plate width in metres, optionally the fingers' depth
-    (how far they reach past the grasp point along the approach) and the narrowest opening."""
+    (how far they reach past the grasp point along the approach), the narrowest opening, and the fingers'
+    thickness along the closing axis, outward from the pads' faces (how far past the opening each finger's body
+    reaches; ``None``: the checks' default, :attr:`app.core.grasp_checks.CheckConfig.finger_thickness_m`)."""
 
     max_opening_m: float
     plate_width_m: float
     finger_depth_m: float | None = None
     min_opening_m: float = 0.0
     name: str = "custom"
+    finger_thickness_m: float | None = None
 
     PRESETS: ClassVar[dict[str, tuple[float, float, float | None, float]]] = {
         "rethink_electric": (0.079, 0.008, 0.075, 0.0145),
@@ -60,8 +63,9 @@ class Gripper:
     def __post_init__(self) -> None:
         values = {"max_opening_m": self.max_opening_m, "plate_width_m": self.plate_width_m}
         values["min_opening_m"] = self.min_opening_m
-        if self.finger_depth_m is not None:
-            values["finger_depth_m"] = self.finger_depth_m
+        for key in ("finger_depth_m", "finger_thickness_m"):
+            if getattr(self, key) is not None:
+                values[key] = getattr(self, key)
         for key, value in values.items():
             if not (isinstance(value, int | float) and math.isfinite(value)):
                 raise GripperError(f"gripper {key} must be a finite number of metres, got {value!r}")
@@ -78,10 +82,10 @@ class Gripper:
                 f"gripper min_opening_m must be in [0, max_opening_m), got {self.min_opening_m} "
                 f"(max {self.max_opening_m})"
             )
-        if self.finger_depth_m is not None and not MIN_PLATE_M <= self.finger_depth_m <= MAX_OPENING_M:
-            raise GripperError(
-                f"gripper finger_depth_m must be in [{MIN_PLATE_M}, {MAX_OPENING_M}] m, got {self.finger_depth_m}"
-            )
+        for key in ("finger_depth_m", "finger_thickness_m"):
+            value = getattr(self, key)
+            if value is not None and not MIN_PLATE_M <= value <= MAX_OPENING_M:
+                raise GripperError(f"gripper {key} must be in [{MIN_PLATE_M}, {MAX_OPENING_M}] m, got {value}")
 
     @classmethod
     def preset(cls, name: str) -> Gripper:
@@ -101,13 +105,14 @@ class Gripper:
             "min_opening_m": self.min_opening_m,
             "plate_width_m": self.plate_width_m,
             "finger_depth_m": self.finger_depth_m,
+            "finger_thickness_m": self.finger_thickness_m,
         }
 
 
 def parse_gripper(text: str | None) -> Gripper | None:
     """A preset name (``rethink_electric``) or a JSON object with ``max_opening_m`` and ``plate_width_m`` (metres),
-    optionally ``finger_depth_m`` and ``min_opening_m``; unknown keys, non-numbers and implausible sizes are
-    refused (:class:`GripperError`)."""
+    optionally ``finger_depth_m``, ``min_opening_m`` and ``finger_thickness_m``; unknown keys, non-numbers and
+    implausible sizes are refused (:class:`GripperError`)."""
     if text is None or not text.strip():
         return None
     text = text.strip()

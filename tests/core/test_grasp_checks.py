@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.core.grasp_checks import CheckConfig, GraspChecker, check_grasps
-from app.core.gripper import Gripper
+from app.core.gripper import Gripper, parse_gripper
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape
 from tests.scene_geometry import Box, box_scene, pixel_of, px_per_m
@@ -56,6 +56,22 @@ def test_a_neighbouring_box_in_a_fingers_way_gives_a_negative_clearance_and_a_ve
     far = box_scene([Box((0.0, 0.0), (0.05, 0.05), 0.06), Box((0.059, 0.0), (0.03, 0.12), 0.06)])
     other = check_grasps(far[0], ObjectShape.of(far[1] == 1), far[1] > 0, along[None], RETHINK).checks[0]
     assert other.vetoed is None and other.clearance_m is not None and other.clearance_m > 0
+
+
+def test_a_grippers_own_finger_thickness_decides_whether_a_near_neighbour_is_in_its_way() -> None:
+    # The fingers open to 3.95 cm from the centre; the neighbour's face is 5.2 cm out: clear of the checks' 1 cm
+    # fingers by 2.5 mm, 3 mm inside fingers 1.55 cm thick (the simulated Rethink finger's body).
+    boxes = [Box((0.0, 0.0), (0.05, 0.12), 0.06), Box((0.067, 0.0), (0.03, 0.12), 0.06)]
+    frame, labels = box_scene(boxes)
+    rectangle = _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06)[None]
+    thin = _checks(frame, labels, rectangle).checks[0]
+    thick_gripper = parse_gripper('{"max_opening_m": 0.079, "plate_width_m": 0.008, "finger_thickness_m": 0.0155}')
+    assert thick_gripper is not None and thick_gripper.finger_thickness_m == 0.0155
+    thick = _checks(frame, labels, rectangle, thick_gripper).checks[0]
+    assert thin.vetoed is None and thin.neighbour_clearance_m == pytest.approx(0.0025, abs=0.002)
+    assert thick.neighbour_clearance_m == pytest.approx(-0.003, abs=0.002)
+    assert thick.finger_volume_clearance_m is not None and thick.finger_volume_clearance_m < 0
+    assert thick.vetoed is not None and "neighbouring object" in thick.vetoed
 
 
 def test_a_neighbour_low_enough_for_the_fingers_to_pass_over_is_no_obstacle() -> None:

@@ -79,6 +79,21 @@ def _invalid(match: str) -> AbstractContextManager[Any]:
             _invalid("finger_depth_m"),
             id="finger-depth-zero",
         ),
+        pytest.param(
+            {"max_opening_m": 0.0596, "plate_width_m": 0.008, "finger_thickness_m": 0.0155},
+            nullcontext(),
+            id="finger-thickness",
+        ),
+        pytest.param(
+            {"max_opening_m": 0.08, "plate_width_m": 0.02, "finger_thickness_m": 15.5},
+            _invalid("finger_thickness_m"),
+            id="finger-thickness-millimetres",
+        ),
+        pytest.param(
+            {"max_opening_m": 0.08, "plate_width_m": 0.02, "finger_thickness_m": math.nan},
+            _invalid("finite"),
+            id="finger-thickness-nan",
+        ),
     ],
 )
 def test_gripper_validation(kwargs: dict[str, Any], outcome: AbstractContextManager[Any]) -> None:

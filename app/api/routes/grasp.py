@@ -231,8 +231,10 @@ def grasp(
         str | None,
         Form(
             description="A preset (rethink_electric, robotiq_2f85, franka_hand) or JSON {max_opening_m, plate_width_m, "
-            "finger_depth_m?, min_opening_m?} in metres: the searched openings and plate width, converted to pixels "
-            "at the object's depth (needs intrinsics and depth). Default: the sizes of the training labels."
+            "finger_depth_m?, min_opening_m?, finger_thickness_m?} in metres: the searched openings and plate width, "
+            "converted to pixels at the object's depth (needs intrinsics and depth), and the fingers' bodies the "
+            "checks keep clear (finger_thickness_m: beyond the pads along the closing axis, 0.01 when not given). "
+            "Default: the sizes of the training labels."
         ),
     ] = None,
     max_objects: Annotated[int, Form(ge=1, le=10, description="Objects to search at most, largest first.")] = 3,
