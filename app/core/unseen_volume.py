@@ -2,9 +2,9 @@
 
 :mod:`app.core.finger_volume` looks for object points inside the fingers' volumes, among the points the camera
 sees. A point the camera does not see is not there for it: the space behind a tall neighbour, along the camera's
-rays, reads as free. Seen obliquely (a robot's head camera is tilted by tens of degrees) that space is large: a
-milk carton 20 cm tall hides the table behind it for some 9 cm at 24°. A cylinder standing there shows only its top,
-and a grasp on it sends one finger down into space that may be the carton's own back.
+rays, reads as free. Seen obliquely (a robot's head camera is tilted by tens of degrees) that space is large: a box
+20 cm tall hides the table behind it for 20 cm × tan 24° ≈ 9 cm from a camera 24° off vertical. A cylinder standing
+there shows only its top, and a grasp on it sends one finger down into space that may be the box's own back.
 
 This check samples each finger's box, the gripper fully open, on a regular grid (as :mod:`app.core.finger_volume`
 places it: ``max_opening / 2`` to ``max_opening / 2 + thickness`` along the closing axis on each side, the plate's
