@@ -71,7 +71,8 @@ class Outcome:
     the object's rise (metres) after the hold; ``target_world`` the grip site's grasp position; ``detail`` says
     why, in words. On a table of several objects (``None`` with one): ``aimed`` the index (in the scene's
     ``objects``) of the one nearest the grasp centre, ``lifted`` those lifted and held, ``judged`` the one judged
-    (lifted, else held after the close, else aimed at), whose rise ``lift_m`` is."""
+    (lifted, else held after the close, else aimed at), whose rise ``lift_m`` is, and ``reach_error_m`` how far
+    (metres) the grip site ended from its grasp position after the descent (``None`` before a descent)."""
 
     cause: str
     arm: str = ""
@@ -85,6 +86,7 @@ class Outcome:
     aimed: int | None = None
     lifted: tuple[int, ...] | None = None
     judged: int | None = None
+    reach_error_m: float | None = None
 
     @property
     def success(self) -> bool:
@@ -95,6 +97,8 @@ class Outcome:
         clutter = {}
         if self.lifted is not None:
             clutter = {"aimed": self.aimed, "lifted": list(self.lifted), "judged": self.judged}
+            if self.reach_error_m is not None:
+                clutter["reach_error_m"] = round(self.reach_error_m, 4)
         return {
             "cause": self.cause,
             "arm": self.arm,
@@ -253,6 +257,7 @@ def _grasp_from_above(scene, arm: str, position, rotation, before: _Before) -> O
             touched_table.append(True)
 
     error = _move(scene, arm, position, rotation, steps=20, settle=60, watch=watch)
+    outcome.reach_error_m = float(error)
     aimed = before.aimed
     pushed = float(np.linalg.norm((_positions(scene, before)[aimed] - before.positions[aimed])[:2]))
     if touched_table:
