@@ -17,12 +17,10 @@ from __future__ import annotations
 import sys
 
 import mujoco
-from tuning_tables import tuning_tables  # studies/tuning_tables.py, the script's own folder
+from tuning_tables import clear_tables  # studies/tuning_tables.py, the script's own folder
 
-import clients.baxter_sim.clutter as clutter
 from clients.baxter_sim.scene import BaxterScene
 from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy
 
 ATTEMPTS = 4
 #: What the probe prints of the answered grasp's checks.
@@ -80,12 +78,7 @@ def main(seeds: list[int]) -> None:
         return outcome
 
     BaxterScene.step, BaxterScene.execute, GraspClient.grasp = recording_step, recording_execute, recording_ask
-    with tuning_tables(seeds) as (client, scene):
-        for seed in seeds:
-            print(f"table {seed}", flush=True)
-            table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
-            print(f"  objects {[spec.kind for spec in scene.object_specs]}; attempts "
-                  f"{[(a.kind, a.cause) for a in table.attempts]}", flush=True)  # fmt: skip
+    clear_tables(seeds, ATTEMPTS)
 
 
 if __name__ == "__main__":

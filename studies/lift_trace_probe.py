@@ -18,13 +18,11 @@ import sys
 
 import mujoco
 import numpy as np
-from tuning_tables import tuning_tables  # studies/tuning_tables.py, the script's own folder
+from tuning_tables import clear_tables  # studies/tuning_tables.py, the script's own folder
 
-import clients.baxter_sim.clutter as clutter
 import clients.baxter_sim.grasping as grasping
 from clients.baxter_sim.scene import BaxterScene
 from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy
 
 ATTEMPTS = 4
 #: robosuite's Rethink finger joints, open: the left at +this many metres, the right at −this; each closes towards
@@ -115,12 +113,7 @@ def main(seeds: list[int]) -> None:
 
     grasping._move, grasping._grasp_from_above, BaxterScene.step = watched_move, watched_grasp, recording_step
     GraspClient.grasp = recording_ask
-    with tuning_tables(seeds) as (client, scene):
-        for seed in seeds:
-            print(f"table {seed}", flush=True)
-            table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=ATTEMPTS)
-            print(f"  objects {[spec.kind for spec in scene.object_specs]}; attempts "
-                  f"{[(a.kind, a.cause) for a in table.attempts]}", flush=True)  # fmt: skip
+    clear_tables(seeds, ATTEMPTS)
 
 
 if __name__ == "__main__":

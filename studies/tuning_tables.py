@@ -1,8 +1,8 @@
 """What the simulator probes share: tuning seeds only, and one service with one scene of cluttered tables.
 
 The probes (``stall_probe.py``, ``slip_probe.py``, ``grasp_height_probe.py``, ``lift_trace_probe.py``,
-``touching_answer_probe.py``) run in the simulator's venv and import this module as a sibling (the script's own
-folder is on ``sys.path``).
+``touching_answer_probe.py``, ``collision_probe.py``) run in the simulator's venv and import this module as a
+sibling (the script's own folder is on ``sys.path``).
 """
 
 from __future__ import annotations
@@ -10,10 +10,11 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
+from clients.baxter_sim import clutter
 from clients.baxter_sim.scene import BaxterScene
 from clients.baxter_sim.tune import TUNING_SEEDS
 from clients.grasp_client import GraspClient
-from clients.robot_client import spawned_service
+from clients.robot_client import PollPolicy, spawned_service
 
 #: Objects on each probed table.
 OBJECTS = 3
@@ -38,3 +39,15 @@ def tuning_tables(seeds: Sequence[int], objects: int = OBJECTS) -> Iterator[tupl
             yield GraspClient(url, timeout=60.0), scene
         finally:
             scene.close()
+
+
+def clear_tables(seeds: Sequence[int], attempts: int) -> None:
+    """Clear each of ``seeds``' tables with the client's defaults, at most ``attempts`` attempts each (in one
+    :func:`tuning_tables`), printing ``table SEED`` before and its objects and attempts after, to stdout: the
+    probes that watch the simulator while a table is cleared (their hooks installed first)."""
+    with tuning_tables(seeds) as (client, scene):
+        for seed in seeds:
+            print(f"table {seed}", flush=True)
+            table = clutter.clear_table(scene, client, seed, PollPolicy(), max_attempts=attempts)
+            print(f"  objects {[spec.kind for spec in scene.object_specs]}; attempts "
+                  f"{[(a.kind, a.cause) for a in table.attempts]}", flush=True)  # fmt: skip
