@@ -3,8 +3,8 @@
     python studies/clutter_collisions.py SUMMARY_CLUTTER_JSON [...]
 
 The simulator's judge (:func:`clients.baxter_sim.grasping._disturbed`) calls an attempt a collision when a
-neighbour's up axis tilted more than 30° on the way down. A lemon has no up to keep. Prints, per summary, a Markdown
-row: the lifted attempts, the collisions, and those whose detail names a lemon knocked over.
+neighbour's up axis tilted more than ``KNOCKED_OVER_DEG`` on the way down. A lemon has no up to keep. Prints, per
+summary, a Markdown row: the lifted attempts, the collisions, and those whose detail names a lemon knocked over.
 """
 
 from __future__ import annotations

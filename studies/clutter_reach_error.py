@@ -2,10 +2,11 @@
 
     python studies/clutter_reach_error.py SUMMARY_CLUTTER_JSON [...]
 
-The simulated robot's arm tracks its target to within a tolerance (``clients.baxter_sim.grasping``, 2 cm, past
-which the attempt is ``unreachable``); each clutter attempt records the error left after the descent
-(``reach_error_m``, from the stop that added it on). Prints, per outcome over all the summaries, the attempts with
-a recorded error, its median and largest, and how many were over 5 mm and over 10 mm (millimetres).
+The simulated robot's arm tracks its target to within a tolerance (``clients.baxter_sim.grasping``'s
+``REACH_TOLERANCE_M``, past which the attempt is ``unreachable``); each clutter attempt records the error left
+after the descent (``reach_error_m``, from the stop that added it on). Prints, per outcome over all the summaries,
+the attempts with a recorded error, its median and largest, and how many were over 5 mm and over 10 mm
+(millimetres).
 """
 
 from __future__ import annotations

@@ -17,10 +17,9 @@ from __future__ import annotations
 import sys
 
 import mujoco
-from tuning_tables import clear_tables  # studies/tuning_tables.py, the script's own folder
+from tuning_tables import clear_tables, recorded_answers  # studies/tuning_tables.py, the script's own folder
 
 from clients.baxter_sim.scene import BaxterScene
-from clients.grasp_client import GraspClient
 
 ATTEMPTS = 4
 #: What the probe prints of the answered grasp's checks.
@@ -35,15 +34,10 @@ def _object_of_body(scene: BaxterScene) -> dict[int, int]:
 
 
 def main(seeds: list[int]) -> None:
-    step, ask, execute = BaxterScene.step, GraspClient.grasp, BaxterScene.execute
-    answers: list = []
+    step, execute = BaxterScene.step, BaxterScene.execute
+    answers = recorded_answers()
     touches: dict[int, list[tuple[str, float]]] = {}
     state: dict[str, object] = {"bodies": {}}
-
-    def recording_ask(self, *args, **kwargs):
-        result = ask(self, *args, **kwargs)
-        answers.append(result.best)
-        return result
 
     def recording_step(scene: BaxterScene) -> None:
         step(scene)
@@ -77,7 +71,7 @@ def main(seeds: list[int]) -> None:
                   f"{(grip - centres[k]) * 100:+.1f} cm above its centre; all {names}", flush=True)  # fmt: skip
         return outcome
 
-    BaxterScene.step, BaxterScene.execute, GraspClient.grasp = recording_step, recording_execute, recording_ask
+    BaxterScene.step, BaxterScene.execute = recording_step, recording_execute
     clear_tables(seeds, ATTEMPTS)
 
 

@@ -18,11 +18,10 @@ import sys
 
 import mujoco
 import numpy as np
-from tuning_tables import clear_tables  # studies/tuning_tables.py, the script's own folder
+from tuning_tables import clear_tables, recorded_answers  # studies/tuning_tables.py, the script's own folder
 
 import clients.baxter_sim.grasping as grasping
 from clients.baxter_sim.scene import BaxterScene
-from clients.grasp_client import GraspClient
 
 ATTEMPTS = 4
 #: robosuite's Rethink finger joints, open: the left at +this many metres, the right at −this; each closes towards
@@ -57,13 +56,8 @@ def _finger_state(scene: BaxterScene, arm: str) -> tuple[float, float, float, fl
 
 
 def main(seeds: list[int]) -> None:
-    move, grasp_from_above, step, ask = grasping._move, grasping._grasp_from_above, BaxterScene.step, GraspClient.grasp
-    answers: list = []
-
-    def recording_ask(self, *args, **kwargs):
-        result = ask(self, *args, **kwargs)
-        answers.append(result.best)
-        return result
+    move, grasp_from_above, step = grasping._move, grasping._grasp_from_above, BaxterScene.step
+    answers = recorded_answers()
 
     trace: list[tuple[float, ...]] = []
     state: dict[str, object] = {"arm": None, "start": None}
@@ -112,7 +106,6 @@ def main(seeds: list[int]) -> None:
         return outcome
 
     grasping._move, grasping._grasp_from_above, BaxterScene.step = watched_move, watched_grasp, recording_step
-    GraspClient.grasp = recording_ask
     clear_tables(seeds, ATTEMPTS)
 
 

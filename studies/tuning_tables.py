@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from typing import Any
 
 from clients.baxter_sim import clutter
 from clients.baxter_sim.scene import BaxterScene
@@ -39,6 +40,21 @@ def tuning_tables(seeds: Sequence[int], objects: int = OBJECTS) -> Iterator[tupl
             yield GraspClient(url, timeout=60.0), scene
         finally:
             scene.close()
+
+
+def recorded_answers() -> list[Any]:
+    """Every grasp the client's :meth:`GraspClient.grasp` answers from now on, its best as the client reads it
+    (appended as each answer comes; the method is wrapped in place, for a probe's one run)."""
+    answers: list[Any] = []
+    ask = GraspClient.grasp
+
+    def recording_ask(self: GraspClient, *args: Any, **kwargs: Any) -> Any:
+        result = ask(self, *args, **kwargs)
+        answers.append(result.best)
+        return result
+
+    GraspClient.grasp = recording_ask  # type: ignore[method-assign]
+    return answers
 
 
 def clear_tables(seeds: Sequence[int], attempts: int) -> None:

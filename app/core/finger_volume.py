@@ -135,13 +135,19 @@ def finger_volume_clearance(
     rows, s, t, height = pairs.rows, pairs.s, np.abs(pairs.t), pairs.height
     between = (np.abs(s) <= widths_m[rows] / 2) & (t <= top_half)
     top = grouped_percentile(height[between], rows[between], m, 95.0)
-    tip = np.maximum(top - fingers.grasp_depth_m, fingers.tip_clearance_m)
+    tip = fingertip_heights(top, fingers.grasp_depth_m, fingers.tip_clearance_m)
     above = np.nan_to_num(tip, nan=np.inf)[rows] + fingers.obstacle_height_m
     obstacle = (t <= fingers.plate_width_m / 2) & (height > above)
     beyond = np.abs(s[obstacle]) - half  # < 0 between the fingers, 0..thickness inside one
     clearance = np.full(m, np.inf)
     np.minimum.at(clearance, rows[obstacle], np.maximum(-beyond, beyond - fingers.thickness_m))
     return clearance, top
+
+
+def fingertip_heights(top_m: NDArray[np.float64], grasp_depth_m: float, tip_clearance_m: float) -> NDArray[np.float64]:
+    """The fingertips' heights (metres above the support) for objects' tops ``top_m``: ``grasp_depth_m`` below the
+    top, never lower than ``tip_clearance_m`` (NaN where the top is)."""
+    return np.maximum(top_m - grasp_depth_m, tip_clearance_m)
 
 
 def grouped_percentile(values: NDArray[np.float64], groups: NDArray[np.intp], m: int, q: float) -> NDArray[np.float64]:

@@ -57,7 +57,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.finger_volume import MAX_POINTS, FingerGeometry, ObjectCloud, finger_volume_clearance
+from app.core.finger_volume import (
+    MAX_POINTS,
+    FingerGeometry,
+    ObjectCloud,
+    finger_volume_clearance,
+    fingertip_heights,
+)
 from app.core.gripper import Gripper
 from app.core.plate_edge import edge_margins
 from app.core.rgbd import RGBDFrame
@@ -307,7 +313,7 @@ def _check_many(
     own = profile.on_object & finite & in_run[:, None, :]
     top = _row_percentile(heights, own, 95.0)
     finger = config.grasp_depth_m if gripper is None or gripper.finger_depth_m is None else gripper.finger_depth_m
-    tip = np.maximum(top - min(config.grasp_depth_m, finger), config.tip_clearance_m)
+    tip = fingertip_heights(top, min(config.grasp_depth_m, finger), config.tip_clearance_m)
     slab = own & (heights >= tip[:, None, None])
     closing = np.stack([np.cos(params[:, 2]), np.sin(params[:, 2]), np.zeros(m)], axis=1)
     axis = closing - (closing @ scene.up)[:, None] * scene.up
@@ -450,14 +456,15 @@ def _finger_volume(
     clearance, top = finger_volume_clearance(scene.cloud, grasp_points, axis, width, fingers)
     if not config.unseen:
         return clearance, np.full(len(clearance), np.nan)
-    frame = scene.frame
-    assert frame.depth_m is not None
-    hidden_by = neighbours if neighbours is not None else np.zeros(frame.shape, dtype=bool)
-    view = DepthView(frame.depth_m, k, hidden_by)
-    tips = np.maximum(np.nan_to_num(top, nan=0.0) - fingers.grasp_depth_m, fingers.tip_clearance_m)
-    unseen = unseen_shares(
-        view, scene.up, scene.origin_height, grasp_points, axis, tips, fingers, finger, config.unseen_tolerance_m
-    )
+    if neighbours is None:  # no other object in the frame: nothing hides a finger
+        unseen = np.zeros(len(clearance))
+    else:
+        assert scene.frame.depth_m is not None
+        view = DepthView(scene.frame.depth_m, k, neighbours)
+        tips = fingertip_heights(np.nan_to_num(top, nan=0.0), fingers.grasp_depth_m, fingers.tip_clearance_m)
+        unseen = unseen_shares(
+            view, scene.up, scene.origin_height, grasp_points, axis, tips, fingers, finger, config.unseen_tolerance_m
+        )
     return clearance, np.where(np.isfinite(top), unseen, np.nan)
 
 

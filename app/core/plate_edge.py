@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.finger_volume import TOP_HALF_ACROSS_M, NearPairs, ObjectCloud, grouped_percentile
+from app.core.finger_volume import TOP_HALF_ACROSS_M, NearPairs, ObjectCloud, fingertip_heights, grouped_percentile
 
 #: How far across the closing axis (metres, each side of the centre line) the object's extent is looked for:
 #: beyond it the margin reads as this far, enough to tell a plate well inside from one near an edge.
@@ -58,7 +58,7 @@ def edge_margins(
     between = (np.abs(s) <= half[rows]) & (np.abs(t) <= EDGE_REACH_M)
     centre_line = between & (np.abs(t) <= max(plate_width_m / 2, TOP_HALF_ACROSS_M))
     top = grouped_percentile(height[centre_line], rows[centre_line], m, 95.0)
-    tip = np.maximum(top - grasp_depth_m, tip_clearance_m)
+    tip = fingertip_heights(top, grasp_depth_m, tip_clearance_m)
     closed_on = between & (height >= np.nan_to_num(tip, nan=np.inf)[rows])
     high = np.full(m, -np.inf)
     low = np.full(m, np.inf)

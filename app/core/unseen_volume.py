@@ -76,8 +76,8 @@ def unseen_shares(
     closing axes ``axes`` (m, 3, unit, perpendicular to ``up``), camera optical frame, with its fingertips at
     heights ``tips_m`` (m,) metres above the support (a sample with no finite place counts as seen)."""
     m = grasp_points.shape[0]
-    if m == 0 or not view.hidden_by.any():
-        return np.zeros(m)
+    if m == 0:
+        return np.zeros(0)
     offsets = finger_samples(fingers, finger_length_m)  # (k, 3)
     across = np.cross(up, axes)
     lift = tips_m - (grasp_points @ up - origin_height)  # from the grasp point's height to the fingertips'
