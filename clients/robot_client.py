@@ -50,6 +50,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
+from clients.baxter_sim.scene import FINGER_RANGES
 from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
 from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
 from clients.grasp_results import Grasp
@@ -62,10 +63,25 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 #: ranges overlap, ±0.0115 m: the pads stand 0.0134–0.0596 m apart, not the 0.0145–0.079 m of the joints' range
 #: that the ``rethink_electric`` preset takes (``clients/baxter_sim/selfcheck.py`` measures it; a test holds it).
 SIM_GRIPPER = '{"max_opening_m": 0.0596, "plate_width_m": 0.008, "finger_depth_m": 0.075, "min_opening_m": 0.0134}'
+#: The same gripper with each finger given its own joint's control range (``--finger-ranges joints``,
+#: :data:`clients.baxter_sim.scene.FINGER_RANGES`; the self-check measures it too): the pads stand 0.0144–0.0786 m
+#: apart, about the ``rethink_electric`` preset's span.
+SIM_GRIPPER_JOINT_RANGES = (
+    '{"max_opening_m": 0.0786, "plate_width_m": 0.008, "finger_depth_m": 0.075, "min_opening_m": 0.0144}'
+)
 #: What every request sends unless ``--gripper`` says otherwise: the gripper this robot has. The default model's
 #: execution stage (v0009) was fitted on tries made with it (``reports/studies/true_span/``).
 GRIPPER = SIM_GRIPPER
 SELECTIONS = ("robot", "service", "legacy")
+
+
+def sim_gripper(finger_ranges: str) -> str:
+    """The gripper JSON the simulated Baxter sends by default: what its fingers span under ``finger_ranges``."""
+    if finger_ranges not in FINGER_RANGES:
+        raise ValueError(f"finger_ranges must be one of {FINGER_RANGES}, got {finger_ranges!r}")
+    return SIM_GRIPPER_JOINT_RANGES if finger_ranges == "joints" else SIM_GRIPPER
+
+
 #: Rectangles asked for when the robot chooses: the service's top probabilities on one object differ by a percent
 #: or two, so its top 20 hold several positions and angles to choose from.
 ROBOT_TOP_K = 20
@@ -471,9 +487,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--separate-touching", action="store_true", help="ask the service to split objects that touch")
     parser.add_argument(
         "--gripper",
-        default=GRIPPER,
+        default=None,
         help="the gripper sent with every request: a preset name (e.g. rethink_electric) or the service's JSON; "
-        f"default '{GRIPPER}', what the simulated Baxter's fingers reach",
+        f"default what the simulated Baxter's fingers reach: '{GRIPPER}', or with --finger-ranges joints "
+        f"'{SIM_GRIPPER_JOINT_RANGES}'",
+    )
+    parser.add_argument(
+        "--finger-ranges",
+        choices=FINGER_RANGES,
+        default="robosuite",
+        help="robosuite (default): the simulated fingers' actuators as robosuite ranges them (each the other "
+        "finger's range: 1.34-5.96 cm); joints: each its own joint's range (1.44-7.86 cm, Baxter's span)",
     )
     parser.add_argument(
         "--exclude-failed",
@@ -486,6 +510,7 @@ def main(argv: list[str] | None = None) -> int:
     if clutter and args.selection not in (None, "service"):
         parser.error("a table of several objects executes the service's own pose: --selection service")
     args.selection = args.selection or "service"
+    args.gripper = args.gripper or sim_gripper(args.finger_ranges)
     policy = PollPolicy(polls=args.polls, min_probability=args.min_probability, floor=args.floor)
     seeds = list(range(args.seed, args.seed + args.episodes))
     top_k = args.top_k or (ROBOT_TOP_K if args.selection in ("robot", "legacy") else 1)
@@ -495,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
 
     with spawned_service() if args.spawn_service else _given(args.service) as url:
         client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
-        scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene)
+        scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene, finger_ranges=args.finger_ranges)
         try:
             if clutter:
                 tables = run_tables(
@@ -532,6 +557,7 @@ def main(argv: list[str] | None = None) -> int:
         "service": url if not args.spawn_service else "spawned",
         "model": model,
         "gripper": args.gripper,
+        "finger_ranges": args.finger_ranges,
         "selection": args.selection,
         "top_k": top_k,
         "poll_policy": policy.__dict__,

@@ -38,3 +38,20 @@ def test_the_clutter_collisions_count_reproduces_its_committed_output() -> None:
         check=True,
     )
     assert done.stdout == expected
+
+
+def test_the_clutter_first_tries_tally_reproduces_its_committed_output() -> None:
+    """The plan of ``reports/studies/baxter_span/`` cites this tally; its first line is the command that made it."""
+    committed = (ROOT / "reports" / "studies" / "baxter_span" / "first_tries_v0009.txt").read_text()
+    command, expected = committed.split("\n", 1)
+    summaries = command.split("studies/clutter_first_tries.py ", 1)[1].split()
+    assert len(summaries) == 6 and "first try: 473/531 = 89.1%" in expected
+    done = subprocess.run(
+        [sys.executable, "studies/clutter_first_tries.py", *summaries],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"PYTHONPATH": str(ROOT)},
+    )
+    assert done.stdout == expected

@@ -59,11 +59,12 @@ import numpy as np
 from tqdm import tqdm
 
 from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
+from clients.baxter_sim.scene import FINGER_RANGES
 from clients.errors import GraspClientError
 from clients.grasp_client import GraspClient, RetryPolicy
 from clients.grasp_results import Grasp, GraspResult
 from clients.grasp_selection import TableView, as_drawn
-from clients.robot_client import GRIPPER
+from clients.robot_client import GRIPPER, sim_gripper
 
 #: Seeds below this would name samples as Cornell's own (pcd0100–pcd1034) and include the tuning seeds.
 MIN_SEED = 1100
@@ -357,11 +358,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--gripper",
-        default=GRIPPER,
+        default=None,
         help="the gripper each request sends: a preset (e.g. rethink_electric, as the forest's trials were made) or "
-        "the service's JSON; default the robot client's, the simulated fingers' true span",
+        "the service's JSON; default the robot client's, the simulated fingers' true span (under --finger-ranges)",
+    )
+    parser.add_argument(
+        "--finger-ranges",
+        choices=FINGER_RANGES,
+        default="robosuite",
+        help="the simulated fingers' actuator ranges, as the robot client takes them (clients/baxter_sim/scene.py)",
     )
     args = parser.parse_args(argv)
+    args.gripper = args.gripper or sim_gripper(args.finger_ranges)
     seeds = list(range(args.seed, args.seed + args.episodes))
     try:
         check_seeds(seeds)
@@ -386,10 +394,11 @@ def main(argv: list[str] | None = None) -> int:
             "pick": args.pick,
             "asked_top_k": ASKED,
             "gripper": args.gripper,
+            "finger_ranges": args.finger_ranges,
             "service": model,
             **({"objects_per_scene": args.objects_per_scene} if args.objects_per_scene > 1 else {}),
         }
-        scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene)
+        scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene, finger_ranges=args.finger_ranges)
         try:
             counts = collect(
                 scene,

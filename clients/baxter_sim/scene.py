@@ -198,6 +198,13 @@ def nearest_symmetric(closing_xy: NDArray[np.float64], current: NDArray[np.float
     return options[int(np.argmin(angles))]
 
 
+#: How the fingers' actuators are ranged: ``robosuite`` as its ``rethink_gripper.xml`` has them (each finger the
+#: other's control range: the pads span 1.34–5.96 cm, the simulator every reported run used), or ``joints`` (each
+#: its own joint's range: 1.44–7.86 cm, the span of Baxter's electric gripper that the ``rethink_electric`` preset
+#: and the objects' sizes (:mod:`.objects`) take).
+FINGER_RANGES = ("robosuite", "joints")
+
+
 class BaxterScene:
     """Baxter (both arms, Rethink electric grippers) at robosuite's table, with ``objects_per_scene`` objects
     drawn from ``seed`` (one by default).
@@ -210,12 +217,21 @@ class BaxterScene:
     """
 
     def __init__(
-        self, seed: int, *, objects_per_scene: int = 1, width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT
+        self,
+        seed: int,
+        *,
+        objects_per_scene: int = 1,
+        width: int = IMAGE_WIDTH,
+        height: int = IMAGE_HEIGHT,
+        finger_ranges: str = "robosuite",
     ) -> None:
         from robosuite.controllers import load_composite_controller_config
 
         if not 1 <= objects_per_scene <= MAX_OBJECTS_PER_SCENE:
             raise ValueError(f"objects_per_scene must be in 1..{MAX_OBJECTS_PER_SCENE}, got {objects_per_scene}")
+        if finger_ranges not in FINGER_RANGES:
+            raise ValueError(f"finger_ranges must be one of {FINGER_RANGES}, got {finger_ranges!r}")
+        self.finger_ranges = finger_ranges
 
         config = load_composite_controller_config(robot="Baxter")
         for arm in ("right", "left"):
@@ -267,6 +283,8 @@ class BaxterScene:
         # and the process grew episode by episode (the summary's rss_mb). Collected here, every episode.
         gc.collect()
         robot = self.env.robots[0]
+        if self.finger_ranges == "joints":
+            self._give_fingers_their_joint_ranges()
         self.gripper_models = robot.gripper
         self.object = self.env.cube
         self.object_body_id = self.env.cube_body_id
@@ -287,6 +305,21 @@ class BaxterScene:
         self.hold(10)  # the object settles on the table
         self.last_capture: Capture | None = None
         return self.env.object_spec
+
+    def _give_fingers_their_joint_ranges(self) -> None:
+        """Each finger's position actuator given its own joint's range (``finger_ranges="joints"``): robosuite's
+        ``rethink_gripper.xml`` gives each the other finger's, so the pads open to where the two ranges overlap.
+        The model is rebuilt at every reset, and robosuite's gripper controller keeps its own copy of the ranges,
+        so both are set here, after each reset."""
+        model = self.env.sim.model
+        robot = self.env.robots[0]
+        for arm in ("right", "left"):
+            actuators = robot._ref_joint_gripper_actuator_indexes[arm]
+            for actuator in actuators:
+                model.actuator_ctrlrange[actuator] = model.jnt_range[model.actuator_trnid[actuator, 0]]
+            controller = robot.part_controllers[robot.get_gripper_name(arm)]
+            controller.actuator_min = model.actuator_ctrlrange[actuators, 0].copy()
+            controller.actuator_max = model.actuator_ctrlrange[actuators, 1].copy()
 
     @property
     def object_spec(self) -> ObjectSpec:

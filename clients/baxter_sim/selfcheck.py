@@ -13,7 +13,7 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from clients.baxter_sim.scene import TABLE_TOP_Z, BaxterScene
+from clients.baxter_sim.scene import FINGER_RANGES, TABLE_TOP_Z, BaxterScene
 
 
 def project(scene: BaxterScene, capture, point_world) -> tuple[float, float]:
@@ -49,9 +49,9 @@ def pad_span_m(scene: BaxterScene, arm: str, action: float, steps: int = 60) -> 
     return float(centres - model.geom_size[pads[0]][1] - model.geom_size[pads[1]][1])
 
 
-def check(seed: int) -> dict[str, object]:
+def check(seed: int, finger_ranges: str = "robosuite") -> dict[str, object]:
     start = time.perf_counter()
-    with BaxterScene(seed) as scene:
+    with BaxterScene(seed, finger_ranges=finger_ranges) as scene:
         built_s = time.perf_counter() - start
         capture = scene.capture()
         mask = scene.segmentation() == scene.object_body_id
@@ -97,8 +97,9 @@ def check(seed: int) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m clients.baxter_sim.selfcheck")
     parser.add_argument("--seed", type=int, default=1003)
+    parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default="robosuite")
     args = parser.parse_args(argv)
-    print(json.dumps(check(args.seed)))
+    print(json.dumps(check(args.seed, args.finger_ranges)))
     return 0
 
 

@@ -80,6 +80,22 @@ def test_the_fingers_span_what_the_robot_client_says_they_do(selfcheck: dict) ->
     assert Gripper.preset("rethink_electric").max_opening_m - selfcheck["pad_span_m"]["open"] > 0.015
 
 
+def test_fingers_given_their_own_joint_ranges_span_what_the_client_says() -> None:
+    """``--finger-ranges joints``: each finger's actuator ranged as its own joint, the pads open as far as Baxter's
+    electric gripper does (about the ``rethink_electric`` preset), and a grasp at the true pose still lifts."""
+    from app.core.gripper import Gripper
+    from clients.robot_client import SIM_GRIPPER, SIM_GRIPPER_JOINT_RANGES
+
+    done = _run_in_sim_venv("clients.baxter_sim.selfcheck", "--seed", "1003", "--finger-ranges", "joints")
+    check = json.loads(done.stdout.strip().splitlines()[-1])
+    joints = json.loads(SIM_GRIPPER_JOINT_RANGES)
+    assert check["pad_span_m"]["open"] == pytest.approx(joints["max_opening_m"], abs=0.001)
+    assert check["pad_span_m"]["closed"] == pytest.approx(joints["min_opening_m"], abs=0.001)
+    assert check["pad_span_m"]["open"] - json.loads(SIM_GRIPPER)["max_opening_m"] > 0.015
+    assert Gripper.preset("rethink_electric").max_opening_m == pytest.approx(check["pad_span_m"]["open"], abs=0.002)
+    assert check["outcome"]["cause"] == "success", check["outcome"]
+
+
 def test_one_collected_seed_reads_back_as_a_labelled_frame(tmp_path: Path) -> None:
     """The real loop: the service on its default model, the sim trying 2 rectangles of seed 1100, the folder read
     by the training job's Cornell reader with every tried rectangle in ``cpos`` or ``cneg``."""

@@ -147,6 +147,18 @@ def test_the_request_carries_intrinsics_camera_to_base_and_the_baxter_gripper() 
     assert b'name="depth_kind"\r\n\r\nz' in body
 
 
+def test_the_sim_gripper_follows_the_finger_ranges() -> None:
+    """``--finger-ranges joints`` sends the span the fingers then reach (the sim's self-check measures both)."""
+    from app.core.gripper import parse_gripper
+    from clients.robot_client import GRIPPER, sim_gripper
+
+    assert sim_gripper("robosuite") == GRIPPER
+    joints = parse_gripper(sim_gripper("joints"))
+    assert joints is not None and (joints.min_opening_m, joints.max_opening_m) == (0.0144, 0.0786)
+    with pytest.raises(ValueError, match="finger_ranges"):
+        sim_gripper("swapped")
+
+
 def test_another_gripper_is_sent_as_given() -> None:
     """``--gripper rethink_electric``: a preset name reaches the service as it is."""
     client, seen = service([(200, answer())])
