@@ -14,8 +14,9 @@ re-centres its grasps on the object, checks them against the gripper and vetoes 
 demo client's earlier re-ranking of the top-k by its own centring rule (:mod:`clients.legacy_selection`), kept as
 the baseline the service's ranking is compared with.
 
-While the service is down, finds no object, answers without a pose, or gives a probability below
-``--min-probability``, the client waits and polls again with a bounded exponential backoff (:class:`PollPolicy`);
+While the service is down, finds no object, answers without a pose or with every candidate vetoed for the gripper
+(its best's ``checks.vetoed``: a robot does not execute what the service says it cannot), or gives a probability
+below ``--min-probability``, the client waits and polls again with a bounded exponential backoff (:class:`PollPolicy`);
 after the last poll the episode is a ``no_detection``. No service error ends the run. Per episode: a log line, a
 PNG of the camera frame with the chosen rectangle and one after the lift; at the end ``summary.json`` (success
 rate with a 95 % Wilson interval, failures by cause and by object kind, p50 grasp latency, the selection used, the
@@ -214,8 +215,11 @@ def poll(
         except GraspClientError as error:  # a 5xx or a malformed answer: the next poll may do better
             waits.append(f"service error: {error}")
         else:
+            vetoed = (answer.best.checks or {}).get("vetoed")
             if answer.pose_base is None:
                 waits.append(f"no pose ({answer.pose_unavailable_reason})")
+            elif vetoed:  # the service answers a vetoed grasp only when it vetoed every candidate
+                waits.append(f"every candidate vetoed ({vetoed})")
             elif policy.probability(answer.best) < policy.min_probability:
                 waits.append(f"probability {policy.probability(answer.best):.3f} < {policy.min_probability}")
             else:

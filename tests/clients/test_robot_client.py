@@ -48,6 +48,12 @@ def answer(probability: float = 0.6, pose: bool = True) -> dict:
     }
 
 
+def vetoed(body: dict, reason: str = "fingers: no room") -> dict:
+    """``body`` with its best grasp vetoed, as the service answers when it vetoed every candidate."""
+    best = {**body["best"], "checks": {"vetoed": reason, "skipped": {}}}
+    return {**body, "best": best, "grasps": [best]}
+
+
 @dataclass
 class Outcome:
     cause: str
@@ -111,6 +117,8 @@ DOWN = httpx.ConnectError("refused")
         ([NO_OBJECT, (200, answer())], "success", 2, ["no object found"]),
         ([(200, answer(0.01)), (200, answer(0.5))], "success", 2, ["probability 0.010 < 0.05"]),
         ([(200, answer(pose=False)), (200, answer())], "success", 2, ["no pose (no depth)"]),
+        ([(200, vetoed(answer()))] * 4, "no_detection", 4, ["every candidate vetoed (fingers: no room)"] * 4),
+        ([(200, vetoed(answer())), (200, answer())], "success", 2, ["every candidate vetoed"]),
         ([(500, {"detail": "boom", "code": "internal_error"}), (200, answer())], "success", 2, ["service error"]),
         ([(200, {"not": "an answer"}), (200, answer())], "success", 2, ["service error"]),
         ([NO_OBJECT] * 4, "no_detection", 4, ["no object found"] * 4),
