@@ -11,12 +11,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def study_output(script: str, *args: str) -> str:
+    """What ``studies/script args…`` prints, run from the repository's root (it must exit 0)."""
+    done = subprocess.run(
+        [sys.executable, f"studies/{script}", *args], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    return done.stdout
+
+
 def test_the_learning_curve_fit_reproduces_its_committed_output() -> None:
     expected = ROOT / "reports" / "studies" / "refine" / "learning_curve_output.txt"
-    done = subprocess.run(
-        [sys.executable, "studies/learning_curve_fit.py"], cwd=ROOT, capture_output=True, text=True, check=True
-    )
-    assert done.stdout == expected.read_text()
+    assert study_output("learning_curve_fit.py") == expected.read_text()
 
 
 @pytest.mark.parametrize("script", ["learning_curve.py", "executable_cv.py"])
@@ -30,14 +35,7 @@ def test_the_clutter_collisions_count_reproduces_its_committed_output() -> None:
     expected = (ROOT / "reports" / "studies" / "collision_probe" / "clutter_collisions.md").read_text()
     summaries = [line.split("`")[1] for line in expected.splitlines() if line.startswith("| `")]
     assert len(summaries) >= 17
-    done = subprocess.run(
-        [sys.executable, "studies/clutter_collisions.py", *summaries],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    assert done.stdout == expected
+    assert study_output("clutter_collisions.py", *summaries) == expected
 
 
 def test_the_clutter_first_tries_tally_reproduces_its_committed_output() -> None:
@@ -46,12 +44,4 @@ def test_the_clutter_first_tries_tally_reproduces_its_committed_output() -> None
     command, expected = committed.split("\n", 1)
     summaries = command.split("studies/clutter_first_tries.py ", 1)[1].split()
     assert len(summaries) == 6 and "first try: 473/531 = 89.1%" in expected
-    done = subprocess.run(
-        [sys.executable, "studies/clutter_first_tries.py", *summaries],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-        env={"PYTHONPATH": str(ROOT)},
-    )
-    assert done.stdout == expected
+    assert study_output("clutter_first_tries.py", *summaries) == expected
