@@ -280,11 +280,13 @@ def collect(
     pick: str = "best",
     gripper: str = GRIPPER,
     objects_per_scene: int = 1,
+    separate_touching: bool = False,
 ) -> dict[str, Any]:
     """Try ``tries`` rectangles per seed, picked by ``pick`` (skipping seeds already in ``out``) and write the
     dataset; returns the folder's counts (:func:`write_index`), ``{}`` when it holds no frame. ``gripper``: the
     preset name or JSON each request sends; ``objects_per_scene`` above 1: ``scene`` is a cluttered table of that
-    many objects (see the module docstring)."""
+    many objects (see the module docstring); ``separate_touching``: each request asks the service to split the
+    objects that touch (as ``clients.robot_client --separate-touching`` does)."""
     check_seeds(seeds)
     out.mkdir(parents=True, exist_ok=True)
     skipped = done_seeds(out)
@@ -308,6 +310,7 @@ def collect(
                     gripper=gripper,
                     top_k=ASKED,
                     max_objects=several,
+                    separate_touching=separate_touching,
                 )
             except GraspClientError as error:  # no object, or the service failed: this seed has nothing to label
                 tqdm.write(f"seed {seed}: no rectangles ({error})")
@@ -363,6 +366,9 @@ def main(argv: list[str] | None = None) -> int:
         "the service's JSON; default the robot client's, the simulated fingers' true span (under --finger-ranges)",
     )
     parser.add_argument(
+        "--separate-touching", action="store_true", help="ask the service to split objects that touch"
+    )
+    parser.add_argument(
         "--finger-ranges",
         choices=FINGER_RANGES,
         default="robosuite",
@@ -395,6 +401,7 @@ def main(argv: list[str] | None = None) -> int:
             "asked_top_k": ASKED,
             "gripper": args.gripper,
             "finger_ranges": args.finger_ranges,
+            "separate_touching": args.separate_touching,
             "service": model,
             **({"objects_per_scene": args.objects_per_scene} if args.objects_per_scene > 1 else {}),
         }
@@ -410,6 +417,7 @@ def main(argv: list[str] | None = None) -> int:
                 pick=args.pick,
                 gripper=args.gripper,
                 objects_per_scene=args.objects_per_scene,
+                separate_touching=args.separate_touching,
             )
         finally:
             scene.close()

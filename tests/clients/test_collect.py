@@ -234,7 +234,12 @@ def test_a_cluttered_table_is_asked_about_all_its_objects_and_recorded_as_a_tabl
     # One object a seed: the request as it always was, no max_objects.
     asked.clear()
     collect(BlockScene(), client, [2001], tmp_path / "one", tries=1, provenance={})
-    assert b'name="max_objects"' not in asked[0]
+    assert b'name="max_objects"' not in asked[0] and b'name="separate_touching"' not in asked[0]
+    # Asked to split touching objects, every request says so.
+    asked.clear()
+    collect(TableScene(), client, [2002], tmp_path / "split", tries=1, provenance={}, pick="spread",
+            objects_per_scene=3, separate_touching=True)  # fmt: skip
+    assert asked and b'name="separate_touching"\r\n\r\ntrue' in asked[0]
 
 
 def test_a_cluttered_tables_tries_are_execution_trials_only(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
