@@ -365,9 +365,7 @@ def main(argv: list[str] | None = None) -> int:
         help="the gripper each request sends: a preset (e.g. rethink_electric, as the forest's trials were made) or "
         "the service's JSON; default the robot client's, the simulated fingers' true span (under --finger-ranges)",
     )
-    parser.add_argument(
-        "--separate-touching", action="store_true", help="ask the service to split objects that touch"
-    )
+    parser.add_argument("--separate-touching", action="store_true", help="ask the service to split objects that touch")
     parser.add_argument(
         "--finger-ranges",
         choices=FINGER_RANGES,
