@@ -40,7 +40,11 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
     logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
     config = DetectorConfig(
         execution_ranking=settings.execution_ranking,
-        checks=CheckConfig(finger_volume_veto=settings.finger_volume_veto, unseen_veto=settings.unseen_veto),
+        checks=CheckConfig(
+            finger_volume_veto=settings.finger_volume_veto,
+            unseen_veto=settings.unseen_veto,
+            across_offset_veto=settings.across_offset_veto,
+        ),
     )
     detector = GraspDetector(stored.model, config)
     try:

@@ -63,6 +63,12 @@ class ChecksOut(BaseModel):
         "is near a finger.",
         examples=[0.009],
     )
+    across_offset_fraction: float | None = Field(
+        description="How far the grasp's centre line lies from the middle of the object's extent across the closing "
+        "axis, over half that extent: 0 through the middle, 1 at the object's end (above 1: the whole extent to one "
+        "side), read within 5 cm of the line. With a gripper only; null where skipped.",
+        examples=[0.12],
+    )
     unseen_share: float | None = Field(
         description="The share (0-1) of the fingers' volumes that another object hides from the camera: space "
         "the volume check cannot see into, and may be that object's own hidden side. 0 with no other object; null "

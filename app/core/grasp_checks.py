@@ -39,13 +39,19 @@ For each candidate, from its samples' camera-frame points (metres):
   outline of the object, which from above is the sides the pads meet);
 * ``edge_margin_m`` — how far inside the object's edge, across the closing axis, the plates' nearer side is
   (negative: a plate hangs over the edge and the pads squeeze a rim; :mod:`app.core.plate_edge`), from the
-  object's own points wherever the camera sees them; with a gripper only (it needs the plate's width).
+  object's own points wherever the camera sees them; with a gripper only (it needs the plate's width);
+* ``across_offset_fraction`` — from the same points, how far the grasp's centre line lies from the middle of the
+  object's extent across the closing axis, over half that extent: 0 through the middle, 1 at the object's end
+  (:func:`app.core.plate_edge.across_offset_fractions`). On a round section the pads meet the surface at
+  asin(fraction) from square, so past the sine of the friction cone's angle they slide off; on a box, the grip
+  near its end lets it pivot out as the arm rises.
 
 **Vetoes** (physics, no weight): with a gripper, a rectangle with no object between its jaws, an object wider than
 the opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
 (clearance below zero) cannot be executed, nor can one whose fingers' volumes in 3-D hold an object point
 (``CheckConfig.finger_volume_veto``), and, when ``CheckConfig.unseen_veto`` asks, one whose unseen share exceeds
-``unseen_veto_share``. Without a gripper nothing is vetoed; without depth or intrinsics the checks
+``unseen_veto_share``, and, when ``CheckConfig.across_offset_veto`` gives a fraction, one whose
+``across_offset_fraction`` exceeds it. Without a gripper nothing is vetoed; without depth or intrinsics the checks
 in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
 """
 
@@ -65,7 +71,7 @@ from app.core.finger_volume import (
     fingertip_heights,
 )
 from app.core.gripper import Gripper
-from app.core.plate_edge import edge_margins
+from app.core.plate_edge import across_extents, across_offset_fractions
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
 from app.core.unseen_volume import DepthView, unseen_shares
@@ -89,6 +95,7 @@ CHECK_NAMES = (
     "antipodal_deg",
     "centre_offset_m",
     "edge_margin_m",
+    "across_offset_fraction",
     "unseen_share",
 )
 
@@ -104,7 +111,9 @@ class CheckConfig:
     ``edge_margin``: measure the plates' edge margin (:mod:`app.core.plate_edge`; false: not, e.g. to time it);
     ``unseen``: measure the fingers' unseen share (:mod:`app.core.unseen_volume`; false: not, e.g. to time it);
     ``unseen_tolerance_m``: how much nearer than a finger's sample another object's pixel must be to hide it;
-    ``unseen_veto``: veto a grasp whose unseen share exceeds ``unseen_veto_share`` (reported either way)."""
+    ``unseen_veto``: veto a grasp whose unseen share exceeds ``unseen_veto_share`` (reported either way);
+    ``across_offset_veto``: veto a grasp whose ``across_offset_fraction`` exceeds it (``None``: no such veto; the
+    fraction is reported either way)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -119,6 +128,11 @@ class CheckConfig:
     unseen_tolerance_m: float = 0.01
     unseen_veto: bool = False
     unseen_veto_share: float = 0.0
+    across_offset_veto: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.across_offset_veto is not None and not 0 < self.across_offset_veto <= 1:
+            raise ValueError(f"across_offset_veto must be in (0, 1] or None, got {self.across_offset_veto}")
 
 
 @dataclass(frozen=True)
@@ -128,8 +142,10 @@ class GraspCheck:
     jaw) moved onto the object's middle along its closing axis, and ``finger_volume_clearance_m`` the fingers'
     clearance in 3-D (:mod:`app.core.finger_volume`; ``None`` where skipped or no object point is near a finger),
     ``edge_margin_m`` the plates' margin inside the object's edge (:mod:`app.core.plate_edge`; ``None`` where
-    skipped or no point of the object lies between the pads), and ``unseen_share`` the share of the fingers'
-    volumes another object hides (:mod:`app.core.unseen_volume`; ``None`` where the volumes were not checked)."""
+    skipped or no point of the object lies between the pads), ``across_offset_fraction`` where across the object's
+    extent the grasp's centre line lies (0 the middle, 1 the end; ``None`` where the edge margin is), and
+    ``unseen_share`` the share of the fingers' volumes another object hides (:mod:`app.core.unseen_volume`;
+    ``None`` where the volumes were not checked)."""
 
     clearance_m: float | None
     neighbour_clearance_m: float | None
@@ -141,6 +157,7 @@ class GraspCheck:
     finger_volume_clearance_m: float | None = None
     edge_margin_m: float | None = None
     unseen_share: float | None = None
+    across_offset_fraction: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,11 +361,13 @@ def _check_many(
         lateral = centre - scene.top_centroid
         lateral -= (lateral @ scene.up)[:, None] * scene.up
         offset = np.linalg.norm(lateral, axis=1)
-    clearance = neighbour = volume = edge = unseen = None
+    clearance = neighbour = volume = edge = unseen = fraction = None
     if gripper is not None and scene.own is not None:
         depth_m = min(config.grasp_depth_m, finger)
-        edge = edge_margins(scene.own, centre, axis, width, gripper.plate_width_m, depth_m, config.tip_clearance_m)
-        edge = np.where(has_slab, edge, np.nan)
+        plate_m = gripper.plate_width_m
+        high, low = across_extents(scene.own, centre, axis, width, plate_m, depth_m, config.tip_clearance_m)
+        edge = np.where(has_slab, np.minimum(high, -low) - plate_m / 2, np.nan)
+        fraction = np.where(has_slab, across_offset_fractions(high, low), np.nan)
     if gripper is not None:
         obstacles = finite & (heights > tip[:, None, None] + config.obstacle_height_m)
         half = gripper.max_opening_m / 2
@@ -381,6 +400,7 @@ def _check_many(
         in_3d = None if volume is None or not np.isfinite(volume[i]) else float(volume[i])
         inside = None if edge is None or not np.isfinite(edge[i]) else float(edge[i])
         hidden = None if unseen is None or not np.isfinite(unseen[i]) else float(unseen[i])
+        off_middle = None if fraction is None or not np.isfinite(fraction[i]) else float(fraction[i])
         vetoed = None
         if gripper is not None:
             across = f"the object is {width[i] * 100:.1f} cm across"
@@ -395,6 +415,10 @@ def _check_many(
                 vetoed = f"a finger's volume holds an object point, seen in 3-D ({in_3d * 100:.1f} cm)"
             elif config.unseen_veto and hidden is not None and hidden > config.unseen_veto_share:
                 vetoed = f"another object hides {hidden * 100:.0f} % of the fingers' volumes from the camera"
+            elif (limit := config.across_offset_veto) is not None and off_middle is not None and off_middle > limit:
+                vetoed = (
+                    f"the grasp is {off_middle:.2f} of the way from the object's middle to its end (at most {limit:g})"
+                )
         moved = (float(centre_px[i, 0]), float(centre_px[i, 1]))
         checks.append(
             GraspCheck(
@@ -408,6 +432,7 @@ def _check_many(
                 finger_volume_clearance_m=in_3d,
                 edge_margin_m=inside,
                 unseen_share=hidden,
+                across_offset_fraction=off_middle,
             )
         )
     return checks
@@ -499,12 +524,14 @@ class GraspChecker:
             self.skipped.setdefault("neighbour_clearance_m", self.skipped["clearance_m"])
             self.skipped["finger_volume_clearance_m"] = self.skipped["clearance_m"]
             self.skipped["edge_margin_m"] = "no gripper given: the plates' edge margin needs their width"
+            self.skipped["across_offset_fraction"] = "no gripper given: it is measured where the pads close"
             self.skipped["unseen_share"] = self.skipped["clearance_m"]
         if not self.config.finger_volume:
             self.skipped.setdefault("finger_volume_clearance_m", "the fingers' volume check is turned off")
             self.skipped.setdefault("unseen_share", "the fingers' volume check is turned off")
         if not self.config.edge_margin:
             self.skipped.setdefault("edge_margin_m", "the plates' edge margin check is turned off")
+            self.skipped.setdefault("across_offset_fraction", "the plates' edge margin check is turned off")
         if not self.config.unseen:
             self.skipped.setdefault("unseen_share", "the fingers' unseen share is turned off")
         self._scene: _Scene | None = None

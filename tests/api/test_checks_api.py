@@ -58,6 +58,7 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
         assert checks["width_m"] is not None and 0 < checks["width_m"] < 0.3
         assert checks["clearance_m"] is not None and checks["centre_offset_m"] is not None
         assert checks["edge_margin_m"] is not None and -0.05 < checks["edge_margin_m"] <= 0.05
+        assert checks["across_offset_fraction"] is not None and checks["across_offset_fraction"] >= 0
     # The pose is the re-centred rectangle's: its pixel is where the pose projects.
     pose, best = body["pose"], body["best"]["recentred"]
     x, y, z = pose["position_m"]
@@ -71,7 +72,7 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
         pytest.param({}, {"clearance_m", "width_m", "centre_offset_m"}, "no intrinsics", id="no-intrinsics"),
         pytest.param(
             {"intrinsics": "kinect_v1"},
-            {"clearance_m", "finger_volume_clearance_m", "edge_margin_m", "unseen_share"},
+            {"clearance_m", "finger_volume_clearance_m", "edge_margin_m", "across_offset_fraction", "unseen_share"},
             "no gripper",
             id="no-gripper",
         ),
@@ -147,6 +148,26 @@ def test_an_operator_can_turn_the_unseen_veto_on_and_a_hidden_finger_is_then_vet
     for grasp in [*vetoing["grasps"], *(found["best"] for found in vetoing["objects"])]:
         _assert_typed(grasp)
         assert grasp["checks"]["unseen_share"] == 0.0 or grasp["checks"]["vetoed"] is not None
+
+
+def test_an_operator_can_set_the_across_offset_veto_and_no_answered_grasp_then_exceeds_it(
+    served_store: Path, served_scene: SyntheticScene
+) -> None:
+    """``GRASP_ACROSS_OFFSET_VETO`` (unset by default) reaches the detector's checks; with it, every answered grasp
+    closes nearer its object's middle than the limit, unless every candidate was vetoed and the answer says so."""
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "10"}
+    with TestClient(create_app(Settings(model_store_dir=served_store))) as served:
+        assert served.app.state.service.detector.config.checks.across_offset_veto is None
+        reported = served.post("/grasp", files=_files(served_scene), data=data).json()["grasps"]
+    fractions = sorted(grasp["checks"]["across_offset_fraction"] for grasp in reported)
+    limit = (fractions[0] + fractions[-1]) / 2  # between the answer's own: the veto must act on this frame
+    assert fractions[0] < limit < fractions[-1]
+    with TestClient(create_app(Settings(model_store_dir=served_store, across_offset_veto=limit))) as served:
+        assert served.app.state.service.detector.config.checks.across_offset_veto == limit
+        vetoing = served.post("/grasp", files=_files(served_scene), data=data).json()["grasps"]
+    for grasp in vetoing:
+        _assert_typed(grasp)
+        assert grasp["checks"]["across_offset_fraction"] <= limit or grasp["checks"]["vetoed"] is not None
 
 
 @pytest.fixture(scope="module")

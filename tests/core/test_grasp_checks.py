@@ -139,6 +139,7 @@ def test_skipped_checks_are_named() -> None:
         "neighbour_clearance_m",
         "finger_volume_clearance_m",
         "edge_margin_m",
+        "across_offset_fraction",
         "unseen_share",
     }
     assert "no gripper" in no_gripper.skipped["clearance_m"]
@@ -191,4 +192,37 @@ def test_the_edge_margin_turned_off_is_named_as_skipped_and_leaves_the_rest() ->
     )
     assert on.checks[0].edge_margin_m is not None and off.checks[0].edge_margin_m is None
     assert "turned off" in off.skipped["edge_margin_m"] and "edge_margin_m" not in on.skipped
-    assert dataclasses.replace(off.checks[0], edge_margin_m=on.checks[0].edge_margin_m) == on.checks[0]
+    assert off.checks[0].across_offset_fraction is None and "turned off" in off.skipped["across_offset_fraction"]
+    same = {"edge_margin_m": on.checks[0].edge_margin_m, "across_offset_fraction": on.checks[0].across_offset_fraction}
+    assert dataclasses.replace(off.checks[0], **same) == on.checks[0]
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 25.0])
+def test_how_far_from_the_objects_middle_across_the_closing_axis_a_grasp_closes(tilt_deg: float) -> None:
+    """A 5 × 12 cm box closed across its width at points along it: the fraction is the offset from the middle of
+    the extent over its half, the extent capped at 5 cm each side of the line (so 0.25 at 3 cm along, 0.8 at 5.5 cm,
+    5 mm from the end); the veto acts past its limit."""
+    frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)], tilt_deg=tilt_deg)
+    along_m = np.array([0.0, 0.015, 0.03, 0.055])
+    rectangles = np.array([_rectangle((0.0, y), 0.0, 0.075, top_m=0.06, tilt_deg=tilt_deg) for y in along_m])
+    checks = _checks(frame, labels, rectangles).checks
+    fractions = np.array([c.across_offset_fraction for c in checks], dtype=float)
+    # The extent runs to the box's end on one side and to the reach's 5 cm on the other.
+    high, low = np.minimum(0.06 - along_m, 0.05), np.minimum(0.06 + along_m, 0.05)
+    expected = np.abs(high - low) / (high + low)
+    np.testing.assert_allclose(fractions, expected, atol=0.08)
+    assert fractions[0] < 0.1 and fractions[-1] > 0.75 and np.all(np.diff(fractions) > 0)
+    assert all(c.vetoed is None for c in checks)  # no such veto unless the config asks
+    limited = check_grasps(
+        frame, ObjectShape.of(labels == 1), labels > 0, rectangles, RETHINK, CheckConfig(across_offset_veto=0.5)
+    ).checks
+    assert [c.vetoed is not None for c in limited] == list(fractions > 0.5)
+    assert "from the object's middle to its end" in str(limited[-1].vetoed)
+    without = _checks(frame, labels, rectangles, gripper=None)
+    assert all(c.across_offset_fraction is None for c in without.checks)
+    assert "across_offset_fraction" in without.skipped
+
+
+def test_the_across_offset_veto_takes_a_fraction() -> None:
+    with pytest.raises(ValueError, match="across_offset_veto"):
+        CheckConfig(across_offset_veto=1.5)

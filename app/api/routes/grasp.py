@@ -103,6 +103,7 @@ def _checks_out(grasp: Grasp, found: DetectedObject) -> ChecksOut:
         neighbour_clearance_m=None if check is None else check.neighbour_clearance_m,
         finger_volume_clearance_m=None if check is None else check.finger_volume_clearance_m,
         unseen_share=None if check is None else check.unseen_share,
+        across_offset_fraction=None if check is None else check.across_offset_fraction,
         width_m=None if check is None else check.width_m,
         antipodal_deg=None if check is None else check.antipodal_deg,
         centre_offset_m=None if check is None else check.centre_offset_m,
