@@ -101,13 +101,11 @@ class Settings(BaseSettings):
         description="Veto a grasp whose fingers' volumes another object hides from the camera "
         "(app/core/unseen_volume.py), with a gripper and intrinsics; false: unseen_share is reported only.",
     )
-    across_offset_veto: float | None = Field(
-        default=None,
-        gt=0,
-        le=1,
-        description="Veto a grasp whose across_offset_fraction exceeds this (app/core/plate_edge.py: near an "
-        "object's end, or off a round object's axis, the pads slide or pivot off), with a gripper and intrinsics; "
-        "unset: the fraction is reported only.",
+    across_offset_veto: bool = Field(
+        default=True,
+        description="Veto a grasp whose across_offset_fraction exceeds sin 43.5° (app/core/grasp_checks.py: near an "
+        "object's end, or off a round object's axis, the pads slide or pivot off), with a gripper and intrinsics "
+        "(the default since its study, reports/studies/across_offset/); false: the fraction is reported only.",
     )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(

@@ -50,8 +50,8 @@ For each candidate, from its samples' camera-frame points (metres):
 the opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
 (clearance below zero) cannot be executed, nor can one whose fingers' volumes in 3-D hold an object point
 (``CheckConfig.finger_volume_veto``), and, when ``CheckConfig.unseen_veto`` asks, one whose unseen share exceeds
-``unseen_veto_share``, and, when ``CheckConfig.across_offset_veto`` gives a fraction, one whose
-``across_offset_fraction`` exceeds it. Without a gripper nothing is vetoed; without depth or intrinsics the checks
+``unseen_veto_share``, and (``CheckConfig.across_offset_veto``, on by default) one whose ``across_offset_fraction``
+exceeds ``across_offset_limit``. Without a gripper nothing is vetoed; without depth or intrinsics the checks
 in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
 """
 
@@ -87,6 +87,10 @@ PLANE_PAD_PX = 30
 CLOUD_PAD_REACHES = 2.0
 #: About how many pixels the support plane, the object's depth and its top are each measured on (a subsample).
 PLANE_SAMPLES = 1500
+#: The most ``across_offset_fraction`` a grasp may have: sin 43.5°. On a round section the pads meet the surface at
+#: asin(fraction) from square, and 43.5° = atan 0.95 is the friction cone of the simulated objects' friction; on a
+#: box, a grip that far out lets it pivot off (``reports/studies/across_offset/``).
+ACROSS_OFFSET_LIMIT = math.sin(math.radians(43.5))
 CHECK_NAMES = (
     "clearance_m",
     "neighbour_clearance_m",
@@ -112,8 +116,8 @@ class CheckConfig:
     ``unseen``: measure the fingers' unseen share (:mod:`app.core.unseen_volume`; false: not, e.g. to time it);
     ``unseen_tolerance_m``: how much nearer than a finger's sample another object's pixel must be to hide it;
     ``unseen_veto``: veto a grasp whose unseen share exceeds ``unseen_veto_share`` (reported either way);
-    ``across_offset_veto``: veto a grasp whose ``across_offset_fraction`` exceeds it (``None``: no such veto; the
-    fraction is reported either way)."""
+    ``across_offset_veto``: veto a grasp whose ``across_offset_fraction`` exceeds ``across_offset_limit`` (the
+    fraction is reported either way; the default since ``reports/studies/across_offset/``)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -128,11 +132,12 @@ class CheckConfig:
     unseen_tolerance_m: float = 0.01
     unseen_veto: bool = False
     unseen_veto_share: float = 0.0
-    across_offset_veto: float | None = None
+    across_offset_veto: bool = True
+    across_offset_limit: float = ACROSS_OFFSET_LIMIT
 
     def __post_init__(self) -> None:
-        if self.across_offset_veto is not None and not 0 < self.across_offset_veto <= 1:
-            raise ValueError(f"across_offset_veto must be in (0, 1] or None, got {self.across_offset_veto}")
+        if not 0 < self.across_offset_limit <= 1:
+            raise ValueError(f"across_offset_limit must be in (0, 1], got {self.across_offset_limit}")
 
 
 @dataclass(frozen=True)
@@ -415,9 +420,10 @@ def _check_many(
                 vetoed = f"a finger's volume holds an object point, seen in 3-D ({in_3d * 100:.1f} cm)"
             elif config.unseen_veto and hidden is not None and hidden > config.unseen_veto_share:
                 vetoed = f"another object hides {hidden * 100:.0f} % of the fingers' volumes from the camera"
-            elif (limit := config.across_offset_veto) is not None and off_middle is not None and off_middle > limit:
+            elif config.across_offset_veto and off_middle is not None and off_middle > config.across_offset_limit:
                 vetoed = (
-                    f"the grasp is {off_middle:.2f} of the way from the object's middle to its end (at most {limit:g})"
+                    f"the grasp is {off_middle:.2f} of the way from the object's middle to its end "
+                    f"(at most {config.across_offset_limit:.3f})"
                 )
         moved = (float(centre_px[i, 0]), float(centre_px[i, 1]))
         checks.append(

@@ -150,24 +150,29 @@ def test_an_operator_can_turn_the_unseen_veto_on_and_a_hidden_finger_is_then_vet
         assert grasp["checks"]["unseen_share"] == 0.0 or grasp["checks"]["vetoed"] is not None
 
 
-def test_an_operator_can_set_the_across_offset_veto_and_no_answered_grasp_then_exceeds_it(
-    served_store: Path, served_scene: SyntheticScene
-) -> None:
-    """``GRASP_ACROSS_OFFSET_VETO`` (unset by default) reaches the detector's checks; with it, every answered grasp
-    closes nearer its object's middle than the limit, unless every candidate was vetoed and the answer says so."""
-    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "10"}
+def test_the_across_offset_veto_is_on_by_default_and_an_operator_can_turn_it_off(served_store: Path) -> None:
+    """``GRASP_ACROSS_OFFSET_VETO`` (on by default) reaches the detector's checks; with it, every answered grasp
+    closes nearer its object's middle than sin 43.5° of the way to its end, unless every candidate was vetoed and
+    the answer says so; turned off, this frame's answer has grasps beyond it."""
+    from app.core.grasp_checks import ACROSS_OFFSET_LIMIT
+    from tests.scene_geometry import Box, box_scene
+
+    frame, _ = box_scene([Box((0.0, 0.0), (0.05, 0.16), 0.05)], tilt_deg=20.0)  # a long box: grasps along it
+    rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+    files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "50"}
+    with TestClient(create_app(Settings(model_store_dir=served_store, across_offset_veto=False))) as served:
+        assert served.app.state.service.detector.config.checks.across_offset_veto is False
+        reported = served.post("/grasp", files=files, data=data).json()["grasps"]
+    assert max(grasp["checks"]["across_offset_fraction"] for grasp in reported) > ACROSS_OFFSET_LIMIT
     with TestClient(create_app(Settings(model_store_dir=served_store))) as served:
-        assert served.app.state.service.detector.config.checks.across_offset_veto is None
-        reported = served.post("/grasp", files=_files(served_scene), data=data).json()["grasps"]
-    fractions = sorted(grasp["checks"]["across_offset_fraction"] for grasp in reported)
-    limit = (fractions[0] + fractions[-1]) / 2  # between the answer's own: the veto must act on this frame
-    assert fractions[0] < limit < fractions[-1]
-    with TestClient(create_app(Settings(model_store_dir=served_store, across_offset_veto=limit))) as served:
-        assert served.app.state.service.detector.config.checks.across_offset_veto == limit
-        vetoing = served.post("/grasp", files=_files(served_scene), data=data).json()["grasps"]
+        assert served.app.state.service.detector.config.checks.across_offset_veto is True
+        vetoing = served.post("/grasp", files=files, data=data).json()["grasps"]
     for grasp in vetoing:
         _assert_typed(grasp)
-        assert grasp["checks"]["across_offset_fraction"] <= limit or grasp["checks"]["vetoed"] is not None
+        fraction, vetoed = grasp["checks"]["across_offset_fraction"], grasp["checks"]["vetoed"]
+        assert fraction <= ACROSS_OFFSET_LIMIT or vetoed is not None
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core.grasp_checks import CheckConfig, GraspChecker, check_grasps
+from app.core.grasp_checks import ACROSS_OFFSET_LIMIT, CheckConfig, GraspChecker, check_grasps
 from app.core.gripper import Gripper, parse_gripper
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape
@@ -201,7 +201,7 @@ def test_the_edge_margin_turned_off_is_named_as_skipped_and_leaves_the_rest() ->
 def test_how_far_from_the_objects_middle_across_the_closing_axis_a_grasp_closes(tilt_deg: float) -> None:
     """A 5 × 12 cm box closed across its width at points along it: the fraction is the offset from the middle of
     the extent over its half, the extent capped at 5 cm each side of the line (so 0.25 at 3 cm along, 0.8 at 5.5 cm,
-    5 mm from the end); the veto acts past its limit."""
+    5 mm from the end); the veto (on by default) acts past its limit."""
     frame, labels = box_scene([Box((0.0, 0.0), (0.05, 0.12), 0.06)], tilt_deg=tilt_deg)
     along_m = np.array([0.0, 0.015, 0.03, 0.055])
     rectangles = np.array([_rectangle((0.0, y), 0.0, 0.075, top_m=0.06, tilt_deg=tilt_deg) for y in along_m])
@@ -212,17 +212,21 @@ def test_how_far_from_the_objects_middle_across_the_closing_axis_a_grasp_closes(
     expected = np.abs(high - low) / (high + low)
     np.testing.assert_allclose(fractions, expected, atol=0.08)
     assert fractions[0] < 0.1 and fractions[-1] > 0.75 and np.all(np.diff(fractions) > 0)
-    assert all(c.vetoed is None for c in checks)  # no such veto unless the config asks
-    limited = check_grasps(
-        frame, ObjectShape.of(labels == 1), labels > 0, rectangles, RETHINK, CheckConfig(across_offset_veto=0.5)
-    ).checks
-    assert [c.vetoed is not None for c in limited] == list(fractions > 0.5)
-    assert "from the object's middle to its end" in str(limited[-1].vetoed)
+    # The default veto: past sin 43.5° (the last, 5 mm from the box's end); a limit of 0.2 takes the third too.
+    assert [c.vetoed is not None for c in checks] == list(fractions > ACROSS_OFFSET_LIMIT) == [False] * 3 + [True]
+    assert "from the object's middle to its end" in str(checks[-1].vetoed)
+    shape = ObjectShape.of(labels == 1)
+    for config, expected in (
+        (CheckConfig(across_offset_limit=0.2), fractions > 0.2),
+        (CheckConfig(across_offset_veto=False), [False] * 4),
+    ):
+        answered = check_grasps(frame, shape, labels > 0, rectangles, RETHINK, config).checks
+        assert [c.vetoed is not None for c in answered] == list(expected)
     without = _checks(frame, labels, rectangles, gripper=None)
     assert all(c.across_offset_fraction is None for c in without.checks)
     assert "across_offset_fraction" in without.skipped
 
 
-def test_the_across_offset_veto_takes_a_fraction() -> None:
-    with pytest.raises(ValueError, match="across_offset_veto"):
-        CheckConfig(across_offset_veto=1.5)
+def test_the_across_offset_limit_is_a_fraction() -> None:
+    with pytest.raises(ValueError, match="across_offset_limit"):
+        CheckConfig(across_offset_limit=1.5)
