@@ -1,14 +1,15 @@
 """What a switch of the detector costs: one model, in-process, with it on and off, request for request.
 
-Run with ``python -m benchmarks.execution_pair [--switch stage|finger_volume|edge_margin|unseen] [--store DIR]
-[--runs N]`` (writes ``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise). ``stage`` (the
-default): the execution stage (:mod:`app.core.execution_ranking`; the store's active model must have one);
-``finger_volume``: the fingers' volumes checked in 3-D (:mod:`app.core.finger_volume`); ``edge_margin``: the
+Run with ``python -m benchmarks.execution_pair [--switch stage|finger_volume|edge_margin|unseen|across_offset]
+[--store DIR] [--runs N]`` (writes ``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise).
+``stage`` (the default): the execution stage (:mod:`app.core.execution_ranking`; the store's active model must have
+one); ``finger_volume``: the fingers' volumes checked in 3-D (:mod:`app.core.finger_volume`); ``edge_margin``: the
 plates' edge margin (:mod:`app.core.plate_edge`); ``unseen``: the fingers' unseen share
-(:mod:`app.core.unseen_volume`). Per Cornell frame (with intrinsics, as a user sending ``intrinsics=kinect_v1``
-would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of 5, the two detectors alternate
-(which goes first flips every round), so both meet the same moments of a machine whose speed drifts; the report
-gives each one's median and the median of the paired differences (on minus off).
+(:mod:`app.core.unseen_volume`); ``across_offset``: the veto of grasps far from the object's middle (its fraction
+is measured either way, with the edge margin). Per Cornell frame (with intrinsics, as a user sending
+``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of 5, the
+two detectors alternate (which goes first flips every round), so both meet the same moments of a machine whose
+speed drifts; the report gives each one's median and the median of the paired differences (on minus off).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ SWITCHES = {
     "finger_volume": DetectorConfig(checks=CheckConfig(finger_volume=False)),
     "edge_margin": DetectorConfig(checks=CheckConfig(edge_margin=False)),
     "unseen": DetectorConfig(checks=CheckConfig(unseen=False)),
+    "across_offset": DetectorConfig(checks=CheckConfig(across_offset_veto=False)),
 }
 
 

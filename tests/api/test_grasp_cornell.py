@@ -9,7 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.config import Settings
-from app.core.grasp_checks import CheckConfig
+from app.core.grasp_checks import ACROSS_OFFSET_LIMIT, CheckConfig
 from app.core.metrics import CORNELL_METRIC
 from app.core.rectangles import rectangles_to_array
 from app.datasets.cornell import CornellDataset
@@ -83,10 +83,14 @@ def test_the_shipped_default_orders_by_its_execution_stage_with_a_gripper(cornel
 def test_every_check_is_made_and_physically_consistent_on_real_frames(cornell_dir: Path) -> None:
     """With Baxter's gripper on real Cornell frames (one object on a table each) every check of every answered
     grasp is made: the table gives the support plane, the width fits the gripper's span, the fingers' clearances
-    are not negative (an answered grasp is not vetoed), and with no other object nothing hides a finger."""
+    are not negative (an answered grasp is not vetoed), the grasp is nearer the object's middle than the veto's
+    limit, and with no other object nothing hides a finger. One frame, the sunglasses of pcd0155, has every
+    candidate vetoed: its one executable grasp before the across-offset veto closed beside the thin frame (its
+    centre line outside the object's extent, a fraction above 1), and the answer says why for each."""
     gripper_m = {"max_opening_m": 0.079, "min_opening_m": 0.0145}
     margin_m = CheckConfig().width_margin_m
     data = {"intrinsics": "kinect_v1", "depth_kind": "range", "gripper": "rethink_electric", "top_k": "5"}
+    all_vetoed = []
     with TestClient(create_app(Settings(model_store_dir=SHIPPED_STORE))) as client:
         for sample_id in FRAMES:
             files = {
@@ -94,7 +98,10 @@ def test_every_check_is_made_and_physically_consistent_on_real_frames(cornell_di
                 "depth": ("d.tiff", (cornell_dir / f"{sample_id}d.tiff").read_bytes(), "image/tiff"),
             }
             body = client.post("/grasp", files=files, data=data).json()
-            assert not body["objects"][0]["all_vetoed"], sample_id
+            if body["objects"][0]["all_vetoed"]:
+                all_vetoed.append(sample_id)
+                assert body["grasps"] and all(grasp["checks"]["vetoed"] for grasp in body["grasps"]), sample_id
+                continue
             for grasp in body["grasps"]:
                 checks = grasp["checks"]
                 assert checks["approach"] == "support_normal", sample_id
@@ -107,6 +114,10 @@ def test_every_check_is_made_and_physically_consistent_on_real_frames(cornell_di
                 for clearance in (checks["clearance_m"], checks["finger_volume_clearance_m"]):
                     assert clearance is None or clearance >= 0.0, (sample_id, checks)
                 assert checks["edge_margin_m"] is None or abs(checks["edge_margin_m"]) <= 0.05
+                fraction = checks["across_offset_fraction"]
+                assert (fraction is None) == (checks["edge_margin_m"] is None), (sample_id, checks)
+                assert fraction is None or 0.0 <= fraction <= ACROSS_OFFSET_LIMIT, (sample_id, checks)
                 assert 0.0 <= checks["unseen_share"] <= 1.0
                 if "neighbour_clearance_m" in checks["skipped"]:  # one object in the frame: none to hide a finger
                     assert checks["unseen_share"] == 0.0, sample_id
+    assert all_vetoed == ["pcd0155"]

@@ -133,8 +133,9 @@ def test_seen_obliquely_a_finger_the_band_finds_free_meets_a_tall_box_in_3d_and_
     assert check.clearance_m is not None and check.clearance_m > 0
     assert check.finger_volume_clearance_m is not None and check.finger_volume_clearance_m < 0
     assert check.vetoed is not None and "3-D" in check.vetoed
-    # Without the veto the measurement is still reported, and the grasp passes; the default vetoes it.
-    passing = CheckConfig(finger_volume_veto=False)
+    # Without the veto the measurement is still reported, and the grasp passes; the default vetoes it. (The grasp
+    # also closes near the merged blob's end, so the across-offset veto is turned off too, to leave this one.)
+    passing = CheckConfig(finger_volume_veto=False, across_offset_veto=False)
     kept = check_grasps(frame, ObjectShape.of(objects), objects, rectangle, RETHINK, passing).checks[0]
     default = check_grasps(frame, ObjectShape.of(objects), objects, rectangle, RETHINK).checks[0]
     assert default.vetoed == check.vetoed
