@@ -71,7 +71,7 @@ from app.core.finger_volume import (
     fingertip_heights,
 )
 from app.core.gripper import Gripper
-from app.core.plate_edge import across_extents, across_offset_fractions
+from app.core.plate_edge import across_extents, across_offset_fractions, edge_margins
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
 from app.core.unseen_volume import DepthView, unseen_shares
@@ -371,7 +371,7 @@ def _check_many(
         depth_m = min(config.grasp_depth_m, finger)
         plate_m = gripper.plate_width_m
         high, low = across_extents(scene.own, centre, axis, width, plate_m, depth_m, config.tip_clearance_m)
-        edge = np.where(has_slab, np.minimum(high, -low) - plate_m / 2, np.nan)
+        edge = np.where(has_slab, edge_margins(high, low, plate_m), np.nan)
         fraction = np.where(has_slab, across_offset_fractions(high, low), np.nan)
     if gripper is not None:
         obstacles = finite & (heights > tip[:, None, None] + config.obstacle_height_m)

@@ -22,7 +22,8 @@ object's **own** points (its mask's, not its neighbours') between the pads (``|s
 * ``across_offset_fraction`` = |t_max + t_min| / (t_max − t_min): how far the centre line is from the middle of
   that extent, over half of it (:func:`across_offset_fractions`).
 
-:func:`across_extents` gives t_max and t_min; :mod:`app.core.grasp_checks` makes both checks of them.
+:func:`across_extents` gives t_max and t_min, :func:`edge_margins` and :func:`across_offset_fractions` the two
+checks of them.
 """
 
 from __future__ import annotations
@@ -69,6 +70,12 @@ def across_extents(
         np.minimum.at(low, rows[closed_on], t[closed_on])
     found = np.isfinite(high)
     return np.where(found, high, np.nan), np.where(found, low, np.nan)
+
+
+def edge_margins(high: NDArray[np.float64], low: NDArray[np.float64], plate_width_m: float) -> NDArray[np.float64]:
+    """(m,) each candidate's ``edge_margin_m`` from :func:`across_extents`' ``high`` and ``low``: how far inside the
+    object's nearer edge the plates' side lies (negative: over it; NaN where there is no extent)."""
+    return np.minimum(high, -low) - plate_width_m / 2
 
 
 def across_offset_fractions(high: NDArray[np.float64], low: NDArray[np.float64]) -> NDArray[np.float64]:

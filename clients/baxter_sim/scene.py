@@ -199,9 +199,10 @@ def nearest_symmetric(closing_xy: NDArray[np.float64], current: NDArray[np.float
 
 
 #: How the fingers' actuators are ranged: ``robosuite`` as its ``rethink_gripper.xml`` has them (each finger the
-#: other's control range: the pads span 1.34–5.96 cm, the simulator every reported run used), or ``joints`` (each
-#: its own joint's range: 1.44–7.86 cm, the span of Baxter's electric gripper that the ``rethink_electric`` preset
-#: and the objects' sizes (:mod:`.objects`) take).
+#: other's control range, so the pads open only where the two overlap: the simulator every reported run used), or
+#: ``joints`` (each its own joint's range: the span of Baxter's electric gripper, which the ``rethink_electric``
+#: preset and the objects' sizes (:mod:`.objects`) take). The spans each gives are the robot client's
+#: ``SIM_GRIPPER`` and ``SIM_GRIPPER_JOINT_RANGES``, which the self-check measures.
 FINGER_RANGES = ("robosuite", "joints")
 
 
