@@ -107,6 +107,12 @@ class Settings(BaseSettings):
         "object's end, or off a round object's axis, the pads slide or pivot off), with a gripper and intrinsics "
         "(the default since its study, reports/studies/across_offset/); false: the fraction is reported only.",
     )
+    split_when_all_vetoed: bool = Field(
+        default=False,
+        description="With a gripper, when every candidate of every object is vetoed, split the objects where they "
+        "touch (app/core/touching.py) and search again; the split's answer is used only when it has an executable "
+        "grasp (the answer's touching_split says so). False: the all-vetoed answer as it is.",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

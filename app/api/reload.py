@@ -40,6 +40,7 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
     logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
     config = DetectorConfig(
         execution_ranking=settings.execution_ranking,
+        split_when_all_vetoed=settings.split_when_all_vetoed,
         checks=CheckConfig(
             finger_volume_veto=settings.finger_volume_veto,
             unseen_veto=settings.unseen_veto,

@@ -215,6 +215,13 @@ class GraspResponse(BaseModel):
     feature_set: str = Field(examples=["thesis-v1"])
     inputs_used: InputsUsed
     candidates: int = Field(description="First-step candidates the forest ranked.", examples=[100])
+    touching_split: Literal["none", "requested", "fallback", "fallback_unused"] = Field(
+        default="none",
+        description="Whether objects were split where they touch: none; requested (separate_touching); fallback "
+        "(every candidate of the unsplit objects was vetoed, and these grasps are the split objects'); "
+        "fallback_unused (the fallback split nothing, or found nothing executable: the unsplit answer).",
+        examples=["none"],
+    )
     objects: list[ObjectOut] = Field(
         default_factory=list, description="Every object searched (at most max_objects), the primary first."
     )

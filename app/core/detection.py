@@ -11,6 +11,7 @@ is its ranking score through the model's calibration (:mod:`app.core.calibration
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +22,9 @@ from app.core.grasp_checks import GraspCheck
 from app.core.rectangles import GraspRectangle, angle_difference
 from app.core.scale import ScaleEstimate
 from app.core.sizes import SizePlan
+
+#: Whether a detection's objects were split where they touch (see :attr:`Detection.touching_split`).
+TouchingSplit = Literal["none", "requested", "fallback", "fallback_unused"]
 
 
 @dataclass(frozen=True)
@@ -135,6 +139,10 @@ class Detection:
         scale: the canonical-scale factor of that object and where it came from.
         sizes: the searched sizes (canonical pixels) and where they came from.
         objects: every object searched, the primary first.
+        touching_split: whether objects were split where they touch (:mod:`app.core.touching`): ``"none"``;
+            ``"requested"`` (the request's ``separate_touching``); ``"fallback"``: every candidate of the unsplit
+            objects was vetoed, and these grasps are the split objects'; ``"fallback_unused"``: the fallback ran
+            but split nothing or found nothing executable either, and the unsplit answer stands.
     """
 
     grasps: tuple[Grasp, ...]
@@ -147,6 +155,7 @@ class Detection:
     scale: ScaleEstimate | None = None
     sizes: SizePlan | None = None
     objects: tuple[DetectedObject, ...] = field(default=())
+    touching_split: TouchingSplit = "none"
 
     def __post_init__(self) -> None:
         _check_ranked(self.grasps)

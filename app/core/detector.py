@@ -28,6 +28,13 @@ and the ranking are in :mod:`app.core.detection`.
 the same grasp as one of them by the rectangle metric (:data:`app.core.metrics.CORNELL_METRIC`: closing axes within
 30°, IoU ≥ 0.25, frame pixels) is never returned, so that asking again about an unchanged scene does not answer the
 grasp that just failed. An object none of whose candidates is left is passed over.
+
+**Touching objects, split when nothing else is executable** (``DetectorConfig.split_when_all_vetoed``): objects that
+touch are one blob to the foreground, and two of them together are often wider than the gripper opens, or hold a
+finger's volume. When a gripper's checks veto every candidate of every object searched, the blobs are split where
+their depth jumps (:mod:`app.core.touching`, the request option ``separate_touching`` applied after the fact) and
+searched again; the split's answer is used only when it has an executable grasp, so every other answer is the
+same as without the fallback. ``Detection.touching_split`` says which happened.
 """
 
 from __future__ import annotations
@@ -42,7 +49,7 @@ from numpy.typing import NDArray
 from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
 from app.core.depth_cues import DepthCues, depth_cues
-from app.core.detection import DetectedObject, Detection, Grasp, ranking_probability, thin
+from app.core.detection import DetectedObject, Detection, Grasp, TouchingSplit, ranking_probability, thin
 from app.core.execution_ranking import POOL, ExecutionRanker, execution_features
 from app.core.features.extract import extract
 from app.core.features.maps import FrameMaps, Region, frame_maps
@@ -59,7 +66,7 @@ from app.core.search import Candidates, SearchConfig, first_step
 from app.core.sizes import SizePlan, gripper_sizes, within_gripper
 from app.core.strip_profile import ObjectShape, strip_profiles
 from app.core.touching import separate_touching as split_touching
-from app.errors import NoObjectFound
+from app.errors import NoObjectFound, TimeBudgetExceeded
 
 #: View pixels beyond the search region that the crop keeps, for the maps' filter windows.
 CROP_PAD_PX = 8
@@ -75,7 +82,9 @@ class DetectorConfig:
     parents); ``checks``: the geometric checks' constants; ``geometric_ranking``: use the model's learnt second
     stage when it has one (False ranks by the blended score, as models before it did); ``execution_ranking``: let
     the model's execution stage (:mod:`app.core.execution_ranking`) re-order the best executable candidates when
-    there are a gripper and metres (False: the forest's ranking, as models before it)."""
+    there are a gripper and metres (False: the forest's ranking, as models before it); ``split_when_all_vetoed``:
+    with a gripper, when every candidate of every object searched is vetoed, split the objects where they touch
+    (:mod:`app.core.touching`) and search again (see :meth:`GraspDetector._split_and_search`)."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
@@ -88,6 +97,7 @@ class DetectorConfig:
     checks: CheckConfig = field(default_factory=CheckConfig)
     geometric_ranking: bool = True
     execution_ranking: bool = True
+    split_when_all_vetoed: bool = False
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:
@@ -293,24 +303,19 @@ class GraspDetector:
             foreground = split_touching(foreground, frame)
         timings = {"foreground": time.perf_counter() - start}
         excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
-        results: list[tuple[DetectedObject, Candidates]] = []
-        passed_over = 0  # objects whose every candidate was excluded
-        for label in range(1, min(foreground.n_objects, limit) + 1):
-            if label > 1 and deadline.expired:
-                break  # the primary object is answered; the budget does not stretch to the others
-            try:
-                results.append(
-                    self._detect_object(frame, foreground, label, top_k, search, gripper, timings, deadline, excluded)
-                )
-            except _AllExcluded:
-                passed_over += 1
-            except NoObjectFound:
-                if label == 1:
-                    raise  # the primary object must have a grasp; a secondary one without any is left out
-        if not results:
-            raise NoObjectFound(
-                f"every candidate of the {passed_over} object(s) searched matches an excluded rectangle"
-            )
+        search_objects = _ObjectSearch(self, frame, limit, top_k, search, gripper, timings, deadline, excluded)
+        results = search_objects(foreground)
+        touching: TouchingSplit = "requested" if separate_touching else "none"
+        if (
+            not separate_touching
+            and self.config.split_when_all_vetoed
+            and gripper is not None
+            and all(found.all_vetoed for found, _ in results)
+            and not deadline.expired
+        ):
+            touching, split_results = self._split_and_search(frame, foreground, search_objects, timings)
+            if split_results is not None:
+                results = split_results
         # An object with a grasp the gripper can execute comes before one whose every candidate was vetoed, whatever
         # their scores (an all-vetoed object's grasps are ordered by the ranking score, not the stage's).
         chosen = max(
@@ -329,8 +334,30 @@ class GraspDetector:
             scale=best.scale,
             sizes=best.sizes,
             objects=tuple(r[0] for r in results),
+            touching_split=touching,
         )
         return detection, candidates
+
+    def _split_and_search(
+        self, frame: RGBDFrame, foreground: Foreground, search_objects: _ObjectSearch, timings: dict[str, float]
+    ) -> tuple[TouchingSplit, list[tuple[DetectedObject, Candidates]] | None]:
+        """The fallback when every candidate of every object searched was vetoed: ``foreground`` split where its
+        objects touch (:mod:`app.core.touching`) and searched again. Touching objects seen as one blob are often
+        too wide for the gripper together, or hold a finger's volume, though each alone fits. Returns
+        ``("fallback", results)`` when the split objects have an executable grasp, else ``("fallback_unused",
+        None)`` (nothing split, none executable, or the budget ran out): the unsplit answer stands."""
+        mark = time.perf_counter()
+        parted = split_touching(foreground, frame)
+        timings["split"] = time.perf_counter() - mark
+        if parted is foreground:
+            return "fallback_unused", None
+        try:
+            results = search_objects(parted)
+        except (NoObjectFound, TimeBudgetExceeded):
+            return "fallback_unused", None
+        if all(found.all_vetoed for found, _ in results):
+            return "fallback_unused", None
+        return "fallback", results
 
     def _nudged(
         self,
@@ -502,6 +529,56 @@ class GraspDetector:
 
 class _AllExcluded(NoObjectFound):
     """Every candidate of one object matches an excluded rectangle: that object is passed over."""
+
+
+@dataclass
+class _ObjectSearch:
+    """Searches the objects of a foreground (at most ``limit``, the primary first) with one request's parameters:
+    called once per detection, and once more on the split foreground when the fallback of
+    :meth:`GraspDetector._split_and_search` acts. Stage times add to ``timings``."""
+
+    detector: GraspDetector
+    frame: RGBDFrame
+    limit: int
+    top_k: int
+    search: SearchConfig | None
+    gripper: Gripper | None
+    timings: dict[str, float]
+    deadline: Deadline
+    exclude: NDArray[np.float64] | None
+
+    def __call__(self, foreground: Foreground) -> list[tuple[DetectedObject, Candidates]]:
+        """Each object's result, the primary first; raises :class:`NoObjectFound` when the primary object has no
+        candidate or every candidate of every object is excluded."""
+        results: list[tuple[DetectedObject, Candidates]] = []
+        passed_over = 0  # objects whose every candidate was excluded
+        for label in range(1, min(foreground.n_objects, self.limit) + 1):
+            if label > 1 and self.deadline.expired:
+                break  # the primary object is answered; the budget does not stretch to the others
+            try:
+                results.append(
+                    self.detector._detect_object(
+                        self.frame,
+                        foreground,
+                        label,
+                        self.top_k,
+                        self.search,
+                        self.gripper,
+                        self.timings,
+                        self.deadline,
+                        self.exclude,
+                    )
+                )
+            except _AllExcluded:
+                passed_over += 1
+            except NoObjectFound:
+                if label == 1:
+                    raise  # the primary object must have a grasp; a secondary one without any is left out
+        if not results:
+            raise NoObjectFound(
+                f"every candidate of the {passed_over} object(s) searched matches an excluded rectangle"
+            )
+        return results
 
 
 def _execution_order(

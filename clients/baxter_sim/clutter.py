@@ -74,7 +74,8 @@ class Attempt:
     the outcome causes (``no_detection`` without a usable answer); ``object`` the index (in the table's objects) of
     the one lifted, else the one aimed at, and ``kind`` its kind; ``removed`` the objects put aside after it;
     ``excluded`` how many rectangles (earlier failures) the request told the service not to answer; ``checks`` the
-    service's checks of the grasp executed (the API's ``checks``, ``vetoed`` included; empty without an answer)."""
+    service's checks of the grasp executed (the API's ``checks``, ``vetoed`` included; empty without an answer);
+    ``touching_split`` the answer's (whether the service split touching objects for it; ``None`` without one)."""
 
     number: int
     on_table: int
@@ -90,6 +91,7 @@ class Attempt:
     outcome: dict[str, Any] = field(default_factory=dict)
     excluded: int = 0
     checks: dict[str, Any] = field(default_factory=dict)
+    touching_split: str | None = None
 
     def line(self) -> str:
         what = "-" if self.object is None else f"{self.object} {self.kind}"
@@ -180,6 +182,7 @@ def clear_table(
             chosen = select(capture, result, "service")
             corners = result.best.executed.corners
             attempt.checks = dict(result.best.checks or {})
+            attempt.touching_split = result.raw.get("touching_split")
             attempt.latency_ms, attempt.probability, attempt.opening_m = (
                 result.latency_ms,
                 chosen.probability,
@@ -309,6 +312,8 @@ def summarise_tables(tables: list[Table], **context: Any) -> dict[str, Any]:
         "attempts_per_object_removed": _ratio(len(attempts), removed),
         "attempts_per_table_mean": _ratio(len(attempts), len(tables)),
         "failures_by_cause": dict(Counter(a.cause for a in attempts if a.cause != "success")),
+        "split_fallback_attempts": sum(a.touching_split == "fallback" for a in attempts),
+        "split_fallback_successes": sum(a.touching_split == "fallback" and a.cause == "success" for a in attempts),
         "by_kind": dict(sorted(kinds.items())),
         "tables_with_touching_pair": sum(gap <= TOUCHING_M for gap in gaps),
         "nearest_gap_m_p50": float(np.median(gaps)) if gaps else None,

@@ -243,3 +243,36 @@ def test_separate_touching_splits_two_touching_boxes_into_two_objects(client: Te
     assert len(split["objects"]) == 2
     # Each is checked against the other: the neighbour check is made, not skipped.
     assert "neighbour_clearance_m" not in split["best"]["checks"]["skipped"]
+
+
+def test_an_all_vetoed_answer_splits_touching_objects_when_the_operator_turns_the_fallback_on(
+    tmp_path: Path,
+) -> None:
+    """``GRASP_SPLIT_WHEN_ALL_VETOED=true``: a blob of two touching boxes whose every grasp the gripper cannot
+    execute is split, and the answer, from the thin box, says so in ``touching_split`` (the core test's model and
+    scene, ``tests/core/test_touching.py``)."""
+    import json
+
+    from app.store import ModelStore
+    from tests.core.test_touching import SIX_CM, THIN_AND_SQUARE
+    from tests.factories import make_grasp_model
+    from tests.scene_geometry import box_scene
+
+    ModelStore(tmp_path).publish("grasp-forest", make_grasp_model(3, n_trees=8), {"note": "fallback test"})
+
+    frame, _ = box_scene(THIN_AND_SQUARE)
+    rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+    files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
+    six_cm = {k: v for k, v in SIX_CM.as_dict().items() if k not in ("name", "finger_thickness_m")}
+    data = {"intrinsics": "kinect_v1", "gripper": json.dumps(six_cm), "top_k": "3"}
+    with TestClient(create_app(Settings(model_store_dir=tmp_path))) as client:
+        plain = client.post("/grasp", files=files, data=data).json()
+    assert plain["touching_split"] == "none" and len(plain["objects"]) == 1
+    assert all(g["checks"]["vetoed"] for g in plain["grasps"])
+    with TestClient(create_app(Settings(model_store_dir=tmp_path, split_when_all_vetoed=True))) as fallback:
+        split = fallback.post("/grasp", files=files, data=data).json()
+        requested = fallback.post("/grasp", files=files, data={**data, "separate_touching": "true"}).json()
+    assert split["touching_split"] == "fallback" and len(split["objects"]) == 2
+    assert all(g["checks"]["vetoed"] is None for g in split["grasps"])
+    assert requested["touching_split"] == "requested"

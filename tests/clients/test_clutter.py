@@ -280,3 +280,13 @@ def test_a_table_asks_the_service_to_separate_touching_objects_only_when_told_to
         FakeTable(("can", "box"), [success(0), success(1)]), client, 1000, PollPolicy(polls=1), sleep=lambda _: None
     )
     assert seen and not any(b'name="separate_touching"' in r.content for r in seen)
+
+
+def test_each_attempt_records_whether_the_service_split_touching_objects_and_the_run_counts_them() -> None:
+    split = {**answer(), "touching_split": "fallback"}
+    client, _ = service([(200, split), (200, split), (200, answer())])
+    table = clear_table(FakeTable(("can", "box", "milk"), [failure("slip", 0), success(0), success(1), success(2)]),
+                        client, 1000, PollPolicy(polls=1), sleep=lambda _: None)  # fmt: skip
+    assert [a.touching_split for a in table.attempts] == ["fallback", "fallback", None, None]
+    summary = summarise_tables([table])
+    assert summary["split_fallback_attempts"] == 2 and summary["split_fallback_successes"] == 1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core.detector import GraspDetector
+from app.core.detector import DetectorConfig, GraspDetector
 from app.core.foreground import find_foreground
 from app.core.gripper import Gripper
 from app.core.rgbd import RGBDFrame
@@ -71,3 +71,50 @@ def test_the_detector_checks_each_split_object_against_its_neighbour() -> None:
     assert len(joined.objects) == 1 and "neighbour_clearance_m" in joined.objects[0].checks_skipped
     assert len(split.objects) == 2
     assert all("neighbour_clearance_m" not in found.checks_skipped for found in split.objects)
+
+
+#: A thin tall box (1.6 × 5 cm, 8 cm high) touching a square one (6.5 cm, 7 cm high), 2 mm apart: one blob, whose
+#: every grasp a 6 cm gripper cannot execute (on the square box too wide; on the thin one far off the blob's middle,
+#: or with a finger in the gap), while the thin box alone can be closed along its 5 cm side.
+THIN_AND_SQUARE = [Box((-0.009, 0.0), (0.016, 0.05), 0.08), Box((0.0335, 0.0), (0.065, 0.065), 0.07)]
+#: A gripper opening 6 cm (the simulated Baxter's, clients/baxter_sim).
+SIX_CM = Gripper(max_opening_m=0.0596, plate_width_m=0.008, finger_depth_m=0.075, min_opening_m=0.0134, name="six_cm")
+
+
+def test_when_every_candidate_is_vetoed_the_touching_objects_are_split_and_searched_again() -> None:
+    frame, truth = box_scene(THIN_AND_SQUARE)
+    model = make_grasp_model(3, n_trees=8)
+    plain = GraspDetector(model).detect(frame, gripper=SIX_CM, top_k=3)
+    assert len(plain.objects) == 1 and plain.objects[0].all_vetoed and plain.touching_split == "none"
+    assert all(g.check is not None and g.check.vetoed for g in plain.grasps)
+    detection = GraspDetector(model, DetectorConfig(split_when_all_vetoed=True)).detect(frame, gripper=SIX_CM, top_k=3)
+    assert detection.touching_split == "fallback" and len(detection.objects) == 2
+    chosen = detection.chosen_object
+    assert chosen is not None and not chosen.all_vetoed
+    assert all(g.check is not None and g.check.vetoed is None for g in detection.grasps)
+    # The answer is the thin box's, closed along its 5 cm side.
+    on_box = chosen.mask & (truth > 0)
+    assert np.mean(truth[on_box] == 1) > 0.95
+    assert detection.best.check is not None and detection.best.check.width_m == pytest.approx(0.05, abs=0.003)
+    assert "split" in detection.timings_ms
+
+
+def test_the_fallback_leaves_an_executable_answer_and_an_unsplittable_object_as_they_are() -> None:
+    model = make_grasp_model(3, n_trees=8)
+    plain, fallback = GraspDetector(model), GraspDetector(model, DetectorConfig(split_when_all_vetoed=True))
+    fits, _ = box_scene([Box((0.0, 0.0), (0.035, 0.07), 0.06)], tilt_deg=20.0)
+    # Two boxes 3 mm apart, 1 cm apart in height, seen 20° off vertical: 7.3 × 7 cm together, and no jump to split
+    # them at.
+    pair = [Box((-0.019, 0.0), (0.035, 0.07), 0.08), Box((0.019, 0.0), (0.035, 0.07), 0.07)]
+    too_wide, _ = box_scene(pair, tilt_deg=20.0)
+    for frame, expected in ((fits, "none"), (too_wide, "fallback_unused")):
+        before, after = (d.detect(frame, gripper=SIX_CM, top_k=3) for d in (plain, fallback))
+        assert after.touching_split == expected
+        assert [g.rectangle for g in after.grasps] == [g.rectangle for g in before.grasps]
+        assert [g.probability for g in after.grasps] == [g.probability for g in before.grasps]
+        assert [g.check for g in after.grasps] == [g.check for g in before.grasps]
+    assert fallback.detect(too_wide, gripper=SIX_CM, top_k=3).objects[0].all_vetoed
+    # Without a gripper nothing is vetoed, and the fallback never runs; a request that splits says so.
+    pair = box_scene(THIN_AND_SQUARE)[0]
+    assert fallback.detect(pair, top_k=3).touching_split == "none"
+    assert plain.detect(pair, gripper=SIX_CM, top_k=3, separate_touching=True).touching_split == "requested"

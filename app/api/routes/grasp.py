@@ -379,6 +379,7 @@ def grasp(
             foreground_source=detection.foreground_source,
         ),
         candidates=detection.candidates,
+        touching_split=detection.touching_split,
         objects=objects,
         scale=scale_out,
         sizes=sizes_out,
