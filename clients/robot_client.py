@@ -131,7 +131,8 @@ class PollPolicy:
 @dataclass
 class Episode:
     """One episode's record: ``cause`` one of the outcome causes; ``polls`` the asks it took; ``waits`` why each
-    unanswered poll waited; ``latency_ms`` the answered request's round trip."""
+    unanswered poll waited; ``latency_ms`` the answered request's round trip; ``touching_split`` the answer's
+    (whether the service split touching objects for it; ``None`` without an answer)."""
 
     seed: int
     kind: str
@@ -146,6 +147,7 @@ class Episode:
     selection: str = "service"
     chosen: str | None = None
     rss_mb: float | None = None
+    touching_split: str | None = None
 
     def line(self) -> str:
         probability = "-" if self.probability is None else f"{self.probability:.2f}"
@@ -300,6 +302,7 @@ def run_episode(
         episode.probability = chosen.probability
         episode.opening_m = chosen.opening_m
         episode.chosen = chosen.reason
+        episode.touching_split = result.raw.get("touching_split")
         outcome = scene.execute(chosen, chosen.opening_m)
         episode.cause = str(outcome.cause)
         episode.outcome = outcome.to_json()
@@ -359,6 +362,7 @@ def summarise(episodes: list[Episode], **context: Any) -> dict[str, Any]:
         "success_rate": successes / n if n else None,
         "success_rate_95ci_wilson": [round(low, 4), round(high, 4)],
         "failures_by_cause": dict(Counter(e.cause for e in episodes if e.cause != "success")),
+        "split_fallback_episodes": sum(e.touching_split == "fallback" for e in episodes),
         "by_kind": dict(sorted(kinds.items())),
         "grasp_latency_ms_p50": float(np.median(latencies)) if latencies else None,
         "grasp_latency_ms_p90": float(np.percentile(latencies, 90)) if latencies else None,

@@ -45,3 +45,31 @@ def test_the_clutter_first_tries_tally_reproduces_its_committed_output() -> None
     summaries = command.split("studies/clutter_first_tries.py ", 1)[1].split()
     assert len(summaries) == 6 and "first try: 473/531 = 89.1%" in expected
     assert study_output("clutter_first_tries.py", *summaries) == expected
+
+
+def test_paired_tables_checks_that_only_marked_tables_differ(tmp_path: Path) -> None:
+    """``studies/paired_tables.py``: a table answered from the split may differ; any other table must not."""
+    import json
+
+    def attempt(cause: str, probability: float, split: str | None = None) -> dict:
+        return {"cause": cause, "object": 0, "probability": probability, "touching_split": split}
+
+    before = {"per_table": [
+        {"seed": 1, "attempts": [attempt("success", 0.5)]},
+        {"seed": 2, "attempts": [attempt("no_detection", 0.0)] * 2},
+    ]}  # fmt: skip
+    after = {"per_table": [
+        {"seed": 1, "attempts": [attempt("success", 0.5, "none")]},
+        {"seed": 2, "attempts": [attempt("slip", 0.3, "fallback"), attempt("success", 0.4, "fallback")]},
+    ]}  # fmt: skip
+    paths = [tmp_path / "before.json", tmp_path / "after.json", tmp_path / "changed.json"]
+    changed = {"per_table": [{"seed": 1, "attempts": [attempt("slip", 0.5, "none")]}, after["per_table"][1]]}
+    for path, summary in zip(paths, (before, after, changed), strict=True):
+        path.write_text(json.dumps(summary))
+    report = study_output("paired_tables.py", str(paths[0]), str(paths[1]))
+    assert "marked ('fallback' in the second run): 1" in report
+    assert "marked seeds: before 0/2 attempts lifted, after 1/2" in report
+    assert "unmarked seeds that differ: 0" in report
+    done = subprocess.run([sys.executable, "studies/paired_tables.py", str(paths[0]), str(paths[2])], cwd=ROOT,
+                          capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 1 and "unmarked seeds that differ: 1 [1]" in done.stdout

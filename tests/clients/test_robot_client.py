@@ -139,6 +139,13 @@ def test_polls_until_a_usable_grasp(responses, cause, polls, waits) -> None:
     assert len(scene.executed) == (cause == "success")
 
 
+def test_an_episode_records_whether_the_service_split_touching_objects() -> None:
+    client, _ = service([(200, {**answer(), "touching_split": "fallback"})])
+    assert run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None).touching_split == "fallback"
+    client, _ = service([(200, answer())])  # a service from before the field
+    assert run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None).touching_split is None
+
+
 def test_the_request_carries_intrinsics_camera_to_base_and_the_baxter_gripper() -> None:
     """The simulated Baxter's gripper as its fingers really move, in metres, and the service's reader takes it."""
     from app.core.gripper import parse_gripper
@@ -215,11 +222,12 @@ def test_wilson_interval(successes, n, expected, context) -> None:
 def test_summary_counts_failures_by_cause_and_kind() -> None:
     episodes = [
         Episode(seed=0, kind="can", cause="success", latency_ms=40.0),
-        Episode(seed=1, kind="can", cause="slip", latency_ms=60.0),
+        Episode(seed=1, kind="can", cause="slip", latency_ms=60.0, touching_split="fallback"),
         Episode(seed=2, kind="box", cause="no_detection"),
     ]
     summary = summarise(episodes)
     assert summary["failures_by_cause"] == {"slip": 1, "no_detection": 1}
+    assert summary["split_fallback_episodes"] == 1
     assert summary["by_kind"] == {"box": {"episodes": 1, "successes": 0}, "can": {"episodes": 2, "successes": 1}}
     assert summary["grasp_latency_ms_p50"] == 50.0
     assert summary["rss_mb"] is None  # no episode measured it
