@@ -108,10 +108,11 @@ class Settings(BaseSettings):
         "(the default since its study, reports/studies/across_offset/); false: the fraction is reported only.",
     )
     split_when_all_vetoed: bool = Field(
-        default=False,
+        default=True,
         description="With a gripper, when every candidate of every object is vetoed, split the objects where they "
         "touch (app/core/touching.py) and search again; the split's answer is used only when it has an executable "
-        "grasp (the answer's touching_split says so). False: the all-vetoed answer as it is.",
+        "grasp (the answer's touching_split says so; the default since its study, reports/studies/split_fallback/). "
+        "False: the all-vetoed answer as it is.",
     )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(

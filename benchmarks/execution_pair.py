@@ -1,15 +1,17 @@
 """What a switch of the detector costs: one model, in-process, with it on and off, request for request.
 
-Run with ``python -m benchmarks.execution_pair [--switch stage|finger_volume|edge_margin|unseen|across_offset]
-[--store DIR] [--runs N]`` (writes ``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise).
+Run with ``python -m benchmarks.execution_pair [--switch SWITCH] [--store DIR] [--runs N]`` (writes
+``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise); ``SWITCH`` is one of
+``stage|finger_volume|edge_margin|unseen|across_offset|split_fallback``.
 ``stage`` (the default): the execution stage (:mod:`app.core.execution_ranking`; the store's active model must have
 one); ``finger_volume``: the fingers' volumes checked in 3-D (:mod:`app.core.finger_volume`); ``edge_margin``: the
 plates' edge margin (:mod:`app.core.plate_edge`); ``unseen``: the fingers' unseen share
 (:mod:`app.core.unseen_volume`); ``across_offset``: the veto of grasps far from the object's middle (its fraction
-is measured either way, with the edge margin). Per Cornell frame (with intrinsics, as a user sending
-``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of 5, the
-two detectors alternate (which goes first flips every round), so both meet the same moments of a machine whose
-speed drifts; the report gives each one's median and the median of the paired differences (on minus off).
+is measured either way, with the edge margin); ``split_fallback``: touching objects split when every candidate is
+vetoed (:mod:`app.core.detector`; it runs only on such frames). Per Cornell frame (with intrinsics, as a user
+sending ``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of
+5, the two detectors alternate (which goes first flips every round), so both meet the same moments of a machine
+whose speed drifts; the report gives each one's median and the median of the paired differences (on minus off).
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ import numpy as np
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.grasp_checks import CheckConfig
 from app.core.gripper import Gripper
+from app.datasets.cornell import CornellDataset
 from app.store import ModelStore
-from benchmarks.serving import samples
+from benchmarks.serving import SHARED_DATA, samples
 from benchmarks.timing import benchmark_parser, machine, write_report
 
 #: The service's default number of grasps answered.
@@ -37,6 +40,7 @@ SWITCHES = {
     "edge_margin": DetectorConfig(checks=CheckConfig(edge_margin=False)),
     "unseen": DetectorConfig(checks=CheckConfig(unseen=False)),
     "across_offset": DetectorConfig(checks=CheckConfig(across_offset_veto=False)),
+    "split_fallback": DetectorConfig(split_when_all_vetoed=False),
 }
 
 
@@ -44,13 +48,17 @@ def _median(values: list[float]) -> float:
     return round(float(np.median(values)), 3)
 
 
-def run(store_path: Path, runs: int, out: Path, switch: str = "stage") -> dict:
+def run(store_path: Path, runs: int, out: Path, switch: str = "stage", cornell: list[str] | None = None) -> dict:
     stored = ModelStore(store_path).load("grasp-forest")
     if switch == "stage" and stored.model.execution_ranker is None:
         raise SystemExit(f"{stored.name} {stored.version} has no execution stage: nothing to measure")
     detectors = {"on": GraspDetector(stored.model), "off": GraspDetector(stored.model, SWITCHES[switch])}
     gripper = Gripper.preset("rethink_electric")
-    frames, source = samples()
+    if cornell:  # other Cornell frames than the serving benchmark's (e.g. where a switch acts)
+        dataset = CornellDataset(SHARED_DATA / "cornell")
+        frames, source = [dataset.load(s) for s in cornell], f"cornell {', '.join(cornell)}"
+    else:
+        frames, source = samples()
     results = {}
     for sample in frames:
         if sample.frame.intrinsics is None:
@@ -92,8 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = benchmark_parser(__doc__, "reports/bench_runs/execution_pair.json")
     parser.add_argument("--runs", type=int, default=40)
     parser.add_argument("--switch", choices=sorted(SWITCHES), default="stage", help="what is turned on and off")
+    parser.add_argument("--cornell", nargs="+", metavar="SAMPLE", help="these Cornell frames (e.g. pcd0109) instead")
     args = parser.parse_args(argv)
-    report = run(args.store, args.runs, args.out, args.switch)
+    report = run(args.store, args.runs, args.out, args.switch, args.cornell)
     on, off = f"{args.switch}_on_median_ms", f"{args.switch}_off_median_ms"
     for frame, r in report["per_frame"].items():
         print(

@@ -29,12 +29,13 @@ the same grasp as one of them by the rectangle metric (:data:`app.core.metrics.C
 30°, IoU ≥ 0.25, frame pixels) is never returned, so that asking again about an unchanged scene does not answer the
 grasp that just failed. An object none of whose candidates is left is passed over.
 
-**Touching objects, split when nothing else is executable** (``DetectorConfig.split_when_all_vetoed``): objects that
-touch are one blob to the foreground, and two of them together are often wider than the gripper opens, or hold a
-finger's volume. When a gripper's checks veto every candidate of every object searched, the blobs are split where
+**Touching objects, split when nothing else is executable** (``DetectorConfig.split_when_all_vetoed``): objects
+that touch are one blob to the foreground, and two of them together are often wider than the gripper opens, or
+hold a finger's volume. When a gripper's checks veto every candidate of every object searched, the blobs are split where
 their depth jumps (:mod:`app.core.touching`, the request option ``separate_touching`` applied after the fact) and
 searched again; the split's answer is used only when it has an executable grasp, so every other answer is the
-same as without the fallback. ``Detection.touching_split`` says which happened.
+same as without the fallback. ``Detection.touching_split`` says which happened. On by default since its study
+(``reports/studies/split_fallback/``).
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ class DetectorConfig:
     checks: CheckConfig = field(default_factory=CheckConfig)
     geometric_ranking: bool = True
     execution_ranking: bool = True
-    split_when_all_vetoed: bool = False
+    split_when_all_vetoed: bool = True
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:

@@ -245,12 +245,12 @@ def test_separate_touching_splits_two_touching_boxes_into_two_objects(client: Te
     assert "neighbour_clearance_m" not in split["best"]["checks"]["skipped"]
 
 
-def test_an_all_vetoed_answer_splits_touching_objects_when_the_operator_turns_the_fallback_on(
+def test_an_all_vetoed_answer_splits_touching_objects_unless_the_operator_turns_the_fallback_off(
     tmp_path: Path,
 ) -> None:
-    """``GRASP_SPLIT_WHEN_ALL_VETOED=true``: a blob of two touching boxes whose every grasp the gripper cannot
-    execute is split, and the answer, from the thin box, says so in ``touching_split`` (the core test's model and
-    scene, ``tests/core/test_touching.py``)."""
+    """By default (``GRASP_SPLIT_WHEN_ALL_VETOED``), a blob of two touching boxes whose every grasp the gripper
+    cannot execute is split, and the answer, from the thin box, says so in ``touching_split``; turned off, the
+    all-vetoed answer (the core test's model and scene, ``tests/core/test_touching.py``)."""
     import json
 
     from app.store import ModelStore
@@ -266,11 +266,11 @@ def test_an_all_vetoed_answer_splits_touching_objects_when_the_operator_turns_th
     files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
     six_cm = {k: v for k, v in SIX_CM.as_dict().items() if k not in ("name", "finger_thickness_m")}
     data = {"intrinsics": "kinect_v1", "gripper": json.dumps(six_cm), "top_k": "3"}
-    with TestClient(create_app(Settings(model_store_dir=tmp_path))) as client:
+    with TestClient(create_app(Settings(model_store_dir=tmp_path, split_when_all_vetoed=False))) as client:
         plain = client.post("/grasp", files=files, data=data).json()
     assert plain["touching_split"] == "none" and len(plain["objects"]) == 1
     assert all(g["checks"]["vetoed"] for g in plain["grasps"])
-    with TestClient(create_app(Settings(model_store_dir=tmp_path, split_when_all_vetoed=True))) as fallback:
+    with TestClient(create_app(Settings(model_store_dir=tmp_path))) as fallback:
         split = fallback.post("/grasp", files=files, data=data).json()
         requested = fallback.post("/grasp", files=files, data={**data, "separate_touching": "true"}).json()
     assert split["touching_split"] == "fallback" and len(split["objects"]) == 2

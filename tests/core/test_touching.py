@@ -84,10 +84,10 @@ SIX_CM = Gripper(max_opening_m=0.0596, plate_width_m=0.008, finger_depth_m=0.075
 def test_when_every_candidate_is_vetoed_the_touching_objects_are_split_and_searched_again() -> None:
     frame, truth = box_scene(THIN_AND_SQUARE)
     model = make_grasp_model(3, n_trees=8)
-    plain = GraspDetector(model).detect(frame, gripper=SIX_CM, top_k=3)
+    plain = GraspDetector(model, DetectorConfig(split_when_all_vetoed=False)).detect(frame, gripper=SIX_CM, top_k=3)
     assert len(plain.objects) == 1 and plain.objects[0].all_vetoed and plain.touching_split == "none"
     assert all(g.check is not None and g.check.vetoed for g in plain.grasps)
-    detection = GraspDetector(model, DetectorConfig(split_when_all_vetoed=True)).detect(frame, gripper=SIX_CM, top_k=3)
+    detection = GraspDetector(model).detect(frame, gripper=SIX_CM, top_k=3)  # (on by default)
     assert detection.touching_split == "fallback" and len(detection.objects) == 2
     chosen = detection.chosen_object
     assert chosen is not None and not chosen.all_vetoed
@@ -101,7 +101,7 @@ def test_when_every_candidate_is_vetoed_the_touching_objects_are_split_and_searc
 
 def test_the_fallback_leaves_an_executable_answer_and_an_unsplittable_object_as_they_are() -> None:
     model = make_grasp_model(3, n_trees=8)
-    plain, fallback = GraspDetector(model), GraspDetector(model, DetectorConfig(split_when_all_vetoed=True))
+    plain, fallback = GraspDetector(model, DetectorConfig(split_when_all_vetoed=False)), GraspDetector(model)
     fits, _ = box_scene([Box((0.0, 0.0), (0.035, 0.07), 0.06)], tilt_deg=20.0)
     # Two boxes 3 mm apart, 1 cm apart in height, seen 20° off vertical: 7.3 × 7 cm together, and no jump to split
     # them at.
