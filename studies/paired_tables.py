@@ -2,6 +2,11 @@
 
     PYTHONPATH=. .venv/bin/python studies/paired_tables.py BEFORE.json AFTER.json [MARK]
 
+The last line is the per-attempt difference (after minus before, in points) over the seeds both runs hold, with
+its 95 % bootstrap interval: the seeds resampled with replacement 10,000 times (numpy's generator, seed 0), each
+resample's per-attempt success recomputed from its seeds' attempts both ways. The seed is the unit a table's
+attempts depend on, so it is what is resampled.
+
 ``BEFORE`` and ``AFTER`` are summaries of the robot client (cluttered tables' ``per_table`` or one-object runs'
 ``per_episode``; :mod:`studies.merge_runs` joins runs made in parts). A seed's record in ``AFTER`` is **marked**
 when one of its answers has ``touching_split`` equal to ``MARK`` (default ``fallback``: the service split touching
@@ -17,6 +22,8 @@ import json
 import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 
 def records(summary: dict[str, Any]) -> dict[int, list[dict[str, Any]]]:
@@ -63,7 +70,31 @@ def compare(before: dict[str, Any], after: dict[str, Any], mark: str = "fallback
     total_a = sum(lifted(second[s]) for s in common), sum(len(second[s]) for s in common)
     lines.append(f"all seeds in both: before {total_b[0]}/{total_b[1]}, after {total_a[0]}/{total_a[1]}")
     lines.append(f"unmarked seeds that differ: {len(differing)} {differing if differing else ''}".rstrip())
+    difference, low, high = bootstrap_difference(
+        [(lifted(first[s]), len(first[s])) for s in common], [(lifted(second[s]), len(second[s])) for s in common]
+    )
+    lines.append(
+        f"per attempt, after minus before: {difference:+.1f} points, 95 % bootstrap interval [{low:+.1f}, {high:+.1f}]"
+    )
     return lines, not differing
+
+
+def bootstrap_difference(
+    before: list[tuple[int, int]], after: list[tuple[int, int]], resamples: int = 10_000
+) -> tuple[float, float, float]:
+    """The per-attempt success of ``after`` minus ``before`` (points; each a list of (lifted, attempts) per seed, in
+    the same order), and its 95 % bootstrap interval over the seeds (see the module docstring)."""
+    b, a = np.asarray(before, dtype=np.float64), np.asarray(after, dtype=np.float64)
+    if len(b) == 0 or b[:, 1].sum() == 0 or a[:, 1].sum() == 0:
+        return float("nan"), float("nan"), float("nan")
+
+    def rate(rows: np.ndarray) -> np.ndarray:
+        return rows[..., 0].sum(axis=-1) / np.maximum(rows[..., 1].sum(axis=-1), 1.0)
+
+    picks = np.random.default_rng(0).integers(0, len(b), size=(resamples, len(b)))
+    spread = 100.0 * (rate(a[picks]) - rate(b[picks]))
+    low, high = np.percentile(spread, [2.5, 97.5])
+    return float(100.0 * (rate(a) - rate(b))), float(low), float(high)
 
 
 def main(argv: list[str]) -> int:

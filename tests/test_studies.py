@@ -70,6 +70,7 @@ def test_paired_tables_checks_that_only_marked_tables_differ(tmp_path: Path) -> 
     assert "marked ('fallback' in the second run): 1" in report
     assert "marked seeds: before 0/2 attempts lifted, after 1/2" in report
     assert "unmarked seeds that differ: 0" in report
+    assert "per attempt, after minus before: +33.3 points" in report  # 1/3 lifted before, 2/3 after
     done = subprocess.run([sys.executable, "studies/paired_tables.py", str(paths[0]), str(paths[2])], cwd=ROOT,
                           capture_output=True, text=True)  # fmt: skip
     assert done.returncode == 1 and "unmarked seeds that differ: 1 [1]" in done.stdout
