@@ -10,7 +10,9 @@ attempts depend on, so it is what is resampled.
 ``BEFORE`` and ``AFTER`` are summaries of the robot client (cluttered tables' ``per_table`` or one-object runs'
 ``per_episode``; :mod:`studies.merge_runs` joins runs made in parts). A seed's record in ``AFTER`` is **marked**
 when one of its answers has ``touching_split`` equal to ``MARK`` (default ``fallback``: the service split touching
-objects because every candidate was vetoed, ``reports/studies/split_fallback/``). For the seeds both runs hold, it
+objects because every candidate was vetoed, ``reports/studies/split_fallback/``), or, with ``MARK`` ``excluded``,
+when one of its requests sent rectangles as ``exclude`` (``reports/studies/exclude_failed_v0009/``). For the seeds
+both runs hold, it
 prints each marked seed's attempts both ways, and checks that every unmarked seed is the same in both: the same
 attempts, each with the same cause, object and probability. A seed present in only one run is listed and left out.
 Exits 1 when an unmarked seed differs, since then the change acted where it should not have.
@@ -39,6 +41,13 @@ def signature(attempt: dict[str, Any]) -> tuple[Any, ...]:
     return (attempt["cause"], attempt.get("object"), None if probability is None else round(float(probability), 9))
 
 
+def acted(attempt: dict[str, Any], mark: str) -> bool:
+    """Whether the change marked ``mark`` acted on ``attempt`` (see the module docstring)."""
+    if mark == "excluded":
+        return int(attempt.get("excluded") or 0) > 0
+    return attempt.get("touching_split") == mark
+
+
 def compare(before: dict[str, Any], after: dict[str, Any], mark: str = "fallback") -> tuple[list[str], bool]:
     """The report's lines, and whether every unmarked seed agrees."""
     first, second = records(before), records(after)
@@ -47,7 +56,7 @@ def compare(before: dict[str, Any], after: dict[str, Any], mark: str = "fallback
     only = sorted(set(first) ^ set(second))
     if only:
         lines.append(f"in one run only, left out: {only}")
-    marked = [s for s in common if any(a.get("touching_split") == mark for a in second[s])]
+    marked = [s for s in common if any(acted(a, mark) for a in second[s])]
     differing = [
         s for s in common if s not in marked and [signature(a) for a in first[s]] != [signature(a) for a in second[s]]
     ]
@@ -58,9 +67,9 @@ def compare(before: dict[str, Any], after: dict[str, Any], mark: str = "fallback
     lines.append(f"{len(common)} seeds in both; marked ({mark!r} in the second run): {len(marked)}")
     for seed in marked:
         for name, attempts in (("before", first[seed]), ("after", second[seed])):
-            causes = ", ".join(f"{a['cause']}{'*' if a.get('touching_split') == mark else ''}" for a in attempts)
+            causes = ", ".join(f"{a['cause']}{'*' if acted(a, mark) else ''}" for a in attempts)
             lines.append(f"  {seed} {name:6s} {lifted(attempts)}/{len(attempts)} lifted: {causes}")
-    lines.append("  (* an attempt answered from the split)")
+    lines.append(f"  (* an attempt the change acted on: {mark})")
     b_lift = sum(lifted(first[s]) for s in marked)
     a_lift = sum(lifted(second[s]) for s in marked)
     b_n = sum(len(first[s]) for s in marked)

@@ -74,3 +74,7 @@ def test_paired_tables_checks_that_only_marked_tables_differ(tmp_path: Path) -> 
     done = subprocess.run([sys.executable, "studies/paired_tables.py", str(paths[0]), str(paths[2])], cwd=ROOT,
                           capture_output=True, text=True)  # fmt: skip
     assert done.returncode == 1 and "unmarked seeds that differ: 1 [1]" in done.stdout
+    # Marked by exclusions sent instead: no attempt of these sent any, so table 2 differs unmarked.
+    done = subprocess.run([sys.executable, "studies/paired_tables.py", str(paths[0]), str(paths[1]), "excluded"],
+                          cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 1 and "unmarked seeds that differ: 1 [2]" in done.stdout
