@@ -75,7 +75,8 @@ def jumps(depth_m: NDArray[np.floating], jump_fraction: float, stand_out: float 
     millimetres); a jump stands out against the steps beside it."""
     z = np.asarray(depth_m, dtype=np.float64)
     edge = ~np.isfinite(z)
-    with np.errstate(invalid="ignore"):
+    # (A step of absurd depths, 1e300 m, overflows to inf against its neighbours: a jump all the same.)
+    with np.errstate(invalid="ignore", over="ignore"):
         for axis in (0, 1):
             moved = np.moveaxis(z, axis, 0)
             step = np.abs(np.diff(moved, axis=0))  # (n - 1, m): between pixel i and i + 1

@@ -32,6 +32,14 @@ def test_a_depth_step_is_a_jump_and_a_smooth_surface_is_not() -> None:
     assert not jumps(steep, 0.006).any()
 
 
+def test_absurd_depths_are_jumps_without_a_floating_point_warning() -> None:
+    depth = np.full((6, 6), 0.7)
+    depth[:, 3:] = 1e300  # (the service's own validation lets such a frame through to the fallback's split)
+    with np.errstate(all="raise"):
+        edge = jumps(depth, 0.006)
+    assert edge[:, 2:4].all() and not edge[:, :2].any()
+
+
 @pytest.mark.parametrize("millimetres", [False, True], ids=["exact", "quantised"])
 def test_two_touching_boxes_of_different_heights_are_told_apart(millimetres: bool) -> None:
     frame, truth = box_scene(PAIR, tilt_deg=20.0)
