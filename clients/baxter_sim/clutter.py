@@ -22,10 +22,11 @@ table without being lifted (pushed off) is counted as fallen, not removed; a tab
 on it was lifted and put aside.
 
 The summary (:func:`summarise_tables`, ``summary_clutter.json``): grasp success per attempt with its 95 % Wilson
-interval, the share of tables cleared, attempts per object removed and per table, failures by cause, objects by
-kind, the service's p50 / p90 latency, and a record per table (seed, objects, gaps, every attempt with its outcome
-and object). Per table one PNG (``table_SSSS.png``): every attempt's frame with the executed rectangle, and the
-table as the last attempt left it.
+interval (the issue's figure: an attempt without a usable answer counts as a failed one), and per attempt that
+executed a grasp (``success_per_executed_attempt``), the share of tables cleared, attempts per object removed and
+per table, failures by cause, objects by kind, the service's p50 / p90 latency, and a record per table (seed,
+objects, gaps, every attempt with its outcome and object). Per table one PNG (``table_SSSS.png``): every
+attempt's frame with the executed rectangle, and the table as the last attempt left it.
 """
 
 from __future__ import annotations
@@ -280,6 +281,7 @@ def summarise_tables(tables: list[Table], **context: Any) -> dict[str, Any]:
     """The figures of a run of tables (see the module's docstring); ``context`` is copied in as it is."""
     attempts = [a for t in tables for a in t.attempts]
     successes = sum(a.cause == "success" for a in attempts)
+    executed = [a for a in attempts if a.cause != "no_detection"]  # a grasp was executed
     cleared = sum(t.cleared for t in tables)
     removed = sum(len(t.removed) for t in tables)
     latencies = [a.latency_ms for a in attempts if a.latency_ms is not None]
@@ -302,6 +304,8 @@ def summarise_tables(tables: list[Table], **context: Any) -> dict[str, Any]:
         "successes": successes,
         "success_per_attempt": _ratio(successes, len(attempts)),
         "success_per_attempt_95ci_wilson": [round(v, 4) for v in wilson_interval(successes, len(attempts))],
+        "executed_attempts": len(executed),
+        "success_per_executed_attempt": _ratio(successes, len(executed)),
         "tables_cleared": cleared,
         "tables_cleared_share": _ratio(cleared, len(tables)),
         "tables_cleared_95ci_wilson": [round(v, 4) for v in wilson_interval(cleared, len(tables))],

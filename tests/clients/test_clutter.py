@@ -290,3 +290,15 @@ def test_each_attempt_records_whether_the_service_split_touching_objects_and_the
     assert [a.touching_split for a in table.attempts] == ["fallback", "fallback", None, None]
     summary = summarise_tables([table])
     assert summary["split_fallback_attempts"] == 2 and summary["split_fallback_successes"] == 1
+
+
+def test_the_summary_gives_the_success_per_attempt_and_per_attempt_that_executed_a_grasp() -> None:
+    client, _ = service([(200, answer())])
+    table = clear_table(FakeTable(("can", "box"), [failure("slip", 0), success(0)]), client, 1000,
+                        PollPolicy(polls=1), sleep=lambda _: None, max_attempts=2)  # fmt: skip
+    client, _ = service([NO_OBJECT])
+    empty = clear_table(FakeTable(("can",), []), client, 1001, PollPolicy(polls=1), sleep=lambda _: None)
+    summary = summarise_tables([table, empty])
+    assert [a.cause for a in empty.attempts] == ["no_detection", "no_detection"]
+    assert (summary["attempts"], summary["successes"], summary["executed_attempts"]) == (4, 1, 2)
+    assert summary["success_per_attempt"] == 0.25 and summary["success_per_executed_attempt"] == 0.5
