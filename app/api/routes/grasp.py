@@ -261,7 +261,8 @@ def grasp(
         Form(
             description="Split objects that touch where the depth jumps between them (a cluttered table), so each "
             "is searched and checked against its neighbours; needs depth. Off by default: an object with a tall "
-            "step of its own would be split too."
+            "step of its own would be split too. With a gripper, the service splits them itself when every "
+            "candidate is vetoed (GRASP_SPLIT_WHEN_ALL_VETOED); the answer's touching_split says so."
         ),
     ] = False,
 ) -> GraspResponse | Response:
