@@ -114,6 +114,12 @@ class Settings(BaseSettings):
         "grasp (the answer's touching_split says so; the default since its study, reports/studies/split_fallback/). "
         "False: the all-vetoed answer as it is.",
     )
+    split_when_past_reach: bool = Field(
+        default=False,
+        description="With a gripper, when the best grasp's object reaches past the edge checks' 5 cm on both sides "
+        "across its closing axis (touching neighbours seen as one blob), split the objects where they touch and "
+        "search again, as split_when_all_vetoed does (touching_split: past_reach).",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

@@ -41,6 +41,7 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
     config = DetectorConfig(
         execution_ranking=settings.execution_ranking,
         split_when_all_vetoed=settings.split_when_all_vetoed,
+        split_when_past_reach=settings.split_when_past_reach,
         checks=CheckConfig(
             finger_volume_veto=settings.finger_volume_veto,
             unseen_veto=settings.unseen_veto,

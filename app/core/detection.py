@@ -23,8 +23,10 @@ from app.core.rectangles import GraspRectangle, angle_difference
 from app.core.scale import ScaleEstimate
 from app.core.sizes import SizePlan
 
+#: Why the detector split a detection's objects where they touch on its own (see :attr:`Detection.touching_split`).
+SplitReason = Literal["fallback", "past_reach"]
 #: Whether a detection's objects were split where they touch (see :attr:`Detection.touching_split`).
-TouchingSplit = Literal["none", "requested", "fallback", "fallback_unused"]
+TouchingSplit = Literal["none", "requested", "fallback", "fallback_unused", "past_reach", "past_reach_unused"]
 
 
 @dataclass(frozen=True)
@@ -142,7 +144,9 @@ class Detection:
         touching_split: whether objects were split where they touch (:mod:`app.core.touching`): ``"none"``;
             ``"requested"`` (the request's ``separate_touching``); ``"fallback"``: every candidate of the unsplit
             objects was vetoed, and these grasps are the split objects'; ``"fallback_unused"``: the fallback ran
-            but split nothing or found nothing executable either, and the unsplit answer stands.
+            but split nothing or found nothing executable either, and the unsplit answer stands; ``"past_reach"``
+            and ``"past_reach_unused"`` the same, for a best grasp whose object reached past the edge checks' reach
+            on both sides (``DetectorConfig.split_when_past_reach``).
     """
 
     grasps: tuple[Grasp, ...]

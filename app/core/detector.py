@@ -50,7 +50,15 @@ from numpy.typing import NDArray
 from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
 from app.core.depth_cues import DepthCues, depth_cues
-from app.core.detection import DetectedObject, Detection, Grasp, TouchingSplit, ranking_probability, thin
+from app.core.detection import (
+    DetectedObject,
+    Detection,
+    Grasp,
+    SplitReason,
+    TouchingSplit,
+    ranking_probability,
+    thin,
+)
 from app.core.execution_ranking import POOL, ExecutionRanker, execution_features
 from app.core.features.extract import extract
 from app.core.features.maps import FrameMaps, Region, frame_maps
@@ -60,6 +68,7 @@ from app.core.grasp_model import GraspModel
 from app.core.gripper import Gripper
 from app.core.metrics import CORNELL_METRIC
 from app.core.nudge import NudgeConfig, inside, keep_better, nudges
+from app.core.plate_edge import EDGE_REACH_M
 from app.core.rectangles import GraspRectangle
 from app.core.rgbd import CameraIntrinsics, RGBDFrame
 from app.core.scale import ScaleConfig, ScaleEstimate, estimate_scale
@@ -71,6 +80,8 @@ from app.errors import NoObjectFound, TimeBudgetExceeded
 
 #: View pixels beyond the search region that the crop keeps, for the maps' filter windows.
 CROP_PAD_PX = 8
+#: How far (metres) short of the edge checks' reach an edge margin still counts as reaching it (float rounding).
+PAST_REACH_TOLERANCE_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -85,7 +96,9 @@ class DetectorConfig:
     the model's execution stage (:mod:`app.core.execution_ranking`) re-order the best executable candidates when
     there are a gripper and metres (False: the forest's ranking, as models before it); ``split_when_all_vetoed``:
     with a gripper, when every candidate of every object searched is vetoed, split the objects where they touch
-    (:mod:`app.core.touching`) and search again (see :meth:`GraspDetector._split_and_search`)."""
+    (:mod:`app.core.touching`) and search again (see :meth:`GraspDetector._split_and_search`);
+    ``split_when_past_reach``: the same when the best grasp's object reaches past the edge checks' reach on both
+    sides (see :meth:`GraspDetector._split_reason`)."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
@@ -99,6 +112,7 @@ class DetectorConfig:
     geometric_ranking: bool = True
     execution_ranking: bool = True
     split_when_all_vetoed: bool = True
+    split_when_past_reach: bool = False
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:
@@ -307,22 +321,12 @@ class GraspDetector:
         search_objects = _ObjectSearch(self, frame, limit, top_k, search, gripper, timings, deadline, excluded)
         results = search_objects(foreground)
         touching: TouchingSplit = "requested" if separate_touching else "none"
-        if (
-            not separate_touching
-            and self.config.split_when_all_vetoed
-            and gripper is not None
-            and all(found.all_vetoed for found, _ in results)
-            and not deadline.expired
-        ):
-            touching, split_results = self._split_and_search(frame, foreground, search_objects, timings)
+        reason = None if separate_touching or gripper is None else self._split_reason(results, gripper)
+        if reason is not None and not deadline.expired:
+            touching, split_results = self._split_and_search(frame, foreground, search_objects, timings, reason)
             if split_results is not None:
                 results = split_results
-        # An object with a grasp the gripper can execute comes before one whose every candidate was vetoed, whatever
-        # their scores (an all-vetoed object's grasps are ordered by the ranking score, not the stage's).
-        chosen = max(
-            range(len(results)), key=lambda k: (not results[k][0].all_vetoed, results[k][0].best.order_score, -k)
-        )
-        best, candidates = results[chosen]
+        best, candidates = results[_chosen(results)]
         timings["total"] = time.perf_counter() - start
         detection = Detection(
             grasps=best.grasps,
@@ -339,26 +343,48 @@ class GraspDetector:
         )
         return detection, candidates
 
+    def _split_reason(self, results: list[tuple[DetectedObject, Candidates]], gripper: Gripper) -> SplitReason | None:
+        """Why the objects should be split where they touch and searched again, if they should: ``"fallback"``
+        when every candidate of every object was vetoed (``split_when_all_vetoed``); ``"past_reach"`` when the
+        answer's best grasp has its object reaching past :data:`app.core.plate_edge.EDGE_REACH_M` on both sides
+        across its closing axis (``split_when_past_reach``), as touching neighbours seen as one blob do, so that
+        its edge margin and across-offset fraction could not see the object's ends."""
+        if self.config.split_when_all_vetoed and all(found.all_vetoed for found, _ in results):
+            return "fallback"
+        if self.config.split_when_past_reach:
+            found = results[_chosen(results)][0]
+            margin = None if found.all_vetoed or found.best.check is None else found.best.check.edge_margin_m
+            if margin is not None and margin >= EDGE_REACH_M - gripper.plate_width_m / 2 - PAST_REACH_TOLERANCE_M:
+                return "past_reach"
+        return None
+
     def _split_and_search(
-        self, frame: RGBDFrame, foreground: Foreground, search_objects: _ObjectSearch, timings: dict[str, float]
+        self,
+        frame: RGBDFrame,
+        foreground: Foreground,
+        search_objects: _ObjectSearch,
+        timings: dict[str, float],
+        reason: SplitReason,
     ) -> tuple[TouchingSplit, list[tuple[DetectedObject, Candidates]] | None]:
-        """The fallback when every candidate of every object searched was vetoed: ``foreground`` split where its
-        objects touch (:mod:`app.core.touching`) and searched again. Touching objects seen as one blob are often
-        too wide for the gripper together, or hold a finger's volume, though each alone fits. Returns
-        ``("fallback", results)`` when the split objects have an executable grasp, else ``("fallback_unused",
-        None)`` (nothing split, none executable, or the budget ran out): the unsplit answer stands."""
+        """``foreground`` split where its objects touch (:mod:`app.core.touching`) and searched again, for
+        ``reason`` (:meth:`_split_reason`). Touching objects seen as one blob are often too wide for the gripper
+        together, or hold a finger's volume, though each alone fits, and the checks measure the blob, not the
+        object a grasp closes on. Returns ``(reason, results)`` when the split objects have an executable grasp,
+        else ``(reason + "_unused", None)`` (nothing split, none executable, or the budget ran out): the unsplit
+        answer stands."""
+        unused: TouchingSplit = "fallback_unused" if reason == "fallback" else "past_reach_unused"
         mark = time.perf_counter()
         parted = split_touching(foreground, frame)
         timings["split"] = time.perf_counter() - mark
         if parted is foreground:
-            return "fallback_unused", None
+            return unused, None
         try:
             results = search_objects(parted)
         except (NoObjectFound, TimeBudgetExceeded):
-            return "fallback_unused", None
+            return unused, None
         if all(found.all_vetoed for found, _ in results):
-            return "fallback_unused", None
-        return "fallback", results
+            return unused, None
+        return reason, results
 
     def _nudged(
         self,
@@ -526,6 +552,13 @@ class GraspDetector:
         if not executable:
             return survivors[:top_k], checks, checker.skipped, checker.approach, True
         return executable[:top_k], checks, checker.skipped, checker.approach, False
+
+
+def _chosen(results: list[tuple[DetectedObject, Candidates]]) -> int:
+    """Which object's grasps a detection answers: an object with a grasp the gripper can execute comes before one
+    whose every candidate was vetoed, whatever their scores (an all-vetoed object's grasps are ordered by the
+    ranking score, not the stage's); then the best order score, then the first."""
+    return max(range(len(results)), key=lambda k: (not results[k][0].all_vetoed, results[k][0].best.order_score, -k))
 
 
 class _AllExcluded(NoObjectFound):

@@ -318,6 +318,7 @@ def summarise_tables(tables: list[Table], **context: Any) -> dict[str, Any]:
         "failures_by_cause": dict(Counter(a.cause for a in attempts if a.cause != "success")),
         "split_fallback_attempts": sum(a.touching_split == "fallback" for a in attempts),
         "split_fallback_successes": sum(a.touching_split == "fallback" and a.cause == "success" for a in attempts),
+        "touching_split_attempts": dict(Counter(a.touching_split for a in attempts if a.touching_split)),
         "by_kind": dict(sorted(kinds.items())),
         "tables_with_touching_pair": sum(gap <= TOUCHING_M for gap in gaps),
         "nearest_gap_m_p50": float(np.median(gaps)) if gaps else None,

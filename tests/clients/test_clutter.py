@@ -290,6 +290,7 @@ def test_each_attempt_records_whether_the_service_split_touching_objects_and_the
     assert [a.touching_split for a in table.attempts] == ["fallback", "fallback", None, None]
     summary = summarise_tables([table])
     assert summary["split_fallback_attempts"] == 2 and summary["split_fallback_successes"] == 1
+    assert summary["touching_split_attempts"] == {"fallback": 2}  # (the fake's plain answers give none)
 
 
 def test_the_summary_gives_the_success_per_attempt_and_per_attempt_that_executed_a_grasp() -> None:

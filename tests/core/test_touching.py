@@ -8,6 +8,7 @@ import pytest
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.foreground import find_foreground
 from app.core.gripper import Gripper
+from app.core.plate_edge import EDGE_REACH_M
 from app.core.rgbd import RGBDFrame
 from app.core.touching import TouchingConfig, jumps, separate_touching
 from tests.factories import make_grasp_model
@@ -126,3 +127,40 @@ def test_the_fallback_leaves_an_executable_answer_and_an_unsplittable_object_as_
     pair = box_scene(THIN_AND_SQUARE)[0]
     assert fallback.detect(pair, top_k=3).touching_split == "none"
     assert plain.detect(pair, gripper=SIX_CM, top_k=3, separate_touching=True).touching_split == "requested"
+
+
+#: Three boxes 4.5 × 4 cm in a row, 2 mm apart, of heights 8, 7 and 8 cm: one blob 12.4 cm long.
+ROW_OF_THREE = [Box((0.0, y), (0.045, 0.04), z) for y, z in ((-0.042, 0.08), (0.0, 0.07), (0.042, 0.08))]
+
+
+def test_a_best_grasp_whose_object_reaches_past_the_edge_checks_is_searched_again_split_when_asked() -> None:
+    frame, truth = box_scene(ROW_OF_THREE)
+    model = make_grasp_model(3, n_trees=8)
+    plain = GraspDetector(model).detect(frame, gripper=SIX_CM, top_k=3)
+    reach = EDGE_REACH_M - SIX_CM.plate_width_m / 2
+    assert plain.touching_split == "none" and len(plain.objects) == 1
+    assert plain.best.check is not None and plain.best.check.edge_margin_m >= reach - 0.001  # blind past 5 cm
+    split = GraspDetector(model, DetectorConfig(split_when_past_reach=True)).detect(frame, gripper=SIX_CM, top_k=3)
+    assert split.touching_split == "past_reach" and len(split.objects) == 3
+    assert split.best.check is not None and split.best.check.vetoed is None
+    assert split.best.check.edge_margin_m < 0.02 + 0.001  # within one 4 cm box: at most 2 cm less half a plate
+    chosen = split.chosen_object
+    assert (
+        chosen is not None
+        and np.bincount(truth[chosen.mask & (truth > 0)]).max() > 0.95 * (chosen.mask & (truth > 0)).sum()
+    )
+
+
+def test_past_the_reach_with_nothing_split_the_answer_stands(monkeypatch: pytest.MonkeyPatch) -> None:
+    """When the split parts nothing (here the splitter is replaced by one that never does), the answer is the
+    unsplit one, field for field, and says the split was tried."""
+    import app.core.detector as detector_module
+
+    frame, _ = box_scene(ROW_OF_THREE)
+    model = make_grasp_model(3, n_trees=8)
+    before = GraspDetector(model).detect(frame, gripper=SIX_CM, top_k=3)
+    monkeypatch.setattr(detector_module, "split_touching", lambda foreground, frame: foreground)
+    after = GraspDetector(model, DetectorConfig(split_when_past_reach=True)).detect(frame, gripper=SIX_CM, top_k=3)
+    assert after.touching_split == "past_reach_unused"
+    assert [g.rectangle for g in after.grasps] == [g.rectangle for g in before.grasps]
+    assert [g.check for g in after.grasps] == [g.check for g in before.grasps]
