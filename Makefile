@@ -189,9 +189,11 @@ test: sim-venv
 # seeds 2200–2259 and 2260–2319 by two collectors, 4 tries each (as v0009's were made: reports/studies/true_span/);
 # (5) the same recipe again, with the execution stage fitted on (4)'s trials (its forest is (3)'s, fingerprint for
 # fingerprint), published as the next version of `grasp-forest` in $(MODEL_STORE). Another processor's BLAS
-# kernels may train another model (README, Models). The fingers' volume veto (GRASP_FINGER_VOLUME_VETO,
-# app/core/finger_volume.py, on by default) stays off while collecting, as v0009's tries were made: with it the
-# service offers other candidates.
+# kernels may train another model (README, Models). The service's settings adopted after v0009's tries were made
+# stay off while collecting (MODEL_COLLECT_ENV), as they were then: the fingers' volume veto
+# (GRASP_FINGER_VOLUME_VETO, app/core/finger_volume.py), the across-offset veto (GRASP_ACROSS_OFFSET_VETO) and the
+# split fallback (GRASP_SPLIT_WHEN_ALL_VETOED), each on by default; with any of them the service offers other
+# candidates, so the tries, and the model trained on them, would differ.
 .PHONY: model
 MODEL_DATA ?= ../shared/data
 MODEL_BUILD ?= build/model
@@ -201,17 +203,18 @@ MODEL_DATASETS = --dataset $(MODEL_DATA)/cornell --dataset $(MODEL_DATA)/jacquar
 SIM_SPREAD_SEEDS ?= 2200 2260
 SIM_SPREAD_EPISODES ?= 60
 SIM_SPREAD_TRIES ?= 4
+MODEL_COLLECT_ENV = GRASP_FINGER_VOLUME_VETO=false GRASP_ACROSS_OFFSET_VETO=false GRASP_SPLIT_WHEN_ALL_VETOED=false
 model: $(BIN)/.installed $(SIM_VENV)/.installed
 	rm -rf $(MODEL_BUILD)
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --store $(MODEL_BUILD)/store --name grasp-forest-base \
 	  --seed $(MODEL_SEED) --no-cv --quiet
-	GRASP_FINGER_VOLUME_VETO=false GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-base \
+	$(MODEL_COLLECT_ENV) GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-base \
 	  $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --seed $(SIM_COLLECT_SEED) \
 	  --episodes $(SIM_COLLECT_EPISODES) --tries $(SIM_TRIES) --gripper rethink_electric --out $(MODEL_BUILD)/baxter-sim
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim \
 	  --store $(MODEL_BUILD)/store --name grasp-forest-recipe --seed $(MODEL_SEED) --no-cv --quiet
 	for seed in $(SIM_SPREAD_SEEDS); do \
-	  GRASP_FINGER_VOLUME_VETO=false GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) \
+	  $(MODEL_COLLECT_ENV) GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) \
 	  GRASP_MODEL_NAME=grasp-forest-recipe $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --pick spread \
 	  --seed $$seed --episodes $(SIM_SPREAD_EPISODES) --tries $(SIM_SPREAD_TRIES) --out $(MODEL_BUILD)/baxter-spread-$$seed \
 	  || exit 1; done
