@@ -5,14 +5,14 @@ The forest judges a rectangle by how it looks against labels drawn by people; am
 the ranking scores differ little, and what decides whether a robot lifts the object is often what the
 checks in metres measure (:mod:`app.core.grasp_checks`): how far the grasp is from the object's top centre, how much
 of the opening the object fills, how antipodal the contacts are, how much room the fingers have, how far inside the
-object's edge the plates close. The execution stage reads those beside the ranking score in one logistic model of
-"lifted and held":
+object's edge the plates close, how far off the object's middle across the closing axis the grasp lies. The
+execution stage reads those beside the ranking score in one logistic model of "lifted and held":
 
     P(lifted) = σ(bias + Σ wₖ · (featureₖ − meanₖ) / scaleₖ),  features ⊆ :data:`FEATURE_NAMES`
 
 A check that could not be made (``None``) reads as its mean, so it moves nothing. A stage reads the features it
 was fitted on (``feature_names``, in :data:`FEATURE_NAMES`' order): one published before a check existed (v0009's
-has no ``edge_margin_m``) keeps ranking as it did. Its weights are fitted in
+has neither ``edge_margin_m`` nor ``across_offset_fraction``) keeps ranking as it did. Its weights are fitted in
 training (:mod:`app.training.execution_trials`) on trials a robot made of a previous model's candidates spread
 over its top twenty (``python -m clients.baxter_sim.collect --pick spread``), never on the seeds that then measure
 it. It needs metres: with a gripper and intrinsics the detector re-orders its best :data:`POOL` executable
@@ -39,6 +39,7 @@ FEATURE_NAMES: tuple[str, ...] = (
     "antipodal_deg",
     "clearance_m",
     "edge_margin_m",
+    "across_offset_fraction",
 )
 #: How many of the best executable candidates (after thinning) the stage re-orders.
 POOL = 20
@@ -79,6 +80,7 @@ def execution_features(
                 value(check, "antipodal_deg"),
                 np.clip(clearance, -CLEARANCE_CLIP_M, CLEARANCE_CLIP_M),
                 value(check, "edge_margin_m"),  # (bounded by app.core.plate_edge.EDGE_REACH_M)
+                value(check, "across_offset_fraction"),  # (0 through the object's middle, 1 at its end)
             ]
         )
     geometry = np.asarray(rows, dtype=np.float64).reshape(-1, len(FEATURE_NAMES) - 1)

@@ -7,11 +7,12 @@ service answered for it, and whether the simulated Baxter lifted and held the ob
 data (``python -m app.training --execution-trials DIR`` reads it beside the ``--dataset`` folders).
 
 The ranking scores are those of the model that answered the collection: the stage fits what that model's scores
-say beside the checks. A check added to the service after a folder was recorded (:data:`RECHECKED`, e.g.
-``edge_margin_m``) is computed, when the stage is to read it, from the record's own frame as the service computes
-it (its automatic foreground, :class:`app.core.grasp_checks.GraspChecker` with the folder's gripper); the checks the
-record holds are kept as they are. Training the same recipe on the same data gives the same model (the
-fingerprint says so), and :func:`fit_from_trials` records whether it did (``trials_model_matches``).
+say beside the checks. A check added to the service after a folder was recorded (:data:`RECHECKED`:
+``edge_margin_m``, ``across_offset_fraction``) is computed, when the stage is to read it, from the record's own
+frame as the service computes it (its automatic foreground, :class:`app.core.grasp_checks.GraspChecker` with the
+folder's gripper); the checks the record holds are kept as they are. Training the same recipe on the same data
+gives the same model (the fingerprint says so), and :func:`fit_from_trials` records whether it did
+(``trials_model_matches``).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ CV_FOLDS = 5
 #: reach, which a robot's own selection handles: ``clients/grasp_selection.py``), or there was no depth to place it.
 NOT_THE_GRASP = ("unreachable", "no_depth")
 #: Checks a record made before they existed lacks, computed from its frame when read.
-RECHECKED = ("edge_margin_m",)
+RECHECKED = ("edge_margin_m", "across_offset_fraction")
 
 
 @dataclass(frozen=True, eq=False)

@@ -33,6 +33,7 @@ def _check(**values: float | None) -> GraspCheck:
         "antipodal_deg": 10.0,
         "centre_offset_m": 0.005,
         "edge_margin_m": 0.01,
+        "across_offset_fraction": 0.3,
         "vetoed": None,
         "recentred": (0.0, 0.0, 0.0, 1.0, 1.0),
     }
@@ -51,6 +52,7 @@ def test_features_read_checks_and_the_api_objects_alike() -> None:
                 "antipodal_deg": None,
                 "centre_offset_m": 0.005,
                 "edge_margin_m": 0.01,
+                "across_offset_fraction": 0.3,
             }
         ],
         0.079,
@@ -62,6 +64,9 @@ def test_features_read_checks_and_the_api_objects_alike() -> None:
     assert row["width_fraction"] == pytest.approx(0.5)
     assert row["clearance_m"] == pytest.approx(0.05)  # clipped
     assert np.isnan(row["antipodal_deg"]) and row["edge_margin_m"] == pytest.approx(0.01)
+    assert row["across_offset_fraction"] == pytest.approx(0.3)
+    unmeasured = execution_features([0.5], [{"width_m": 0.04}], 0.079)[0]
+    assert np.isnan(unmeasured[FEATURE_NAMES.index("across_offset_fraction")])
     with pytest.raises(ValueError, match="2 ranking scores for 1 checks"):
         execution_features([0.5, 0.4], [check], 0.079)
 
@@ -117,12 +122,14 @@ def test_the_fit_refuses_what_it_cannot_learn_from() -> None:
 
 
 def test_a_stage_fitted_before_a_check_existed_reads_its_own_features_alone() -> None:
-    """v0009's stage has no ``edge_margin_m``: it reads the five columns it was fitted on, whatever the sixth."""
+    """v0009's stage has neither ``edge_margin_m`` nor ``across_offset_fraction``: it reads the five columns it was
+    fitted on, whatever the others hold."""
     features, lifted = _trials(300, 3)
     earlier = fit_execution_ranker(features, lifted, names=FEATURES_BEFORE_EDGE_MARGIN)
     assert earlier.feature_names == FEATURES_BEFORE_EDGE_MARGIN and earlier.weights.shape == (5,)
     other = features.copy()
     other[:, FEATURE_NAMES.index("edge_margin_m")] = -0.02
+    other[:, FEATURE_NAMES.index("across_offset_fraction")] = 0.9
     np.testing.assert_array_equal(earlier.probability(features), earlier.probability(other))
     # Bit for bit what a stage of those five alone computes on rows of those five (v0009's fingerprint and answers).
     rows = np.ascontiguousarray(features[:, : len(FEATURES_BEFORE_EDGE_MARGIN)])

@@ -47,12 +47,13 @@ def test_a_spread_collection_reads_back_as_the_stages_data(trials_dir: Path) -> 
     assert json.loads((trials_dir / "dataset.json").read_text())["execution_trials"] is True
     trials = read_execution_trials(trials_dir)
     assert trials.features.shape == (30, len(FEATURE_NAMES)) and trials.skipped == {}
-    # Recorded before the plates' edge margin existed: not measured, unless computed from each record's frame.
-    margin = FEATURE_NAMES.index("edge_margin_m")
-    assert trials.rechecked == 0 and np.isnan(trials.features[:, margin]).all()
+    # Recorded before the plates' edge margin and the across-offset fraction existed: not measured, unless computed
+    # from each record's frame.
+    later = [FEATURE_NAMES.index("edge_margin_m"), FEATURE_NAMES.index("across_offset_fraction")]
+    assert trials.rechecked == 0 and np.isnan(trials.features[:, later]).all()
     rechecked = read_execution_trials(trials_dir, recheck=True)
-    assert rechecked.rechecked == 30 and np.isfinite(rechecked.features[:, margin]).any()
-    np.testing.assert_array_equal(np.delete(rechecked.features, margin, 1), np.delete(trials.features, margin, 1))
+    assert rechecked.rechecked == 30 and all(np.isfinite(rechecked.features[:, k]).any() for k in later)
+    np.testing.assert_array_equal(np.delete(rechecked.features, later, 1), np.delete(trials.features, later, 1))
     assert sorted(set(trials.seeds.tolist())) == list(range(2000, 2010)) and trials.model_fingerprint == "abc"
     offsets = trials.features[:, FEATURE_NAMES.index("centre_offset_m")]
     # The block scene lifts what is over the block: every trial 4 cm off (beside it) missed, the rest lifted.
@@ -148,3 +149,24 @@ def test_the_stage_reads_v0009s_five_features_unless_told_more(trials_dir: Path)
     assert wider.feature_names == FEATURE_NAMES and more["rechecked"] == 30 and more["features"] == list(FEATURE_NAMES)
     with pytest.raises(DatasetError, match="never measured edge_margin_m"):
         fit_from_trials(read_execution_trials(trials_dir), model_fingerprint="abc", names=FEATURE_NAMES)
+
+
+def test_checks_a_record_holds_are_kept_and_only_the_missing_ones_computed(trials_dir: Path) -> None:
+    """A record made after the edge margin existed but before the across-offset fraction did: rechecking fills in
+    the fraction from its frame and keeps the margin the service answered."""
+    path = trials_dir / "pcd2005.json"
+    record = json.loads(path.read_text())
+    for trial in record["trials"]:
+        trial["checks"]["edge_margin_m"] = 0.0042
+    path.write_text(json.dumps(record))
+    trials = read_execution_trials(trials_dir, recheck=True)
+    rows = trials.seeds == 2005
+    np.testing.assert_array_equal(trials.features[rows, FEATURE_NAMES.index("edge_margin_m")], 0.0042)
+    fraction = trials.features[rows, FEATURE_NAMES.index("across_offset_fraction")]
+    assert np.isfinite(fraction).sum() == 2  # (the try beside the block has no object between its pads)
+    for trial in record["trials"]:
+        trial["checks"]["across_offset_fraction"] = 0.123
+    path.write_text(json.dumps(record))
+    again = read_execution_trials(trials_dir, recheck=True)
+    assert again.rechecked == trials.rechecked - int(rows.sum())
+    np.testing.assert_array_equal(again.features[rows, FEATURE_NAMES.index("across_offset_fraction")], 0.123)
