@@ -1,12 +1,14 @@
-"""How the plates' margin inside the object's edge (``edge_margin_m``, :mod:`app.core.plate_edge`) relates to the
-simulated Baxter's lifts, on a robot's spread tries (execution-trials folders; collection seeds, never reported)::
+"""How a check the execution stage may read beside v0009's five features relates to the simulated Baxter's lifts,
+on a robot's spread tries (execution-trials folders; collection seeds, never reported)::
 
-    PYTHONPATH=. .venv/bin/python studies/edge_margin_probe.py TRIALS_DIR [TRIALS_DIR …]
+    PYTHONPATH=. .venv/bin/python studies/edge_margin_probe.py [--feature NAME] TRIALS_DIR [TRIALS_DIR …]
 
-The folders' records hold the service's checks as it answered them; ``edge_margin_m``, added later, is computed
-from each record's frame as the training job does (:func:`app.training.execution_trials.read_all_trials`). Prints
-the lift rate by margin band, and the execution stage's grouped (by seed) cross-validated AUC with the five
-earlier features and with the margin beside them.
+``NAME`` is ``edge_margin_m`` (the plates' margin inside the object's edge, :mod:`app.core.plate_edge`; the
+default) or ``across_offset_fraction`` (how far off the object's middle across the closing axis). The folders'
+records hold the service's checks as it answered them; a check added later is computed from each record's frame
+as the training job does (:func:`app.training.execution_trials.read_all_trials`). Prints the lift rate by band of
+the check, and the execution stage's grouped (by seed) cross-validated AUC with the five earlier features and with
+the check beside them.
 """
 
 from __future__ import annotations
@@ -19,21 +21,39 @@ import numpy as np
 from app.core.execution_ranking import FEATURE_NAMES, FEATURES_BEFORE_EDGE_MARGIN
 from app.training.execution_trials import grouped_auc, read_all_trials
 
-BANDS_M = ((-1.0, 0.0), (0.0, 0.005), (0.005, 0.01), (0.01, 0.02), (0.02, 1.0))
+#: Each check's bands, and how one is printed.
+BANDS = {
+    "edge_margin_m": (((-1.0, 0.0), (0.0, 0.005), (0.005, 0.01), (0.01, 0.02), (0.02, 1.0)), 100.0, "cm"),
+    "across_offset_fraction": (
+        ((0.0, 0.05), (0.05, 0.2), (0.2, 0.4), (0.4, 0.5), (0.5, 0.6), (0.6, 0.69), (0.69, 1.01)),
+        1.0,
+        "",
+    ),
+}
 
 
-def main(folders: list[str]) -> None:
-    trials = read_all_trials([Path(f) for f in folders], recheck=True)
-    margin = trials.features[:, FEATURE_NAMES.index("edge_margin_m")]
-    unmeasured = int(np.isnan(margin).sum())
+def main(argv: list[str]) -> None:
+    feature = "edge_margin_m"
+    if argv[:1] == ["--feature"]:
+        feature, argv = argv[1], argv[2:]
+    if feature not in BANDS or not argv:
+        raise SystemExit(f"usage: studies/edge_margin_probe.py [--feature {'|'.join(BANDS)}] TRIALS_DIR [TRIALS_DIR …]")
+    bands, unit_scale, unit = BANDS[feature]
+    trials = read_all_trials([Path(f) for f in argv], recheck=True)
+    values = trials.features[:, FEATURE_NAMES.index(feature)]
+    unmeasured = int(np.isnan(values).sum())
     print(f"{trials.lifted.size} tries of {np.unique(trials.seeds).size} seeds, {int(trials.lifted.sum())} lifted; "
-          f"{trials.rechecked} rechecked from their frames; margin not measured on {unmeasured}")  # fmt: skip
-    for low, high in BANDS_M:
-        band = (margin >= low) & (margin < high)
+          f"{trials.rechecked} rechecked from their frames; {feature} not measured on {unmeasured}")  # fmt: skip
+    for low, high in bands:
+        band = (values >= low) & (values < high)
         rate = trials.lifted[band].mean() if band.any() else float("nan")
-        print(f"  edge margin {low * 100:5.1f} .. {high * 100:5.1f} cm: {int(band.sum()):3d} tries, lifted {rate:.2f}")
-    before, after = (grouped_auc(trials, names)["stage"] for names in (FEATURES_BEFORE_EDGE_MARGIN, FEATURE_NAMES))
-    print(f"stage AUC (grouped by seed): the five earlier features {before}, with edge_margin_m {after}")
+        print(
+            f"  {feature} {low * unit_scale:5.2f} .. {high * unit_scale:5.2f}{unit}: {int(band.sum()):3d} tries, "
+            f"lifted {rate:.2f}"
+        )
+    with_it = (*FEATURES_BEFORE_EDGE_MARGIN, feature)
+    before, after = (grouped_auc(trials, names)["stage"] for names in (FEATURES_BEFORE_EDGE_MARGIN, with_it))
+    print(f"stage AUC (grouped by seed): the five earlier features {before}, with {feature} {after}")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ def test_the_learning_curve_fit_reproduces_its_committed_output() -> None:
     assert study_output("learning_curve_fit.py") == expected.read_text()
 
 
-@pytest.mark.parametrize("script", ["learning_curve.py", "executable_cv.py"])
+@pytest.mark.parametrize("script", ["learning_curve.py", "executable_cv.py", "edge_margin_probe.py"])
 def test_a_study_without_arguments_says_how_to_run_it(script: str) -> None:
     done = subprocess.run([sys.executable, f"studies/{script}"], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode != 0 and "studies/" in (done.stdout + done.stderr)
