@@ -73,3 +73,20 @@ def test_an_empty_api_key_is_no_key(monkeypatch: pytest.MonkeyPatch, value: str,
     assert (key is not None) == configured
     if configured:
         assert key.get_secret_value() == value and value not in repr(Settings())
+
+
+def test_make_models_collection_settings_name_real_switches_and_turn_them_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``make model`` collects its tries with the settings adopted after v0009's tries off (``MODEL_COLLECT_ENV``):
+    a misspelt name there would be ignored by the service and change the tries, and the model, without a word."""
+    makefile = (Path(__file__).resolve().parents[1] / "Makefile").read_text()
+    (line,) = [row for row in makefile.splitlines() if row.startswith("MODEL_COLLECT_ENV =")]
+    assignments = dict(item.split("=", 1) for item in line.split("=", 1)[1].split())
+    assert {"GRASP_FINGER_VOLUME_VETO", "GRASP_ACROSS_OFFSET_VETO", "GRASP_SPLIT_WHEN_ALL_VETOED"} <= set(assignments)
+    for name, value in assignments.items():
+        field = name.removeprefix("GRASP_").lower()
+        assert name.startswith("GRASP_") and field in Settings.model_fields, name
+        assert getattr(Settings(), field) is True and value == "false"  # on by default, off while collecting
+        monkeypatch.setenv(name, value)
+    collecting = Settings()
+    assert not any(getattr(collecting, name.removeprefix("GRASP_").lower()) for name in assignments)
+    assert makefile.count("$(MODEL_COLLECT_ENV) GRASP_MODEL_STORE_DIR=") == 2  # both collections of `make model`
