@@ -80,7 +80,7 @@ def execution_features(
                 value(check, "antipodal_deg"),
                 np.clip(clearance, -CLEARANCE_CLIP_M, CLEARANCE_CLIP_M),
                 value(check, "edge_margin_m"),  # (bounded by app.core.plate_edge.EDGE_REACH_M)
-                value(check, "across_offset_fraction"),  # (0 through the object's middle, 1 at its end)
+                value(check, "across_offset_fraction"),  # (0 through the middle, 1 at the end, more past it)
             ]
         )
     geometry = np.asarray(rows, dtype=np.float64).reshape(-1, len(FEATURE_NAMES) - 1)

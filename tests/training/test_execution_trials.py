@@ -11,7 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
-from app.core.execution_ranking import FEATURE_NAMES, FEATURES_BEFORE_EDGE_MARGIN
+from app.core.execution_ranking import FEATURE_NAMES, FEATURES_BEFORE_EDGE_MARGIN, ExecutionRanker
 from app.errors import DatasetError
 from app.training.execution_trials import fit_from_trials, read_execution_trials
 from clients.baxter_sim.collect import collect
@@ -170,3 +170,25 @@ def test_checks_a_record_holds_are_kept_and_only_the_missing_ones_computed(trial
     again = read_execution_trials(trials_dir, recheck=True)
     assert again.rechecked == trials.rechecked - int(rows.sum())
     np.testing.assert_array_equal(again.features[rows, FEATURE_NAMES.index("across_offset_fraction")], 0.123)
+
+
+def test_a_stage_of_the_five_and_the_across_offset_fraction_reads_those_six(trials_dir: Path) -> None:
+    """``configs/across-offset-stage.json``'s stage: v0009's five features and the fraction, not the edge margin;
+    the fraction is computed from each record's frame where the record lacks it."""
+    names = (*FEATURES_BEFORE_EDGE_MARGIN, "across_offset_fraction")
+    ranker, evidence = fit_from_trials([trials_dir], model_fingerprint="abc", names=names)
+    assert ranker.feature_names == names and ranker.weights.shape == (6,) and evidence["rechecked"] == 30
+    # (Every try of the block scene lies on the block's middle line: the fraction is constant, and its weight 0.)
+    assert ranker.weights[names.index("across_offset_fraction")] == 0.0
+    wants_middle = ExecutionRanker(
+        weights=np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0]), bias=0.0, means=np.zeros(6), scales=np.ones(6),
+        feature_names=names,
+    )  # fmt: skip
+    trials = read_execution_trials(trials_dir, recheck=True)
+    moved = np.nan_to_num(trials.features)
+    before = wants_middle.probability(moved)
+    moved[:, FEATURE_NAMES.index("edge_margin_m")] += 0.05  # a column it does not read
+    np.testing.assert_array_equal(wants_middle.probability(moved), before)
+    moved[:, FEATURE_NAMES.index("across_offset_fraction")] += 0.5  # the one it weighs
+    log_odds = np.log(before / (1 - before)) - 0.5  # half a unit of the fraction, at weight −1 per unit
+    np.testing.assert_allclose(wants_middle.probability(moved), 1 / (1 + np.exp(-log_odds)))

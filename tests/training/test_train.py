@@ -463,3 +463,16 @@ def test_the_blas_cap_is_part_of_the_config() -> None:
     config = TrainingConfig.from_dict({"scorer_blas_threads": 1})
     assert config.scorer_blas_threads == 1 and config.as_dict()["scorer_blas_threads"] == 1
     assert TrainingConfig().scorer_blas_threads is None
+
+
+@pytest.mark.parametrize(
+    "config", sorted((Path(__file__).resolve().parents[2] / "app" / "training" / "configs").glob("*.json")), ids=str
+)
+def test_every_shipped_training_config_reads_as_a_config(config: Path) -> None:
+    """Each file of ``app/training/configs`` (what ``--config`` is given) parses, its keys all fields, its values
+    valid; a stage config names features a stage can read."""
+    read = TrainingConfig.from_file(config)
+    keys = json.loads(config.read_text())
+    assert set(keys) <= set(read.as_dict())
+    if "execution_stage_features" in keys:
+        assert read.execution_stage_features == tuple(keys["execution_stage_features"])
