@@ -6,6 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.core.detection import TouchingSplit
 from app.store import MODEL_NAME_PATTERN
 
 
@@ -215,16 +216,14 @@ class GraspResponse(BaseModel):
     feature_set: str = Field(examples=["thesis-v1"])
     inputs_used: InputsUsed
     candidates: int = Field(description="First-step candidates the forest ranked.", examples=[100])
-    touching_split: Literal["none", "requested", "fallback", "fallback_unused", "past_reach", "past_reach_unused"] = (
-        Field(
-            default="none",
-            description="Whether objects were split where they touch: none; requested (separate_touching); fallback "
-            "(every candidate of the unsplit objects was vetoed, and these grasps are the split objects'); "
-            "fallback_unused (the fallback split nothing, or found nothing executable: the unsplit answer); "
-            "past_reach and past_reach_unused the same, for a best grasp whose object reached past the edge "
-            "checks' reach on both sides (GRASP_SPLIT_WHEN_PAST_REACH).",
-            examples=["none"],
-        )
+    touching_split: TouchingSplit = Field(
+        default="none",
+        description="Whether objects were split where they touch: none; requested (separate_touching); fallback "
+        "(every candidate of the unsplit objects was vetoed, and these grasps are the split objects'); "
+        "fallback_unused (the fallback split nothing, or found nothing executable: the unsplit answer); "
+        "past_reach and past_reach_unused the same, for a best grasp whose object reached past the edge "
+        "checks' reach on both sides (GRASP_SPLIT_WHEN_PAST_REACH).",
+        examples=["none"],
     )
     objects: list[ObjectOut] = Field(
         default_factory=list, description="Every object searched (at most max_objects), the primary first."
