@@ -120,6 +120,14 @@ class Settings(BaseSettings):
         "across its closing axis (touching neighbours seen as one blob), split the objects where they touch and "
         "search again, as split_when_all_vetoed does (touching_split: past_reach).",
     )
+    square_to_outline: bool = Field(
+        default=False,
+        description="With a gripper and intrinsics, square each executable candidate to the object's outline "
+        "(app/core/squaring.py: turned and moved across its axis so its contacts meet the outline square on, kept "
+        "where that lowers antipodal_deg and nothing vetoes it) before the execution stage orders them; the answer's "
+        "recentred rectangle is the squared one and checks.squared_turn_deg says so. Off until its study "
+        "(reports/studies/square_to_outline/).",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

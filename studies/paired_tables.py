@@ -11,7 +11,10 @@ attempts depend on, so it is what is resampled.
 ``per_episode``; :mod:`studies.merge_runs` joins runs made in parts). A seed's record in ``AFTER`` is **marked**
 when one of its answers has ``touching_split`` equal to ``MARK`` (default ``fallback``: the service split touching
 objects because every candidate was vetoed, ``reports/studies/split_fallback/``), or, with ``MARK`` ``excluded``,
-when one of its requests sent rectangles as ``exclude`` (``reports/studies/exclude_failed_v0009/``). For the seeds
+when one of its requests sent rectangles as ``exclude`` (``reports/studies/exclude_failed_v0009/``), or, with
+``MARK`` ``squared``, when a grasp it executed was squared to the object's outline (``checks.squared_turn_deg``,
+``reports/studies/square_to_outline/``: the squaring acts on the whole pool the execution stage orders, so a seed
+may differ without a squared top-1, and the agreement check then only counts them). For the seeds
 both runs hold, it
 prints each marked seed's attempts both ways, and checks that every unmarked seed is the same in both: the same
 attempts, each with the same cause, object and probability. A seed present in only one run is listed and left out.
@@ -45,6 +48,8 @@ def acted(attempt: dict[str, Any], mark: str) -> bool:
     """Whether the change marked ``mark`` acted on ``attempt`` (see the module docstring)."""
     if mark == "excluded":
         return int(attempt.get("excluded") or 0) > 0
+    if mark == "squared":
+        return (attempt.get("checks") or {}).get("squared_turn_deg") is not None
     return attempt.get("touching_split") == mark
 
 

@@ -1,5 +1,5 @@
-"""Noise-free RGB-D frames of boxes on a table, ray-cast from a pinhole camera at any tilt: scenes whose geometry
-(every box's size and place in metres) is known exactly, for the geometric checks' tests."""
+"""Noise-free RGB-D frames of boxes (and upright cylinders) on a table, ray-cast from a pinhole camera at any tilt:
+scenes whose geometry (every object's size and place in metres) is known exactly, for the geometric checks' tests."""
 
 from __future__ import annotations
 
@@ -22,13 +22,40 @@ class Box:
     height_m: float
 
 
+@dataclass(frozen=True)
+class Cylinder:
+    """An upright cylinder on the table: centre (x, y) of its axis in the table plane, radius and height, metres."""
+
+    centre_m: tuple[float, float]
+    radius_m: float
+    height_m: float
+
+
+def _cylinder_hit(cylinder: Cylinder, position: NDArray[np.float64], rays: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(H, W) the ray parameter of each ray's first hit on the cylinder (its top or its side), inf where none."""
+    cx, cy = cylinder.centre_m
+    px, py = position[0] - cx, position[1] - cy
+    hits = np.full(rays.shape[:2], np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_top = (cylinder.height_m - position[2]) / rays[..., 2]
+        on_top = (px + t_top * rays[..., 0]) ** 2 + (py + t_top * rays[..., 1]) ** 2 <= cylinder.radius_m**2
+        hits = np.where(on_top & (t_top > 0), t_top, hits)
+        a = rays[..., 0] ** 2 + rays[..., 1] ** 2
+        b = 2 * (px * rays[..., 0] + py * rays[..., 1])
+        c = px**2 + py**2 - cylinder.radius_m**2
+        t_side = (-b - np.sqrt(b**2 - 4 * a * c)) / (2 * a)
+        z = position[2] + t_side * rays[..., 2]
+        on_side = np.isfinite(t_side) & (t_side > 0) & (z >= 0) & (z <= cylinder.height_m)
+    return np.where(on_side & (t_side < hits), t_side, hits)
+
+
 def _camera_rays(intrinsics: CameraIntrinsics, height: int, width: int) -> NDArray[np.float64]:
     u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     return np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones_like(u)], -1)
 
 
 def box_scene(
-    boxes: list[Box],
+    boxes: list[Box | Cylinder],
     *,
     distance_m: float = 0.7,
     tilt_deg: float = 0.0,
@@ -53,6 +80,12 @@ def box_scene(
         t_table = -position[2] / rays[..., 2]
     t_best = np.where(t_table > 0, t_table, np.inf)
     for k, box in enumerate(boxes, 1):
+        if isinstance(box, Cylinder):
+            t = _cylinder_hit(box, position, rays)
+            hit = t < t_best
+            t_best = np.where(hit, t, t_best)
+            labels = np.where(hit, k, labels)
+            continue
         low = np.array([box.centre_m[0] - box.size_m[0] / 2, box.centre_m[1] - box.size_m[1] / 2, 0.0])
         high = np.array([box.centre_m[0] + box.size_m[0] / 2, box.centre_m[1] + box.size_m[1] / 2, box.height_m])
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -78,3 +78,20 @@ def test_paired_tables_checks_that_only_marked_tables_differ(tmp_path: Path) -> 
     done = subprocess.run([sys.executable, "studies/paired_tables.py", str(paths[0]), str(paths[1]), "excluded"],
                           cwd=ROOT, capture_output=True, text=True)  # fmt: skip
     assert done.returncode == 1 and "unmarked seeds that differ: 1 [2]" in done.stdout
+
+
+def test_paired_tables_marks_an_attempt_whose_executed_grasp_was_squared(tmp_path: Path) -> None:
+    """``studies/paired_tables.py … squared``: an attempt is marked by its checks' ``squared_turn_deg``."""
+    import json
+
+    def attempt(cause: str, turn_deg: float | None) -> dict:
+        return {"cause": cause, "object": 0, "probability": 0.5, "checks": {"squared_turn_deg": turn_deg}}
+
+    before = {"per_table": [{"seed": 1, "attempts": [attempt("slip", None), attempt("success", None)]}]}
+    after = {"per_table": [{"seed": 1, "attempts": [attempt("success", -12.5)]}]}
+    paths = [tmp_path / "before.json", tmp_path / "after.json"]
+    for path, summary in zip(paths, (before, after), strict=True):
+        path.write_text(json.dumps(summary))
+    report = study_output("paired_tables.py", str(paths[0]), str(paths[1]), "squared")
+    assert "marked ('squared' in the second run): 1" in report and "success*" in report
+    assert "per attempt, after minus before: +50.0 points" in report

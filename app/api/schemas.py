@@ -93,6 +93,18 @@ class ChecksOut(BaseModel):
         "(it needs the plate's width), depth or intrinsics, or when no point of the object lies between the pads.",
         examples=[0.012],
     )
+    squared_turn_deg: float | None = Field(
+        default=None,
+        description="How far the rectangle to execute (recentred) was turned from the ranked one to square it to "
+        "the object's outline, degrees (GRASP_SQUARE_TO_OUTLINE; the checks are of the squared one); null where it "
+        "was not squared.",
+        examples=[None],
+    )
+    squared_shift_px: float | None = Field(
+        default=None,
+        description="How far it was moved across its closing axis for the same, pixels; null where not squared.",
+        examples=[None],
+    )
     vetoed: str | None = Field(
         description="Why the gripper cannot execute it (null when it can, or without a gripper). A vetoed grasp is "
         "only returned when every candidate was vetoed.",

@@ -16,7 +16,8 @@
    ``nms_distance_px`` and ``nms_angle_deg`` of each other;
 6. **checks** (:mod:`app.core.grasp_checks`): each returned grasp is re-centred on the object along its closing
    axis and checked in metres (clearance, width, centring, neighbours); with a gripper, a grasp it cannot execute
-   is vetoed and the next one ranked takes its place.
+   is vetoed and the next one ranked takes its place; with ``square_to_outline``, each executable one is then
+   squared to the object's outline where that brings its contacts nearer square on (:mod:`app.core.squaring`).
 
 With several objects in the frame (``Foreground.labels``) up to ``max_objects`` of them are searched, each in
 its own view at its own scale; the detection's grasps are those of the object with the best-ranked grasp (among
@@ -74,6 +75,7 @@ from app.core.rgbd import CameraIntrinsics, RGBDFrame
 from app.core.scale import ScaleConfig, ScaleEstimate, estimate_scale
 from app.core.search import Candidates, SearchConfig, first_step
 from app.core.sizes import SizePlan, gripper_sizes, within_gripper
+from app.core.squaring import squared_checks
 from app.core.strip_profile import ObjectShape, strip_profiles
 from app.core.touching import separate_touching as split_touching
 from app.errors import NoObjectFound, TimeBudgetExceeded
@@ -98,7 +100,9 @@ class DetectorConfig:
     with a gripper, when every candidate of every object searched is vetoed, split the objects where they touch
     (:mod:`app.core.touching`) and search again (see :meth:`GraspDetector._split_and_search`);
     ``split_when_past_reach``: the same when the best grasp's object reaches past the edge checks' reach on both
-    sides (see :meth:`GraspDetector._split_reason`)."""
+    sides (see :meth:`GraspDetector._split_reason`); ``square_to_outline``: with a gripper and metres, square each
+    executable candidate to the object's outline before the execution stage orders them (:mod:`app.core.squaring`;
+    off by default until its study, ``reports/studies/square_to_outline/``)."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
@@ -113,6 +117,7 @@ class DetectorConfig:
     execution_ranking: bool = True
     split_when_all_vetoed: bool = True
     split_when_past_reach: bool = False
+    square_to_outline: bool = False
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:
@@ -481,6 +486,8 @@ class GraspDetector:
         stage = self.model.execution_ranker if staged else None
         pool = max(top_k, POOL) if stage is not None else top_k
         kept, checks, skipped, approach, all_vetoed = self._executable(checker, candidates.params, order, params, pool)
+        if self.config.square_to_outline and gripper is not None and checker.metric and not all_vetoed:
+            checks = squared_checks(checker, kept, checks)
         execution: NDArray[np.float64] | None = None
         if stage is not None and gripper is not None and not all_vetoed:
             kept, execution = _execution_order(stage, gripper, kept, checks, score, top_k)

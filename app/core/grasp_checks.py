@@ -150,7 +150,9 @@ class GraspCheck:
     skipped or no point of the object lies between the pads), ``across_offset_fraction`` where across the object's
     extent the grasp's centre line lies (0 the middle, 1 the end; ``None`` where the edge margin is), and
     ``unseen_share`` the share of the fingers' volumes another object hides (:mod:`app.core.unseen_volume`;
-    ``None`` where the volumes were not checked)."""
+    ``None`` where the volumes were not checked); ``squared_turn_deg`` and ``squared_shift_px`` how far the
+    rectangle checked was turned and moved across its axis from the ranked one to square it to the object's
+    outline (:mod:`app.core.squaring`; ``None`` where it was not)."""
 
     clearance_m: float | None
     neighbour_clearance_m: float | None
@@ -163,6 +165,8 @@ class GraspCheck:
     edge_margin_m: float | None = None
     unseen_share: float | None = None
     across_offset_fraction: float | None = None
+    squared_turn_deg: float | None = None
+    squared_shift_px: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -576,6 +580,13 @@ class GraspChecker:
             own = self.gripper is not None and self.config.edge_margin
             self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad, own)
         return self._scene
+
+    def profiles(self, params: NDArray[np.float64]) -> StripProfiles:
+        """The pad-band profiles of rectangles ``params`` (m, 5), frame pixels, as :meth:`check` samples them
+        (with metres only: their reach is the gripper's)."""
+        params = np.asarray(params, dtype=np.float64).reshape(-1, 5)
+        self._prepare()
+        return strip_profiles(self.shape, params, np.maximum(params[:, 3], self._reach_px), self.objects)
 
     def check(self, params: NDArray[np.float64]) -> GraspChecks:
         """The checks of rectangles ``params`` (m, 5), frame pixels, already re-centred on the object

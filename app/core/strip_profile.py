@@ -15,6 +15,7 @@ within the rectangle's opening: the part of the object the pads would close on. 
 * ``antipodal_deg`` — the larger of the two angles between the closing axis and the object's outline normal at
   the run's two ends (the contacts), from the gradient of the blurred mask: 0° when the jaws meet two parallel
   sides square on, 45° across a corner; NaN where the run reaches the band's end (no edge seen there);
+  ``contact_angles_rad`` the same two angles signed (what :mod:`app.core.squaring` turns and shifts by);
 * ``offset_major`` / ``offset_minor`` — the re-centred centre's offset from the object's centroid along its
   principal axes (the mask's second moments), over the object's half-length along each (2 σ): 0 through the
   middle, about 1 at a tip;
@@ -118,6 +119,10 @@ class StripProfiles:
             as ``on_object`` when no other objects are given).
         run: (n, 2) int the first and last column of the run (−1, −1 when there is none).
         span_px, shift_px, antipodal_deg: (n,) as the module docstring says.
+        contact_angles_rad: (n, 2) the signed angle from the closing axis to the outline's outward normal at the
+            far contact (column 1), and to the reversed normal at the near one (column 0): radians, positive from
+            the axis towards the image's +y turned with it (x right, y down); NaN where :attr:`antipodal_deg`
+            has no angle at that end.
         features: (n, len(FEATURE_NAMES)) the ranking's inputs.
     """
 
@@ -131,6 +136,7 @@ class StripProfiles:
     span_px: NDArray[np.float64]
     shift_px: NDArray[np.float64]
     antipodal_deg: NDArray[np.float64]
+    contact_angles_rad: NDArray[np.float64]
     features: NDArray[np.float64]
 
     @property
@@ -221,7 +227,7 @@ def strip_profiles(
     first, last = along[rows, np.maximum(run[:, 0], 0)], along[rows, np.maximum(run[:, 1], 0)]
     span = np.where(has_run, last - first + step, 0.0)
     shift = np.where(has_run, (first + last) / 2.0, 0.0)
-    antipodal = _antipodal_deg(shape, params, first - step / 2, last + step / 2, run, n_along, has_run)
+    antipodal, contact_angles = _contact_angles(shape, params, first - step / 2, last + step / 2, run, n_along, has_run)
     features = _features(shape, params, shift, span, antipodal, on_object, along, has_run)
     return StripProfiles(
         params=params,
@@ -234,11 +240,12 @@ def strip_profiles(
         span_px=span,
         shift_px=shift,
         antipodal_deg=antipodal,
+        contact_angles_rad=contact_angles,
         features=features,
     )
 
 
-def _antipodal_deg(
+def _contact_angles(
     shape: ObjectShape,
     params: NDArray[np.float64],
     low_px: NDArray[np.float64],
@@ -246,13 +253,14 @@ def _antipodal_deg(
     run: NDArray[np.intp],
     n_along: int,
     has_run: NDArray[np.bool_],
-) -> NDArray[np.float64]:
-    """(n,) the larger angle between the closing axis and the outline's outward normal at the run's two ends
-    (NaN where an end is the band's own, or the outline is flat there)."""
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(antipodal_deg, contact_angles_rad)``: (n,) the larger unsigned angle between the closing axis and the
+    outline's outward normal at the run's two ends (NaN where an end is the band's own, or the outline is flat
+    there, at both), and (n, 2) the two signed angles (see :class:`StripProfiles`)."""
     x0, y0, gx, gy = shape.outline_normals
     y1, x1 = y0 + gx.shape[0], x0 + gx.shape[1]
     axis = np.stack([np.cos(params[:, 2]), np.sin(params[:, 2])], axis=1)
-    angles = []
+    unsigned, signed = [], []
     for offset, sign, end in ((low_px, -1.0, run[:, 0] <= 0), (high_px, 1.0, run[:, 1] >= n_along - 1)):
         cx = np.rint(params[:, 0] + offset * axis[:, 0]).astype(np.intp) - x0
         cy = np.rint(params[:, 1] + offset * axis[:, 1]).astype(np.intp) - y0
@@ -263,10 +271,14 @@ def _antipodal_deg(
         usable &= length > 1e-3
         cosine = sign * (normal * axis).sum(axis=1) / np.where(length > 0, length, 1.0)
         cosine = np.clip(cosine, -1.0, 1.0)
-        angles.append(np.where(usable, np.degrees(np.arccos(cosine)), np.nan))
-    both = np.stack(angles, axis=1)
+        unsigned.append(np.where(usable, np.degrees(np.arccos(cosine)), np.nan))
+        turned = sign * (axis[:, 0] * normal[:, 1] - axis[:, 1] * normal[:, 0])
+        signed.append(np.where(usable, np.arctan2(turned, sign * (normal * axis).sum(axis=1)), np.nan))
+    both = np.stack(unsigned, axis=1)
     worst = np.where(np.isnan(both).all(axis=1), np.nan, np.nanmax(np.where(np.isnan(both), -1.0, both), axis=1))
-    return np.where(worst < 0, np.nan, worst)
+    worst = np.where(worst < 0, np.nan, worst)
+    angles = np.stack(signed, axis=1)
+    return worst, angles
 
 
 def _features(

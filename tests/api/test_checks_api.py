@@ -12,6 +12,7 @@ from fastapi.testclient import TestClient
 
 from app.config import Settings
 from app.core.grasp_checks import CHECK_NAMES
+from app.core.rectangles import angle_difference
 from app.datasets.synthetic import SyntheticScene
 from app.main import create_app
 
@@ -19,6 +20,8 @@ from app.main import create_app
 CHECK_FIELDS = CHECK_NAMES
 #: Checks that may be null though made: no neighbour near, or no object point near a finger.
 NULL_WHEN_NOTHING_NEAR = ("neighbour_clearance_m", "finger_volume_clearance_m")
+#: How far the rectangle to execute was squared to the object's outline (null where it was not).
+SQUARED_FIELDS = ("squared_turn_deg", "squared_shift_px")
 
 
 @pytest.fixture(scope="module")
@@ -35,16 +38,19 @@ def _files(scene: SyntheticScene) -> dict:
 
 def _assert_typed(grasp: dict) -> None:
     checks = grasp["checks"]
-    assert set(checks) == {*CHECK_FIELDS, "vetoed", "approach", "skipped"}
+    assert set(checks) == {*CHECK_FIELDS, *SQUARED_FIELDS, "vetoed", "approach", "skipped"}
     for name in CHECK_FIELDS:
         assert checks[name] is None or isinstance(checks[name], float), (name, checks[name])
         assert (checks[name] is None) == (name in checks["skipped"]) or name in NULL_WHEN_NOTHING_NEAR
     assert checks["vetoed"] is None or isinstance(checks["vetoed"], str)
+    assert all(checks[name] is None or isinstance(checks[name], float) for name in SQUARED_FIELDS)
+    assert (checks["squared_turn_deg"] is None) == (checks["squared_shift_px"] is None)
     assert all(isinstance(k, str) and isinstance(v, str) and v for k, v in checks["skipped"].items())
     recentred = grasp["recentred"]
     assert set(recentred) == {"x", "y", "angle_rad", "opening_px", "jaw_px", "corners"}
     assert np.asarray(recentred["corners"]).shape == (4, 2)
-    assert recentred["angle_rad"] == pytest.approx(grasp["angle_rad"])
+    turn_rad = np.radians(checks["squared_turn_deg"] or 0.0)
+    assert abs(angle_difference(recentred["angle_rad"], grasp["angle_rad"] + turn_rad)) < 1e-6
 
 
 def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, served_scene: SyntheticScene) -> None:
@@ -173,6 +179,32 @@ def test_the_across_offset_veto_is_on_by_default_and_an_operator_can_turn_it_off
         _assert_typed(grasp)
         fraction, vetoed = grasp["checks"]["across_offset_fraction"], grasp["checks"]["vetoed"]
         assert fraction <= ACROSS_OFFSET_LIMIT or vetoed is not None
+
+
+def test_squaring_to_the_outline_is_off_by_default_and_an_operator_can_turn_it_on(served_store: Path) -> None:
+    """``GRASP_SQUARE_TO_OUTLINE`` reaches the detector; on a box seen obliquely, the answer then holds squared
+    grasps, each executable and turned as its checks say, and the ranked rectangles stay; off, none is squared."""
+    from tests.scene_geometry import Box, box_scene
+
+    frame, _ = box_scene([Box((0.0, 0.0), (0.04, 0.12), 0.06)], tilt_deg=20.0)
+    rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
+    files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "20"}
+    answers = {}
+    for on in (False, True):
+        with TestClient(create_app(Settings(model_store_dir=served_store, square_to_outline=on))) as served:
+            assert served.app.state.service.detector.config.square_to_outline is on
+            answers[on] = served.post("/grasp", files=files, data=data).json()["grasps"]
+    assert all(grasp["checks"]["squared_turn_deg"] is None for grasp in answers[False])
+    squared = [grasp for grasp in answers[True] if grasp["checks"]["squared_turn_deg"] is not None]
+    assert squared
+    for grasp in answers[True]:
+        _assert_typed(grasp)
+        assert grasp["checks"]["vetoed"] is None
+    # The same candidates are checked either way (a stage may order them otherwise, not choose others).
+    ranked = {on: sorted((g["x"], g["y"], g["angle_rad"]) for g in answers[on]) for on in answers}
+    assert ranked[True] == ranked[False]
 
 
 @pytest.fixture(scope="module")

@@ -110,3 +110,31 @@ def test_a_model_with_a_second_stage_ranks_by_it(scene) -> None:
     assert scores == sorted(scores, reverse=True)
     assert [g.ranking_score for g in ranked.grasps] != [g.ranking_score for g in plain.grasps]
     assert all(0 < s < 1 for s in scores)
+
+
+def test_squaring_to_the_outline_changes_only_the_rectangles_to_execute_and_their_checks(scene) -> None:
+    """``square_to_outline`` (off by default): the ranked rectangles and their probabilities stay (this model has
+    no execution stage to re-order them); a squared grasp's executed rectangle is its ranked one turned by
+    ``squared_turn_deg``, and nothing vetoes it; every other grasp is as it was."""
+    from app.core.detector import DetectorConfig
+    from app.core.rectangles import angle_difference
+
+    model = make_grasp_model(3, n_trees=8)
+    assert model.execution_ranker is None and DetectorConfig().square_to_outline is False
+    plain = GraspDetector(model).detect(scene, top_k=8, gripper=RETHINK)
+    squaring = GraspDetector(model, DetectorConfig(square_to_outline=True)).detect(scene, top_k=8, gripper=RETHINK)
+    assert [g.rectangle for g in squaring.grasps] == [g.rectangle for g in plain.grasps]
+    assert [g.probability for g in squaring.grasps] == [g.probability for g in plain.grasps]
+    assert all(g.check is not None and g.check.squared_turn_deg is None for g in plain.grasps)
+    squared = 0
+    for before, after in zip(plain.grasps, squaring.grasps, strict=True):
+        assert after.check is not None and before.check is not None
+        if after.check.squared_turn_deg is None:
+            assert after.check == before.check and after.executed == before.executed
+            continue
+        squared += 1
+        assert after.check.vetoed is None and after.check.antipodal_deg is not None
+        assert before.check.antipodal_deg is not None and after.check.antipodal_deg < before.check.antipodal_deg
+        turned = after.executed.angle - before.rectangle.angle
+        assert abs(angle_difference(turned, np.radians(after.check.squared_turn_deg))) < 1e-6
+    assert squared > 0

@@ -108,6 +108,8 @@ def _checks_out(grasp: Grasp, found: DetectedObject) -> ChecksOut:
         antipodal_deg=None if check is None else check.antipodal_deg,
         centre_offset_m=None if check is None else check.centre_offset_m,
         edge_margin_m=None if check is None else check.edge_margin_m,
+        squared_turn_deg=None if check is None else check.squared_turn_deg,
+        squared_shift_px=None if check is None else check.squared_shift_px,
         vetoed=None if check is None else check.vetoed,
         approach=found.checks_approach,
         skipped=dict(found.checks_skipped),
