@@ -39,7 +39,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -394,15 +394,17 @@ def free_port() -> int:
 
 
 @contextmanager
-def spawned_service(timeout_s: float = 180.0) -> Iterator[str]:
+def spawned_service(timeout_s: float = 180.0, settings: Mapping[str, str] | None = None) -> Iterator[str]:
     """The service on its default model (``.venv/bin/uvicorn --factory app.main:create_app``) at a free port, once
-    ``/ready`` answers 200; stopped (its own process only) on exit."""
+    ``/ready`` answers 200; stopped (its own process only) on exit. ``settings``: environment variables
+    (``GRASP_…``) set for it beside this process's own."""
     port = free_port()
     uvicorn = REPO_ROOT / ".venv" / "bin" / "uvicorn"
     if not uvicorn.exists():
         raise SystemExit(f"--spawn-service needs the service's venv: {uvicorn} is missing (run `make serve` once)")
     command = [str(uvicorn), "--factory", "app.main:create_app", "--host", "127.0.0.1", "--port", str(port)]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env.update(settings or {})
     process = subprocess.Popen(command, cwd=REPO_ROOT, env={**env, "GRASP_LOG_LEVEL": "warning"})
     url = f"http://127.0.0.1:{port}"
     try:

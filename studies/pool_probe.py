@@ -33,7 +33,8 @@ def _describe(grasp: dict[str, Any]) -> str:
     checks = grasp.get("checks") or {}
     antipodal, execution = checks.get("antipodal_deg"), grasp.get("execution_probability")
     vetoed = "V" if checks.get("vetoed") else ""
-    return f"{'—' if antipodal is None else f'{antipodal:.1f}'}/{'—' if execution is None else f'{execution:.2f}'}{vetoed}"
+    angle = "—" if antipodal is None else f"{antipodal:.1f}"
+    return f"{angle}/{'—' if execution is None else f'{execution:.2f}'}{vetoed}"
 
 
 def main(seeds: list[int]) -> None:

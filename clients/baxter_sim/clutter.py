@@ -149,10 +149,14 @@ def clear_table(
     separate_touching: bool = False,
     exclude_failed: bool = False,
     gripper: str = GRIPPER,
+    before_grasp: Callable[[int, Any, Any], None] | None = None,
 ) -> Table:
     """Reset to ``seed`` and try until the table is empty or ``max_attempts`` (default :data:`ATTEMPTS_PER_OBJECT`
     per object) are used; see the module's docstring. ``out``: where the table's PNG goes; ``separate_touching``
-    and ``exclude_failed``: see the module's docstring; ``gripper``: as :func:`clients.robot_client.ask` sends it."""
+    and ``exclude_failed``: see the module's docstring; ``gripper``: as :func:`clients.robot_client.ask` sends it;
+    ``before_grasp(number, capture, result)``: called at each attempt once the service has answered (``result``
+    ``None`` without a usable answer), before anything is executed (``studies/paired_states.py`` tries another
+    service's grasp on the same table state there)."""
     start = time.perf_counter()
     scene.reset(seed)
     specs = list(scene.object_specs)
@@ -176,6 +180,8 @@ def clear_table(
             separate_touching=separate_touching,
             gripper=gripper,
         )
+        if before_grasp is not None:
+            before_grasp(number, capture, result)
         excluded = len(failed) if exclude_failed else 0
         attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=excluded)
         corners = None

@@ -303,3 +303,19 @@ def test_the_summary_gives_the_success_per_attempt_and_per_attempt_that_executed
     assert [a.cause for a in empty.attempts] == ["no_detection", "no_detection"]
     assert (summary["attempts"], summary["successes"], summary["executed_attempts"]) == (4, 1, 2)
     assert summary["success_per_attempt"] == 0.25 and summary["success_per_executed_attempt"] == 0.5
+
+
+def test_before_grasp_sees_each_attempts_answer_before_anything_is_executed() -> None:
+    """``clear_table(before_grasp=…)`` (``studies/paired_states.py``): called once per attempt, with its number, the
+    capture answered and the answer (``None`` without a usable one), while the arm has not moved for it."""
+    client, _ = service([NO_OBJECT, (200, answer(0.6)), (200, answer(0.7)), (200, answer(0.8))])
+    scene = FakeTable(("can", "box"), [failure("slip", 0), success(0), success(1)])
+    seen: list[tuple[int, bool, int, int]] = []
+
+    def before_grasp(number: int, capture, result) -> None:
+        assert capture[0].shape == (48, 64, 3)
+        seen.append((number, result is None, len(scene.executed), scene.parks))
+
+    table = clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, before_grasp=before_grasp)
+    assert [a.cause for a in table.attempts] == ["no_detection", "slip", "success", "success"]
+    assert seen == [(1, True, 0, 0), (2, False, 0, 0), (3, False, 1, 1), (4, False, 2, 2)]

@@ -143,3 +143,33 @@ def test_one_table_cleared_against_the_service(tmp_path: Path) -> None:
         assert attempt["object"] in ({None} if attempt["cause"] == "no_detection" else {0, 1})
     assert summary["successes"] == sum(a["cause"] == "success" for a in table["attempts"])
     assert summary["grasp_latency_ms_p50"] is not None
+
+
+RESTORE_FACTS = """
+import json, sys
+from types import SimpleNamespace
+import numpy as np
+sys.path.insert(0, "studies")
+from paired_states import SavedState
+from clients.baxter_sim.scene import BaxterScene
+facts = []
+with BaxterScene(1000, objects_per_scene=3) as scene:
+    scene.capture()
+    world_to_base = np.linalg.inv(scene.base_to_world())
+    position = (world_to_base @ np.append(scene.object_positions()[0], 1.0))[:3]
+    pose = SimpleNamespace(position_m=position, closing_axis=world_to_base[:3, :3] @ np.array([1.0, 0.0, 0.0]))
+    saved = SavedState.of(scene)
+    for _ in range(2):
+        outcome = scene.execute(pose, 0.05)
+        facts.append([outcome.cause, outcome.lift_m, np.asarray(scene.env.sim.data.qpos).tolist(), scene.on_table()])
+        saved.restore(scene)
+print(json.dumps(facts))
+"""
+
+
+def test_a_saved_table_state_restored_runs_the_same_grasp_again_exactly() -> None:
+    """``studies/paired_states.py`` compares two grasps on one table state: a grasp executed, the state restored,
+    and the grasp executed again, ends exactly as the first time (the simulator is deterministic from it)."""
+    first, again = _last_json(_in_sim_venv("-c", RESTORE_FACTS))
+    assert first[0] == "success" and first[1] > 0.1
+    assert again == first

@@ -1,0 +1,180 @@
+"""Two service configurations' grasps compared on the same table states (issue #32)::
+
+    MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py (--arm-b NAME=VALUE … | --self-check)
+        --out OUT.json SEED [SEED …]
+
+The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
+:func:`clients.baxter_sim.clutter.clear_table` runs it: three objects a table, the default client, at most six
+attempts. At each attempt, once A has answered and before its grasp is executed, the simulator's whole state is
+saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their actuators'
+state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the same
+defaults, is asked about the same capture, as the loop asks (its probability floor included); its grasp is executed
+and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the table goes on. So
+both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the table carries into
+the other's figure. Where both arms answer the same grasp (the same pose and opening), B's outcome is A's and its
+execution is skipped. ``--self-check`` makes arm B arm A itself: its grasp executed from the saved state, then again
+after the restore, which must agree (cause, and rise to the 0.1 mm an outcome records), or the restore is not exact.
+
+Writes ``OUT.json`` (each state's two causes, and the loop's own summary, :func:`summarise_tables`) and prints per
+table the states both ways, then the totals: A's and B's lifted / states, the discordant pairs, and B − A per state
+with its 95 % bootstrap interval over the tables (``studies/paired_tables.py``'s). Any seeds may be given: it is a
+measurement, like the robot client; a study's plan says which.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import copy
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from paired_tables import bootstrap_difference  # studies/paired_tables.py, the script's own folder
+
+from clients.baxter_sim import clutter
+from clients.baxter_sim.scene import BaxterScene
+from clients.grasp_client import GraspClient
+from clients.robot_client import GRIPPER, PollPolicy, poll, select, spawned_service
+
+OBJECTS = 3
+ATTEMPTS = 6
+#: Everything MuJoCo integrates from: time, positions, velocities, actuators, the solver's warm start, controls,
+#: applied forces, mocap bodies.
+INTEGRATION_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@dataclass
+class SavedState:
+    """The scene at one instant: MuJoCo's integration state, and what the scene and robosuite keep beside it."""
+
+    data: NDArray[np.float64]
+    python: dict[str, Any]
+    grippers: dict[str, Any]
+    timestep: int
+
+    @classmethod
+    def of(cls, scene: BaxterScene) -> SavedState:
+        sim = scene.env.sim
+        # What a step leaves derived (body positions: the outcome's "before") lags its integration; forwarded, both
+        # executions from this state read the same. The physics is untouched: a step forwards first anyway.
+        sim.forward()
+        model, live = sim.model._model, sim.data._data
+        data = np.empty(mujoco.mj_stateSize(model, INTEGRATION_STATE))
+        mujoco.mj_getState(model, live, data, INTEGRATION_STATE)
+        python = copy.deepcopy(
+            {"targets": scene.targets, "gripper_action": scene.gripper_action, "aside": scene.put_aside_indices}
+        )
+        grippers = {arm: np.copy(g.current_action) for arm, g in scene.gripper_models.items()}
+        return cls(data, python, grippers, int(scene.env.timestep))
+
+    def restore(self, scene: BaxterScene) -> None:
+        sim = scene.env.sim
+        mujoco.mj_setState(sim.model._model, sim.data._data, self.data, INTEGRATION_STATE)
+        scene.targets = copy.deepcopy(self.python["targets"])
+        scene.gripper_action = copy.deepcopy(self.python["gripper_action"])
+        scene.put_aside_indices = list(self.python["aside"])
+        for arm, action in self.grippers.items():
+            scene.gripper_models[arm].current_action = np.copy(action)
+        scene.env.timestep = self.timestep
+        sim.forward()
+
+
+def _same_grasp(a: Any, b: Any) -> bool:
+    return bool(
+        np.allclose(a.position_m, b.position_m, atol=1e-9)
+        and np.allclose(a.closing_axis, b.closing_axis, atol=1e-9)
+        and abs(a.opening_m - b.opening_m) < 1e-9
+    )
+
+
+def run(scene: BaxterScene, a: GraspClient, b: GraspClient | None, seeds: list[int]) -> list[dict[str, Any]]:
+    """Each table's states (see the module docstring); ``b`` ``None``: the self-check."""
+    policy = PollPolicy()
+    tables = []
+    for seed in seeds:
+        states: list[dict[str, Any]] = []
+
+        def try_arm_b(number: int, capture: Any, result: Any, states: list[dict[str, Any]] = states) -> None:
+            saved = SavedState.of(scene)
+            state: dict[str, Any] = {"number": number, "on_table": len(scene.on_table())}
+            if b is None:
+                answer = result
+            else:
+                answer, _, _, _ = poll(scene, b, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
+                                       gripper=GRIPPER)  # fmt: skip
+            chosen_a = None if result is None else select(capture, result, "service")
+            chosen_b = None if answer is None else select(capture, answer, "service")
+            if chosen_b is None:
+                state["b"] = "no_detection"
+            elif b is not None and chosen_a is not None and _same_grasp(chosen_a, chosen_b):
+                state["b"] = "same"
+            else:
+                outcome = scene.execute(chosen_b, chosen_b.opening_m)
+                state["b"], state["b_lift_m"] = str(outcome.cause), outcome.to_json()["lift_m"]
+                state["b_checks"] = dict(answer.best.checks or {})
+            saved.restore(scene)
+            states.append(state)
+
+        table = clutter.clear_table(scene, a, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
+                                    max_attempts=ATTEMPTS, before_grasp=try_arm_b)  # fmt: skip
+        for state, attempt in zip(states, table.attempts, strict=True):
+            state["a"] = attempt.cause
+            state["a_lift_m"] = attempt.outcome.get("lift_m", 0.0)
+            if state["b"] == "same":
+                state["b"], state["b_lift_m"] = state["a"], state["a_lift_m"]
+        tables.append({"seed": seed, "states": states, "table": table})
+        print(f"table {seed}: A {[s['a'] for s in states]}; B {[s['b'] for s in states]}", flush=True)
+    return tables
+
+
+def report(tables: list[dict[str, Any]], self_check: bool) -> list[str]:
+    """The totals' lines (see the module docstring)."""
+    states = [s for t in tables for s in t["states"]]
+    a = sum(s["a"] == "success" for s in states)
+    b = sum(s["b"] == "success" for s in states)
+    only_b = sum(s["b"] == "success" and s["a"] != "success" for s in states)
+    only_a = sum(s["a"] == "success" and s["b"] != "success" for s in states)
+    lines = [f"{len(states)} states on {len(tables)} tables: A lifted {a}, B lifted {b}",
+             f"discordant: B lifted where A did not {only_b}, A where B did not {only_a}"]  # fmt: skip
+    if self_check:
+        executed = [s for s in states if s["a"] != "no_detection"]
+        agree = sum(s["a"] == s["b"] and s["a_lift_m"] == s["b_lift_m"] for s in executed)
+        lines.append(f"self-check: {agree}/{len(executed)} executed states gave the same cause and rise both times")
+    per_table = [(sum(s[arm] == "success" for s in t["states"]), len(t["states"])) for arm in "ab" for t in tables]
+    difference, low, high = bootstrap_difference(per_table[: len(tables)], per_table[len(tables) :])
+    lines.append(f"per state, B minus A: {difference:+.1f} points, 95 % bootstrap interval [{low:+.1f}, {high:+.1f}]")
+    return lines
+
+
+def main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    arm = parser.add_mutually_exclusive_group(required=True)
+    arm.add_argument("--arm-b", nargs="+", metavar="NAME=VALUE", help="arm B's service settings")
+    arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("seeds", type=int, nargs="+")
+    args = parser.parse_args(argv)
+    settings = dict(item.split("=", 1) for item in args.arm_b or [])
+    with contextlib.ExitStack() as stack:
+        a = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
+        b = None
+        if not args.self_check:
+            b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
+        scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
+        tables = run(scene, a, b, args.seeds)
+    lines = report(tables, args.self_check)
+    print("\n".join(lines))
+    summary = clutter.summarise_tables([t["table"] for t in tables], arm_b=settings, self_check=args.self_check)
+    states = [{"seed": t["seed"], "states": t["states"]} for t in tables]
+    record = {"arm_b": settings, "report": lines, "tables": states, "loop": summary}
+    args.out.write_text(json.dumps(record, indent=1, default=str))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
