@@ -2,13 +2,15 @@
 
 Run with ``python -m benchmarks.execution_pair [--switch SWITCH] [--store DIR] [--runs N]`` (writes
 ``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise); ``SWITCH`` is one of
-``stage|finger_volume|edge_margin|unseen|across_offset|split_fallback``.
+``stage|finger_volume|edge_margin|unseen|across_offset|split_fallback|square_to_outline``.
 ``stage`` (the default): the execution stage (:mod:`app.core.execution_ranking`; the store's active model must have
 one); ``finger_volume``: the fingers' volumes checked in 3-D (:mod:`app.core.finger_volume`); ``edge_margin``: the
 plates' edge margin (:mod:`app.core.plate_edge`); ``unseen``: the fingers' unseen share
 (:mod:`app.core.unseen_volume`); ``across_offset``: the veto of grasps far from the object's middle (its fraction
 is measured either way, with the edge margin); ``split_fallback``: touching objects split when every candidate is
-vetoed (:mod:`app.core.detector`; it runs only on such frames). Per Cornell frame (with intrinsics, as a user
+vetoed (:mod:`app.core.detector`; it runs only on such frames); ``square_to_outline``: each executable candidate
+squared to the object's outline (:mod:`app.core.squaring`; off by default, so "on" is the default configuration
+with it on and "off" the default). Per Cornell frame (with intrinsics, as a user
 sending ``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of
 5, the two detectors alternate (which goes first flips every round), so both meet the same moments of a machine
 whose speed drifts; the report gives each one's median and the median of the paired differences (on minus off).
@@ -33,7 +35,7 @@ from benchmarks.timing import benchmark_parser, machine, write_report
 TOP_K = 5
 #: Rounds left out at the start of each frame.
 WARMUP = 3
-#: Each switch's detector configuration when off (on: the default configuration).
+#: Each switch's detector configuration when off (on: the default configuration, or :data:`ON` where it names one).
 SWITCHES = {
     "stage": DetectorConfig(execution_ranking=False),
     "finger_volume": DetectorConfig(checks=CheckConfig(finger_volume=False)),
@@ -41,7 +43,10 @@ SWITCHES = {
     "unseen": DetectorConfig(checks=CheckConfig(unseen=False)),
     "across_offset": DetectorConfig(checks=CheckConfig(across_offset_veto=False)),
     "split_fallback": DetectorConfig(split_when_all_vetoed=False),
+    "square_to_outline": DetectorConfig(),
 }
+#: A switch that the default configuration leaves off: its configuration when on.
+ON = {"square_to_outline": DetectorConfig(square_to_outline=True)}
 
 
 def _median(values: list[float]) -> float:
@@ -52,7 +57,8 @@ def run(store_path: Path, runs: int, out: Path, switch: str = "stage", cornell: 
     stored = ModelStore(store_path).load("grasp-forest")
     if switch == "stage" and stored.model.execution_ranker is None:
         raise SystemExit(f"{stored.name} {stored.version} has no execution stage: nothing to measure")
-    detectors = {"on": GraspDetector(stored.model), "off": GraspDetector(stored.model, SWITCHES[switch])}
+    on = ON.get(switch, DetectorConfig())
+    detectors = {"on": GraspDetector(stored.model, on), "off": GraspDetector(stored.model, SWITCHES[switch])}
     gripper = Gripper.preset("rethink_electric")
     if cornell:  # other Cornell frames than the serving benchmark's (e.g. where a switch acts)
         dataset = CornellDataset(SHARED_DATA / "cornell")

@@ -1,24 +1,28 @@
 """Two service configurations' grasps compared on the same table states (issue #32)::
 
-    MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py (--arm-b NAME=VALUE … | --self-check)
-        --out OUT.json SEED [SEED …]
+    MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
+        (--arm-b NAME=VALUE … | --b-separate-touching | --self-check) --out OUT.json SEED [SEED …]
+    PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
 :func:`clients.baxter_sim.clutter.clear_table` runs it: three objects a table, the default client, at most six
 attempts. At each attempt, once A has answered and before its grasp is executed, the simulator's whole state is
-saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their actuators'
-state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the same
-defaults, is asked about the same capture, as the loop asks (its probability floor included); its grasp is executed
-and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the table goes on. So
-both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the table carries into
-the other's figure. Where both arms answer the same grasp (the same pose and opening), B's outcome is A's and its
-execution is skipped. ``--self-check`` makes arm B arm A itself: its grasp executed from the saved state, then again
-after the restore, which must agree (cause, and rise to the 0.1 mm an outcome records), or the restore is not exact.
+saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their
+actuators' state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the
+same defaults, is asked about the same capture, as the loop asks (its probability floor included; with
+``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch); its
+grasp is executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the
+table goes on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the
+table carries into the other's figure. Where both arms answer the same grasp (the same pose and opening), B's
+outcome is A's and its execution is skipped. ``--self-check`` makes arm B arm A itself: its grasp executed from the
+saved state, then again after the restore, which must agree (cause, and rise to the 0.1 mm an outcome records), or
+the restore is not exact.
 
 Writes ``OUT.json`` (each state's two causes, and the loop's own summary, :func:`summarise_tables`) and prints per
 table the states both ways, then the totals: A's and B's lifted / states, the discordant pairs, and B − A per state
-with its 95 % bootstrap interval over the tables (``studies/paired_tables.py``'s). Any seeds may be given: it is a
-measurement, like the robot client; a study's plan says which.
+with its 95 % bootstrap interval over the tables (``studies/paired_tables.py``'s). ``--report`` prints the totals
+of runs made in parts, joined. Any seeds may be given: it is a measurement, like the robot client; a study's plan
+says which.
 """
 
 from __future__ import annotations
@@ -93,8 +97,11 @@ def _same_grasp(a: Any, b: Any) -> bool:
     )
 
 
-def run(scene: BaxterScene, a: GraspClient, b: GraspClient | None, seeds: list[int]) -> list[dict[str, Any]]:
-    """Each table's states (see the module docstring); ``b`` ``None``: the self-check."""
+def run(
+    scene: BaxterScene, a: GraspClient, b: GraspClient | None, seeds: list[int], b_separate_touching: bool = False
+) -> list[dict[str, Any]]:
+    """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
+    arm B's requests split touching objects."""
     policy = PollPolicy()
     tables = []
     for seed in seeds:
@@ -107,7 +114,7 @@ def run(scene: BaxterScene, a: GraspClient, b: GraspClient | None, seeds: list[i
                 answer = result
             else:
                 answer, _, _, _ = poll(scene, b, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                       gripper=GRIPPER)  # fmt: skip
+                                       gripper=GRIPPER, separate_touching=b_separate_touching)  # fmt: skip
             chosen_a = None if result is None else select(capture, result, "service")
             chosen_b = None if answer is None else select(capture, answer, "service")
             if chosen_b is None:
@@ -153,9 +160,15 @@ def report(tables: list[dict[str, Any]], self_check: bool) -> list[str]:
 
 
 def main(argv: list[str]) -> None:
+    if argv[:1] == ["--report"]:
+        records = [json.loads(Path(path).read_text()) for path in argv[1:]]
+        tables = [t for record in records for t in record["tables"]]
+        print("\n".join(report(tables, any(r.get("loop", {}).get("self_check") for r in records))))
+        return
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     arm = parser.add_mutually_exclusive_group(required=True)
     arm.add_argument("--arm-b", nargs="+", metavar="NAME=VALUE", help="arm B's service settings")
+    arm.add_argument("--b-separate-touching", action="store_true", help="arm B's requests split touching objects")
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
@@ -167,12 +180,18 @@ def main(argv: list[str]) -> None:
         if not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
-        tables = run(scene, a, b, args.seeds)
+        tables = run(scene, a, b, args.seeds, args.b_separate_touching)
     lines = report(tables, args.self_check)
     print("\n".join(lines))
-    summary = clutter.summarise_tables([t["table"] for t in tables], arm_b=settings, self_check=args.self_check)
+    summary = clutter.summarise_tables(
+        [t["table"] for t in tables],
+        arm_b=settings,
+        b_separate_touching=args.b_separate_touching,
+        self_check=args.self_check,
+    )
     states = [{"seed": t["seed"], "states": t["states"]} for t in tables]
-    record = {"arm_b": settings, "report": lines, "tables": states, "loop": summary}
+    record = {"arm_b": settings, "b_separate_touching": args.b_separate_touching, "report": lines, "tables": states,
+              "loop": summary}  # fmt: skip
     args.out.write_text(json.dumps(record, indent=1, default=str))
 
 
