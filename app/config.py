@@ -107,6 +107,12 @@ class Settings(BaseSettings):
         "object's end, or off a round object's axis, the pads slide or pivot off), with a gripper and intrinsics "
         "(the default since its study, reports/studies/across_offset/); false: the fraction is reported only.",
     )
+    friction_cone_veto: bool = Field(
+        default=False,
+        description="Veto a grasp whose antipodal_deg exceeds the friction cone, atan 0.95 (app/core/grasp_checks.py: "
+        "contacts whose normals lie outside it cannot hold by friction), with a gripper; false: the angle is reported "
+        "only. Off until its study (reports/studies/friction_cone_paired/).",
+    )
     split_when_all_vetoed: bool = Field(
         default=True,
         description="With a gripper, when every candidate of every object is vetoed, split the objects where they "

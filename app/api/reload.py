@@ -47,6 +47,7 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
             finger_volume_veto=settings.finger_volume_veto,
             unseen_veto=settings.unseen_veto,
             across_offset_veto=settings.across_offset_veto,
+            friction_cone_veto=settings.friction_cone_veto,
         ),
     )
     detector = GraspDetector(stored.model, config)

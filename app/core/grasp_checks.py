@@ -51,7 +51,9 @@ the opening less ``width_margin_m`` on each side, narrower than the gripper clos
 (clearance below zero) cannot be executed, nor can one whose fingers' volumes in 3-D hold an object point
 (``CheckConfig.finger_volume_veto``), and, when ``CheckConfig.unseen_veto`` asks, one whose unseen share exceeds
 ``unseen_veto_share``, and (``CheckConfig.across_offset_veto``, on by default) one whose ``across_offset_fraction``
-exceeds ``across_offset_limit``. Without a gripper nothing is vetoed; without depth or intrinsics the checks
+exceeds ``across_offset_limit``, and (``CheckConfig.friction_cone_veto``, off by default) one whose
+``antipodal_deg`` exceeds ``friction_cone_deg``: two contacts whose normals lie outside the friction cone about
+the closing axis cannot hold by friction. Without a gripper nothing is vetoed; without depth or intrinsics the checks
 in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
 """
 
@@ -91,6 +93,9 @@ PLANE_SAMPLES = 1500
 #: asin(fraction) from square, and 43.5° = atan 0.95 is the friction cone of the simulated objects' friction; on a
 #: box, a grip that far out lets it pivot off (``reports/studies/across_offset/``).
 ACROSS_OFFSET_LIMIT = math.sin(math.radians(43.5))
+#: The friction cone's half-angle (degrees) for :attr:`CheckConfig.friction_cone_veto`: atan 0.95, the friction of
+#: the simulated objects (robosuite's pads have none of their own, and MuJoCo takes the larger of the two).
+FRICTION_CONE_DEG = math.degrees(math.atan(0.95))
 CHECK_NAMES = (
     "clearance_m",
     "neighbour_clearance_m",
@@ -117,7 +122,9 @@ class CheckConfig:
     ``unseen_tolerance_m``: how much nearer than a finger's sample another object's pixel must be to hide it;
     ``unseen_veto``: veto a grasp whose unseen share exceeds ``unseen_veto_share`` (reported either way);
     ``across_offset_veto``: veto a grasp whose ``across_offset_fraction`` exceeds ``across_offset_limit`` (the
-    fraction is reported either way; the default since ``reports/studies/across_offset/``)."""
+    fraction is reported either way; the default since ``reports/studies/across_offset/``);
+    ``friction_cone_veto``: veto a grasp whose ``antipodal_deg`` exceeds ``friction_cone_deg`` (atan 0.95, the
+    simulated objects' friction, by default; off until ``reports/studies/friction_cone_paired/``)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -134,10 +141,14 @@ class CheckConfig:
     unseen_veto_share: float = 0.0
     across_offset_veto: bool = True
     across_offset_limit: float = ACROSS_OFFSET_LIMIT
+    friction_cone_veto: bool = False
+    friction_cone_deg: float = FRICTION_CONE_DEG
 
     def __post_init__(self) -> None:
         if not 0 < self.across_offset_limit <= 1:
             raise ValueError(f"across_offset_limit must be in (0, 1], got {self.across_offset_limit}")
+        if not 0 < self.friction_cone_deg < 90:
+            raise ValueError(f"friction_cone_deg must be in (0, 90), got {self.friction_cone_deg}")
 
 
 @dataclass(frozen=True)
@@ -428,6 +439,11 @@ def _check_many(
                 vetoed = (
                     f"the grasp is {off_middle:.2f} of the way from the object's middle to its end "
                     f"(at most {config.across_offset_limit:.3f})"
+                )
+            elif config.friction_cone_veto and antipodal is not None and antipodal > config.friction_cone_deg:
+                vetoed = (
+                    f"the contacts' normals are {antipodal:.0f}° off the closing axis, outside the friction cone "
+                    f"({config.friction_cone_deg:.1f}°)"
                 )
         moved = (float(centre_px[i, 0]), float(centre_px[i, 1]))
         checks.append(

@@ -230,3 +230,24 @@ def test_how_far_from_the_objects_middle_across_the_closing_axis_a_grasp_closes(
 def test_the_across_offset_limit_is_a_fraction() -> None:
     with pytest.raises(ValueError, match="across_offset_limit"):
         CheckConfig(across_offset_limit=1.5)
+
+
+def test_the_friction_cone_veto_is_off_by_default_and_vetoes_contacts_outside_the_cone() -> None:
+    """``CheckConfig.friction_cone_veto``: a grasp across a narrow box 55° askew has its contacts' normals outside
+    the friction cone (atan 0.95 ≈ 43.5°): reported either way, vetoed only when asked; a square grasp never is."""
+    from app.core.grasp_checks import FRICTION_CONE_DEG
+
+    frame, labels = box_scene([Box((0.0, 0.0), (0.02, 0.12), 0.06)])  # 3.5 cm along the askew axis: it fits
+    rectangles = np.stack(
+        [_rectangle((0.0, 0.0), math.radians(55.0), 0.075, top_m=0.06), _rectangle((0.0, 0.0), 0.0, 0.075, top_m=0.06)]
+    )
+    shape, objects = ObjectShape.of(labels == 1), labels > 0
+    plain = check_grasps(frame, shape, objects, rectangles, RETHINK).checks
+    vetoing = check_grasps(frame, shape, objects, rectangles, RETHINK, CheckConfig(friction_cone_veto=True)).checks
+    assert pytest.approx(43.53, abs=0.01) == FRICTION_CONE_DEG and CheckConfig().friction_cone_veto is False
+    askew, square = vetoing
+    assert plain[0].antipodal_deg is not None and plain[0].antipodal_deg > FRICTION_CONE_DEG
+    assert plain[0].vetoed is None and askew.vetoed is not None and "friction cone" in askew.vetoed
+    assert square.vetoed is None and plain[1].vetoed is None
+    with pytest.raises(ValueError, match="friction_cone_deg"):
+        CheckConfig(friction_cone_deg=90.0)
