@@ -113,6 +113,12 @@ class Settings(BaseSettings):
         "contacts whose normals lie outside it cannot hold by friction), with a gripper; false: the angle is reported "
         "only. Off until its study (reports/studies/friction_cone_paired/).",
     )
+    hand_veto: bool = Field(
+        default=False,
+        description="Veto a grasp whose gripper's hand (given by the request's gripper) meets an object point on "
+        "the way down, hand_clearance_m below zero (app/core/hand_volume.py); false: it is reported only. Off until "
+        "its study (reports/studies/hand_volume_paired/).",
+    )
     split_when_all_vetoed: bool = Field(
         default=True,
         description="With a gripper, when every candidate of every object is vetoed, split the objects where they "

@@ -70,6 +70,14 @@ SIM_GRIPPER = '{"max_opening_m": 0.0596, "plate_width_m": 0.008, "finger_depth_m
 SIM_GRIPPER_JOINT_RANGES = (
     '{"max_opening_m": 0.0786, "plate_width_m": 0.008, "finger_depth_m": 0.075, "min_opening_m": 0.0144}'
 )
+#: :data:`SIM_GRIPPER` with its hand (what comes down above the fingers), from ``rethink_gripper.xml``: the gripper
+#: base's collision cylinder lies along the closing axis, 10 cm long and 5.8 cm across (centred 4 mm off the fingers'
+#: plane, so 6.6 cm is taken), and the fingers' root bars reach 5.2 cm out along it; the cylinder's lowest point is
+#: 5.4 cm above the fingertips. Sent by ``studies/paired_states.py --b-gripper`` for the hand's check
+#: (``app/core/hand_volume.py``); not the default until a study adopts it.
+SIM_GRIPPER_WITH_HAND = (
+    SIM_GRIPPER[:-1] + ', "hand_length_m": 0.104, "hand_width_m": 0.066, "hand_above_tips_m": 0.054}'
+)
 #: What every request sends unless ``--gripper`` says otherwise: the gripper this robot has. The default model's
 #: execution stage (v0009) was fitted on tries made with it (``reports/studies/true_span/``).
 GRIPPER = SIM_GRIPPER

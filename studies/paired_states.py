@@ -1,7 +1,7 @@
 """Two service configurations' grasps compared on the same table states (issue #32)::
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
-        (--arm-b NAME=VALUE … | --b-separate-touching | --self-check) --out OUT.json SEED [SEED …]
+        (--arm-b NAME=VALUE … | --b-separate-touching | --self-check) [--b-gripper JSON] --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
@@ -10,7 +10,8 @@ attempts. At each attempt, once A has answered and before its grasp is executed,
 saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their
 actuators' state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the
 same defaults, is asked about the same capture, as the loop asks (its probability floor included; with
-``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch); its
+``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch; with
+``--b-gripper``, its requests send that gripper instead of the loop's); its
 grasp is executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the
 table goes on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the
 table carries into the other's figure. Where both arms answer the same grasp (the same pose and opening), B's
@@ -98,10 +99,15 @@ def _same_grasp(a: Any, b: Any) -> bool:
 
 
 def run(
-    scene: BaxterScene, a: GraspClient, b: GraspClient | None, seeds: list[int], b_separate_touching: bool = False
+    scene: BaxterScene,
+    a: GraspClient,
+    b: GraspClient | None,
+    seeds: list[int],
+    b_separate_touching: bool = False,
+    b_gripper: str = GRIPPER,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
-    arm B's requests split touching objects."""
+    arm B's requests split touching objects; ``b_gripper``: the gripper they send."""
     policy = PollPolicy()
     tables = []
     for seed in seeds:
@@ -114,7 +120,7 @@ def run(
                 answer = result
             else:
                 answer, _, _, _ = poll(scene, b, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                       gripper=GRIPPER, separate_touching=b_separate_touching)  # fmt: skip
+                                       gripper=b_gripper, separate_touching=b_separate_touching)  # fmt: skip
             chosen_a = None if result is None else select(capture, result, "service")
             chosen_b = None if answer is None else select(capture, answer, "service")
             if chosen_b is None:
@@ -170,6 +176,7 @@ def main(argv: list[str]) -> None:
     arm.add_argument("--arm-b", nargs="+", metavar="NAME=VALUE", help="arm B's service settings")
     arm.add_argument("--b-separate-touching", action="store_true", help="arm B's requests split touching objects")
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
+    parser.add_argument("--b-gripper", default=GRIPPER, metavar="JSON", help="the gripper arm B's requests send")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
     args = parser.parse_args(argv)
@@ -180,13 +187,14 @@ def main(argv: list[str]) -> None:
         if not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
-        tables = run(scene, a, b, args.seeds, args.b_separate_touching)
+        tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper)
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
         [t["table"] for t in tables],
         arm_b=settings,
         b_separate_touching=args.b_separate_touching,
+        b_gripper=args.b_gripper,
         self_check=args.self_check,
     )
     states = [{"seed": t["seed"], "states": t["states"]} for t in tables]

@@ -48,6 +48,7 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
             unseen_veto=settings.unseen_veto,
             across_offset_veto=settings.across_offset_veto,
             friction_cone_veto=settings.friction_cone_veto,
+            hand_veto=settings.hand_veto,
         ),
     )
     detector = GraspDetector(stored.model, config)

@@ -64,6 +64,14 @@ class ChecksOut(BaseModel):
         "is near a finger.",
         examples=[0.009],
     )
+    hand_clearance_m: float | None = Field(
+        default=None,
+        description="The gripper's hand above its fingers (the palm and the fingers' roots, when the gripper gives "
+        "hand_length_m, hand_width_m and hand_above_tips_m) in 3-D: how far its lowest point stays above the highest "
+        "object point under it on the way down, negative when one lies inside it (a taller neighbour where the hand "
+        "comes down; GRASP_HAND_VETO vetoes it). Null where skipped, or when no object point is under the hand.",
+        examples=[0.021],
+    )
     across_offset_fraction: float | None = Field(
         description="How far the grasp's centre line lies from the middle of the object's extent across the closing "
         "axis, over half that extent: 0 through the middle, 1 at the object's end (above 1: the whole extent to one "

@@ -30,6 +30,9 @@ For each candidate, from its samples' camera-frame points (metres):
 * ``finger_volume_clearance_m`` — the same signed distance in 3-D: the fingers' boxes against every object point
   near the object, wherever the camera sees it (:mod:`app.core.finger_volume`; seen obliquely, and with touching
   objects in one mask, the band's pixels can miss part of a tall object that a finger's volume holds);
+* ``hand_clearance_m`` — the same for the gripper's hand above the fingers (its palm and the fingers' roots, when
+  the gripper gives their sizes): how far its lowest point stays above the highest object point under it on the way
+  down, negative when one lies inside it (:mod:`app.core.hand_volume`; a taller neighbour where the hand comes down);
 * ``unseen_share`` — the share of the fingers' volumes that another object hides from the camera
   (:mod:`app.core.unseen_volume`: what the volume check cannot see, it cannot find; 0 with no other object);
 * ``centre_offset_m`` — the lateral distance from the grasp's centre to the centroid of the object's top (its
@@ -46,15 +49,16 @@ For each candidate, from its samples' camera-frame points (metres):
   asin(fraction) from square, so past the sine of the friction cone's angle they slide off; on a box, the grip
   near its end lets it pivot out as the arm rises.
 
-**Vetoes** (physics, no weight): with a gripper, a rectangle with no object between its jaws, an object wider than
-the opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
+**Vetoes** (physics, no weight): with a gripper, a rectangle with no object between its jaws, an object wider than the
+opening less ``width_margin_m`` on each side, narrower than the gripper closes, or a finger meeting an obstacle
 (clearance below zero) cannot be executed, nor can one whose fingers' volumes in 3-D hold an object point
 (``CheckConfig.finger_volume_veto``), and, when ``CheckConfig.unseen_veto`` asks, one whose unseen share exceeds
 ``unseen_veto_share``, and (``CheckConfig.across_offset_veto``, on by default) one whose ``across_offset_fraction``
-exceeds ``across_offset_limit``, and (``CheckConfig.friction_cone_veto``, off by default) one whose
-``antipodal_deg`` exceeds ``friction_cone_deg``: two contacts whose normals lie outside the friction cone about
-the closing axis cannot hold by friction. Without a gripper nothing is vetoed; without depth or intrinsics the checks
-in metres are skipped, and :attr:`GraspChecks.skipped` says which and why.
+exceeds ``across_offset_limit``, and (``CheckConfig.friction_cone_veto``, off by default) one whose ``antipodal_deg``
+exceeds ``friction_cone_deg``: two contacts whose normals lie outside the friction cone about the closing axis cannot
+hold by friction, and (``CheckConfig.hand_veto``, off by default) one whose hand meets an object point on the way down
+(``hand_clearance_m`` below zero). Without a gripper nothing is vetoed; without depth or intrinsics the checks in metres
+are skipped, and :attr:`GraspChecks.skipped` says which and why.
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ from app.core.finger_volume import (
     fingertip_heights,
 )
 from app.core.gripper import Gripper
+from app.core.hand_volume import HandGeometry, hand_clearance
 from app.core.plate_edge import across_extents, across_offset_fractions, edge_margins
 from app.core.rgbd import RGBDFrame
 from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
@@ -100,6 +105,7 @@ CHECK_NAMES = (
     "clearance_m",
     "neighbour_clearance_m",
     "finger_volume_clearance_m",
+    "hand_clearance_m",
     "width_m",
     "antipodal_deg",
     "centre_offset_m",
@@ -124,7 +130,9 @@ class CheckConfig:
     ``across_offset_veto``: veto a grasp whose ``across_offset_fraction`` exceeds ``across_offset_limit`` (the
     fraction is reported either way; the default since ``reports/studies/across_offset/``);
     ``friction_cone_veto``: veto a grasp whose ``antipodal_deg`` exceeds ``friction_cone_deg`` (atan 0.95, the
-    simulated objects' friction, by default; off until ``reports/studies/friction_cone_paired/``)."""
+    simulated objects' friction, by default; not adopted, ``reports/studies/friction_cone_paired/``);
+    ``hand_veto``: veto a grasp whose ``hand_clearance_m`` is below zero (reported either way, with a gripper that
+    gives its hand; off until ``reports/studies/hand_volume_paired/``)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -143,6 +151,7 @@ class CheckConfig:
     across_offset_limit: float = ACROSS_OFFSET_LIMIT
     friction_cone_veto: bool = False
     friction_cone_deg: float = FRICTION_CONE_DEG
+    hand_veto: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.across_offset_limit <= 1:
@@ -153,17 +162,19 @@ class CheckConfig:
 
 @dataclass(frozen=True)
 class GraspCheck:
-    """One candidate's checks (metres and degrees; ``None`` where skipped), ``vetoed`` the reason it cannot be
-    executed (``None`` when it can, or nothing was checked), ``recentred`` its rectangle (x, y, angle, opening,
-    jaw) moved onto the object's middle along its closing axis, and ``finger_volume_clearance_m`` the fingers'
-    clearance in 3-D (:mod:`app.core.finger_volume`; ``None`` where skipped or no object point is near a finger),
-    ``edge_margin_m`` the plates' margin inside the object's edge (:mod:`app.core.plate_edge`; ``None`` where
-    skipped or no point of the object lies between the pads), ``across_offset_fraction`` where across the object's
-    extent the grasp's centre line lies (0 the middle, 1 the end; ``None`` where the edge margin is), and
-    ``unseen_share`` the share of the fingers' volumes another object hides (:mod:`app.core.unseen_volume`;
-    ``None`` where the volumes were not checked); ``squared_turn_deg`` and ``squared_shift_px`` how far the
-    rectangle checked was turned and moved across its axis from the ranked one to square it to the object's
-    outline (:mod:`app.core.squaring`; ``None`` where it was not)."""
+    """One candidate's checks (metres and degrees; ``None`` where skipped), ``vetoed`` the reason it cannot be executed
+    (``None`` when it can, or nothing was checked), ``recentred`` its rectangle (x, y, angle, opening, jaw) moved onto
+    the object's middle along its closing axis, and ``finger_volume_clearance_m`` the fingers' clearance in 3-D
+    (:mod:`app.core.finger_volume`; ``None`` where skipped or no object point is near a finger), ``edge_margin_m`` the
+    plates' margin inside the object's edge (:mod:`app.core.plate_edge`; ``None`` where skipped or no point of the
+    object lies between the pads), ``across_offset_fraction`` where across the object's extent the grasp's centre line
+    lies (0 the middle, 1 the end; ``None`` where the edge margin is), and ``unseen_share`` the share of the fingers'
+    volumes another object hides (:mod:`app.core.unseen_volume`; ``None`` where the volumes were not checked),
+    ``hand_clearance_m`` the hand's clearance above the object points under it (:mod:`app.core.hand_volume`; ``None``
+    where skipped or no object point is under it); ``squared_turn_deg`` and ``squared_shift_px`` how far the rectangle
+    checked was turned and moved across its axis from the ranked one to square it to the object's outline
+    (:mod:`app.core.squaring`; ``None`` where it was not).
+    """
 
     clearance_m: float | None
     neighbour_clearance_m: float | None
@@ -176,6 +187,7 @@ class GraspCheck:
     edge_margin_m: float | None = None
     unseen_share: float | None = None
     across_offset_fraction: float | None = None
+    hand_clearance_m: float | None = None
     squared_turn_deg: float | None = None
     squared_shift_px: float | None = None
 
@@ -381,7 +393,7 @@ def _check_many(
         lateral = centre - scene.top_centroid
         lateral -= (lateral @ scene.up)[:, None] * scene.up
         offset = np.linalg.norm(lateral, axis=1)
-    clearance = neighbour = volume = edge = unseen = fraction = None
+    clearance = neighbour = volume = edge = unseen = fraction = hand = None
     if gripper is not None and scene.own is not None:
         depth_m = min(config.grasp_depth_m, finger)
         plate_m = gripper.plate_width_m
@@ -402,10 +414,11 @@ def _check_many(
             neighbour = np.where(theirs, distances, np.inf).min(axis=(1, 2))
         if scene.cloud is not None:
             third_m = np.maximum(params[:, 3] * metres_per_px / 6, step_m)  # the pose's middle strip, half of it
-            volume, unseen = _finger_volume(
+            volume, unseen, hand = _finger_volume(
                 scene, neighbours, points, finite, along, middle, third_m, centre_px, axis, width, gripper, config
             )
             volume = np.where(has_slab, volume, np.inf)
+            hand = None if hand is None else np.where(has_slab, hand, np.inf)
             unseen = np.where(has_slab, unseen, np.nan)
     checks = []
     for i in range(m):
@@ -418,6 +431,7 @@ def _check_many(
         finger_gap = None if clearance is None or not np.isfinite(clearance[i]) else float(clearance[i])
         near = None if neighbour is None or not np.isfinite(neighbour[i]) else float(neighbour[i])
         in_3d = None if volume is None or not np.isfinite(volume[i]) else float(volume[i])
+        palm = None if hand is None or not np.isfinite(hand[i]) else float(hand[i])
         inside = None if edge is None or not np.isfinite(edge[i]) else float(edge[i])
         hidden = None if unseen is None or not np.isfinite(unseen[i]) else float(unseen[i])
         off_middle = None if fraction is None or not np.isfinite(fraction[i]) else float(fraction[i])
@@ -440,6 +454,8 @@ def _check_many(
                     f"the grasp is {off_middle:.2f} of the way from the object's middle to its end "
                     f"(at most {config.across_offset_limit:.3f})"
                 )
+            elif config.hand_veto and palm is not None and palm < 0:
+                vetoed = f"the gripper's hand meets an object on the way down ({palm * 100:.1f} cm)"
             elif config.friction_cone_veto and antipodal is not None and antipodal > config.friction_cone_deg:
                 vetoed = (
                     f"the contacts' normals are {antipodal:.0f}° off the closing axis, outside the friction cone "
@@ -456,6 +472,7 @@ def _check_many(
                 vetoed=vetoed,
                 recentred=(*moved, *(float(v) for v in params[i, 2:])),  # type: ignore[arg-type]
                 finger_volume_clearance_m=in_3d,
+                hand_clearance_m=palm,
                 edge_margin_m=inside,
                 unseen_share=hidden,
                 across_offset_fraction=off_middle,
@@ -482,12 +499,14 @@ def _finger_volume(
     width: NDArray[np.float64],
     gripper: Gripper,
     config: CheckConfig,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(m,) the fingers' clearance in 3-D (:func:`app.core.finger_volume.finger_volume_clearance`) and (m,) their
-    unseen share (:func:`app.core.unseen_volume.unseen_shares`, hidden by ``neighbours``; NaN where no object point
-    lies between the pads) at the point the pose puts the grasp at: the re-centred centre pixel's ray at the median
-    depth of the band's samples within ``third_m`` of the slab's middle along the axis (:mod:`app.core.pose`: the
-    middle strip's median camera z), or, without depth there, the object's median depth."""
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
+    """(m,) the fingers' clearance in 3-D (:func:`app.core.finger_volume.finger_volume_clearance`), (m,) their unseen
+    share (:func:`app.core.unseen_volume.unseen_shares`, hidden by ``neighbours``; NaN where no object point lies
+    between the pads) and (m,) the hand's clearance (:func:`app.core.hand_volume.hand_clearance`; ``None`` when the
+    gripper gives no hand) at the point the pose puts the grasp at: the re-centred centre pixel's ray at the median
+    depth of the band's samples within ``third_m`` of the slab's middle along the axis (:mod:`app.core.pose`: the middle
+    strip's median camera z), or, without depth there, the object's median depth.
+    """
     assert scene.cloud is not None and scene.frame.intrinsics is not None
     k = scene.frame.intrinsics
     strip = finite & (np.abs(along - middle[:, None, None]) <= third_m[:, None, None])
@@ -505,8 +524,14 @@ def _finger_volume(
         obstacle_height_m=config.obstacle_height_m,
     )
     clearance, top = finger_volume_clearance(scene.cloud, grasp_points, axis, width, fingers)
+    hand = None
+    if gripper.has_hand:
+        assert gripper.hand_length_m and gripper.hand_width_m and gripper.hand_above_tips_m
+        palm = HandGeometry(gripper.hand_length_m, gripper.hand_width_m, gripper.hand_above_tips_m)
+        tips_m = fingertip_heights(top, fingers.grasp_depth_m, fingers.tip_clearance_m)
+        hand = hand_clearance(scene.cloud, grasp_points, axis, tips_m, palm)
     if not config.unseen:
-        return clearance, np.full(len(clearance), np.nan)
+        return clearance, np.full(len(clearance), np.nan), hand
     if neighbours is None:  # no other object in the frame: nothing hides a finger
         unseen = np.zeros(len(clearance))
     else:
@@ -516,7 +541,7 @@ def _finger_volume(
         unseen = unseen_shares(
             view, scene.up, scene.origin_height, grasp_points, axis, tips, fingers, finger, config.unseen_tolerance_m
         )
-    return clearance, np.where(np.isfinite(top), unseen, np.nan)
+    return clearance, np.where(np.isfinite(top), unseen, np.nan), hand
 
 
 class GraspChecker:
@@ -552,8 +577,14 @@ class GraspChecker:
             self.skipped["edge_margin_m"] = "no gripper given: the plates' edge margin needs their width"
             self.skipped["across_offset_fraction"] = "no gripper given: it is measured where the pads close"
             self.skipped["unseen_share"] = self.skipped["clearance_m"]
+            self.skipped["hand_clearance_m"] = self.skipped["clearance_m"]
+        elif not gripper.has_hand:
+            self.skipped["hand_clearance_m"] = (
+                "the gripper gives no hand sizes (hand_length_m, hand_width_m, hand_above_tips_m)"
+            )
         if not self.config.finger_volume:
             self.skipped.setdefault("finger_volume_clearance_m", "the fingers' volume check is turned off")
+            self.skipped.setdefault("hand_clearance_m", "the fingers' volume check is turned off")
             self.skipped.setdefault("unseen_share", "the fingers' volume check is turned off")
         if not self.config.edge_margin:
             self.skipped.setdefault("edge_margin_m", "the plates' edge margin check is turned off")

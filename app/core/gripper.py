@@ -37,7 +37,20 @@ MAX_OPENING_M = 0.5
 #: The longest gripper description :func:`parse_gripper` reads, characters (a JSON object of four numbers needs
 #: ~120), and the keys of its JSON form.
 MAX_GRIPPER_TEXT = 400
-GRIPPER_KEYS = ("max_opening_m", "plate_width_m", "finger_depth_m", "min_opening_m", "finger_thickness_m")
+GRIPPER_KEYS = (
+    "max_opening_m",
+    "plate_width_m",
+    "finger_depth_m",
+    "min_opening_m",
+    "finger_thickness_m",
+    "hand_length_m",
+    "hand_width_m",
+    "hand_above_tips_m",
+)
+#: The optional sizes, metres, each checked as a plate's is (:data:`MIN_PLATE_M` to :data:`MAX_OPENING_M`).
+OPTIONAL_SIZES = ("finger_depth_m", "finger_thickness_m", "hand_length_m", "hand_width_m", "hand_above_tips_m")
+#: The hand's sizes, all given or none.
+HAND_SIZES = ("hand_length_m", "hand_width_m", "hand_above_tips_m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,7 +58,10 @@ class Gripper:
     """A parallel-plate gripper: the widest opening and the plate width in metres, optionally the fingers' depth
     (how far they reach past the grasp point along the approach), the narrowest opening, and the fingers'
     thickness along the closing axis, outward from the pads' faces (how far past the opening each finger's body
-    reaches; ``None``: the checks' default, :attr:`app.core.grasp_checks.CheckConfig.finger_thickness_m`)."""
+    reaches; ``None``: the checks' default, :attr:`app.core.grasp_checks.CheckConfig.finger_thickness_m`), and the
+    **hand** above the fingers (the palm and the fingers' roots, what comes down behind them): its length along the
+    closing axis, its width across it, and how far its lowest point is above the fingertips (all three or none;
+    ``None``: the hand is not checked, :mod:`app.core.hand_volume`)."""
 
     max_opening_m: float
     plate_width_m: float
@@ -53,6 +69,9 @@ class Gripper:
     min_opening_m: float = 0.0
     name: str = "custom"
     finger_thickness_m: float | None = None
+    hand_length_m: float | None = None
+    hand_width_m: float | None = None
+    hand_above_tips_m: float | None = None
 
     PRESETS: ClassVar[dict[str, tuple[float, float, float | None, float]]] = {
         "rethink_electric": (0.079, 0.008, 0.075, 0.0145),
@@ -63,7 +82,7 @@ class Gripper:
     def __post_init__(self) -> None:
         values = {"max_opening_m": self.max_opening_m, "plate_width_m": self.plate_width_m}
         values["min_opening_m"] = self.min_opening_m
-        for key in ("finger_depth_m", "finger_thickness_m"):
+        for key in OPTIONAL_SIZES:
             if getattr(self, key) is not None:
                 values[key] = getattr(self, key)
         for key, value in values.items():
@@ -82,10 +101,18 @@ class Gripper:
                 f"gripper min_opening_m must be in [0, max_opening_m), got {self.min_opening_m} "
                 f"(max {self.max_opening_m})"
             )
-        for key in ("finger_depth_m", "finger_thickness_m"):
+        for key in OPTIONAL_SIZES:
             value = getattr(self, key)
             if value is not None and not MIN_PLATE_M <= value <= MAX_OPENING_M:
                 raise GripperError(f"gripper {key} must be in [{MIN_PLATE_M}, {MAX_OPENING_M}] m, got {value}")
+        given = [key for key in HAND_SIZES if getattr(self, key) is not None]
+        if given and len(given) < len(HAND_SIZES):
+            raise GripperError(f"gripper: the hand needs all of {', '.join(HAND_SIZES)}, got only {', '.join(given)}")
+
+    @property
+    def has_hand(self) -> bool:
+        """Whether the gripper gives its hand's sizes."""
+        return self.hand_length_m is not None
 
     @classmethod
     def preset(cls, name: str) -> Gripper:
@@ -106,12 +133,16 @@ class Gripper:
             "plate_width_m": self.plate_width_m,
             "finger_depth_m": self.finger_depth_m,
             "finger_thickness_m": self.finger_thickness_m,
+            "hand_length_m": self.hand_length_m,
+            "hand_width_m": self.hand_width_m,
+            "hand_above_tips_m": self.hand_above_tips_m,
         }
 
 
 def parse_gripper(text: str | None) -> Gripper | None:
     """A preset name (``rethink_electric``) or a JSON object with ``max_opening_m`` and ``plate_width_m`` (metres),
-    optionally ``finger_depth_m``, ``min_opening_m`` and ``finger_thickness_m``; unknown keys, non-numbers and
+    optionally ``finger_depth_m``, ``min_opening_m``, ``finger_thickness_m`` and the hand's ``hand_length_m``,
+    ``hand_width_m`` and ``hand_above_tips_m`` (all three or none); unknown keys, non-numbers and
     implausible sizes are refused (:class:`GripperError`)."""
     if text is None or not text.strip():
         return None

@@ -19,7 +19,7 @@ from app.main import create_app
 #: Every check the core makes (app/core/grasp_checks.py) is a field of the answer's ``checks``.
 CHECK_FIELDS = CHECK_NAMES
 #: Checks that may be null though made: no neighbour near, or no object point near a finger.
-NULL_WHEN_NOTHING_NEAR = ("neighbour_clearance_m", "finger_volume_clearance_m")
+NULL_WHEN_NOTHING_NEAR = ("neighbour_clearance_m", "finger_volume_clearance_m", "hand_clearance_m")
 #: How far the rectangle to execute was squared to the object's outline (null where it was not).
 SQUARED_FIELDS = ("squared_turn_deg", "squared_shift_px")
 
@@ -60,7 +60,8 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
         _assert_typed(grasp)
         checks = grasp["checks"]
         assert checks["approach"] in ("support_normal", "optical_axis")
-        assert set(checks["skipped"]) <= {"neighbour_clearance_m"}
+        assert set(checks["skipped"]) <= {"neighbour_clearance_m", "hand_clearance_m"}
+        assert "hand sizes" in checks["skipped"]["hand_clearance_m"]  # the preset gives none
         assert checks["width_m"] is not None and 0 < checks["width_m"] < 0.3
         assert checks["clearance_m"] is not None and checks["centre_offset_m"] is not None
         assert checks["edge_margin_m"] is not None and -0.05 < checks["edge_margin_m"] <= 0.05
@@ -72,13 +73,33 @@ def test_with_intrinsics_and_a_gripper_every_check_is_made(client: TestClient, s
     assert 525.0 * y / z + 239.5 == pytest.approx(best["y"], abs=0.5)
 
 
+def test_a_gripper_with_its_hand_gets_the_hands_clearance(client: TestClient, served_scene: SyntheticScene) -> None:
+    hand = '"hand_length_m": 0.104, "hand_width_m": 0.066, "hand_above_tips_m": 0.054'
+    gripper = '{"max_opening_m": 0.079, "plate_width_m": 0.008, "finger_depth_m": 0.075, ' + hand + "}"
+    data = {"intrinsics": "kinect_v1", "gripper": gripper, "top_k": "4"}
+    body = client.post("/grasp", files=_files(served_scene), data=data).json()
+    assert body["gripper"]["hand_length_m"] == 0.104
+    for grasp in [body["best"], *body["grasps"]]:
+        _assert_typed(grasp)
+        assert "hand_clearance_m" not in grasp["checks"]["skipped"]
+        clearance = grasp["checks"]["hand_clearance_m"]
+        assert clearance is None or isinstance(clearance, float)
+
+
 @pytest.mark.parametrize(
     ("data", "skipped", "reason"),
     [
         pytest.param({}, {"clearance_m", "width_m", "centre_offset_m"}, "no intrinsics", id="no-intrinsics"),
         pytest.param(
             {"intrinsics": "kinect_v1"},
-            {"clearance_m", "finger_volume_clearance_m", "edge_margin_m", "across_offset_fraction", "unseen_share"},
+            {
+                "clearance_m",
+                "finger_volume_clearance_m",
+                "hand_clearance_m",
+                "edge_margin_m",
+                "across_offset_fraction",
+                "unseen_share",
+            },
             "no gripper",
             id="no-gripper",
         ),
@@ -296,7 +317,7 @@ def test_an_all_vetoed_answer_splits_touching_objects_unless_the_operator_turns_
     rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
     depth = cv2.imencode(".png", np.nan_to_num(frame.depth_m * 1000).astype(np.uint16))[1].tobytes()
     files = {"rgb": ("rgb.png", rgb, "image/png"), "depth": ("depth.png", depth, "image/png")}
-    six_cm = {k: v for k, v in SIX_CM.as_dict().items() if k not in ("name", "finger_thickness_m")}
+    six_cm = {k: v for k, v in SIX_CM.as_dict().items() if k != "name" and v is not None}
     data = {"intrinsics": "kinect_v1", "gripper": json.dumps(six_cm), "top_k": "3"}
     with TestClient(create_app(Settings(model_store_dir=tmp_path, split_when_all_vetoed=False))) as client:
         plain = client.post("/grasp", files=files, data=data).json()

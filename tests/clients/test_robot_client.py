@@ -283,3 +283,15 @@ def test_a_lone_object_is_not_separated_unless_asked() -> None:
     client, seen = service([(200, answer())])
     run_episode(FakeScene(), client, 7, PollPolicy(polls=1), sleep=lambda _: None, separate_touching=True)
     assert b'name="separate_touching"\r\n\r\ntrue' in seen[0].content
+
+
+def test_the_simulated_grippers_hand_is_the_same_gripper_with_its_hands_sizes() -> None:
+    """``SIM_GRIPPER_WITH_HAND`` (``studies/paired_states.py --b-gripper``): the fingers as ``SIM_GRIPPER`` gives
+    them, and the hand robosuite's gripper base has (``rethink_gripper.xml``)."""
+    from app.core.gripper import parse_gripper
+    from clients.robot_client import SIM_GRIPPER, SIM_GRIPPER_WITH_HAND
+
+    plain, handed = parse_gripper(SIM_GRIPPER), parse_gripper(SIM_GRIPPER_WITH_HAND)
+    assert plain is not None and handed is not None and handed.has_hand and not plain.has_hand
+    assert (handed.max_opening_m, handed.min_opening_m, handed.plate_width_m) == (0.0596, 0.0134, 0.008)
+    assert (handed.hand_length_m, handed.hand_width_m, handed.hand_above_tips_m) == (0.104, 0.066, 0.054)

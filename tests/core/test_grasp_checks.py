@@ -138,11 +138,16 @@ def test_skipped_checks_are_named() -> None:
         "clearance_m",
         "neighbour_clearance_m",
         "finger_volume_clearance_m",
+        "hand_clearance_m",
         "edge_margin_m",
         "across_offset_fraction",
         "unseen_share",
     }
     assert "no gripper" in no_gripper.skipped["clearance_m"]
+    # A gripper that gives no hand sizes (the presets): the hand alone is skipped, and says why.
+    with_fingers = _checks(frame, labels, rectangle)
+    assert set(with_fingers.skipped) == {"neighbour_clearance_m", "hand_clearance_m"}
+    assert "hand sizes" in with_fingers.skipped["hand_clearance_m"]
     assert no_gripper.checks[0].clearance_m is None and no_gripper.checks[0].width_m is not None
     blind = RGBDFrame(rgb=frame.rgb, depth_m=frame.depth_m)  # no intrinsics
     found = check_grasps(blind, ObjectShape.of(labels == 1), labels > 0, rectangle, RETHINK)
@@ -251,3 +256,48 @@ def test_the_friction_cone_veto_is_off_by_default_and_vetoes_contacts_outside_th
     assert square.vetoed is None and plain[1].vetoed is None
     with pytest.raises(ValueError, match="friction_cone_deg"):
         CheckConfig(friction_cone_deg=90.0)
+
+
+#: The simulated Baxter's gripper with its hand (robosuite's gripper base: 10.4 cm along the closing axis with the
+#: fingers' roots, 6.6 cm across, its lowest point 5.4 cm above the fingertips), as the robot client sends it.
+HANDED = parse_gripper(
+    '{"max_opening_m": 0.0596, "plate_width_m": 0.008, "finger_depth_m": 0.075, "min_opening_m": 0.0134, '
+    '"hand_length_m": 0.104, "hand_width_m": 0.066, "hand_above_tips_m": 0.054}'
+)
+
+
+@pytest.mark.parametrize(
+    ("neighbour_height_m", "hits"),
+    [pytest.param(0.14, True, id="a-tall-neighbour-under-the-hand"), pytest.param(0.07, False, id="a-low-one")],
+)
+def test_a_tall_neighbour_under_the_hand_gives_a_negative_hand_clearance_and_the_veto_when_asked(
+    neighbour_height_m: float, hits: bool
+) -> None:
+    """A 4 cm box 6 cm tall; a neighbour 4.6 cm from its centre along the closing axis: clear of the open fingers
+    (their outer sides 3.98 cm out, 5 mm short of it), under the hand (5.2 cm out). The hand comes down to 5.4 cm
+    above the fingertips, which are 2.5 cm below the box's top: 8.9 cm above the table. A neighbour 14 cm tall
+    stands 5.1 cm into it; one 7 cm tall stays 1.9 cm below it."""
+    boxes = [Box((0.0, 0.0), (0.04, 0.12), 0.06), Box((0.056, 0.0), (0.02, 0.12), neighbour_height_m)]
+    frame, labels = box_scene(boxes)
+    rectangle = _rectangle((0.0, 0.0), 0.0, 0.055, top_m=0.06)[None]
+    assert HANDED is not None and HANDED.has_hand
+    plain = _checks(frame, labels, rectangle, HANDED).checks[0]
+    vetoing = check_grasps(
+        frame, ObjectShape.of(labels == 1), labels > 0, rectangle, HANDED, CheckConfig(hand_veto=True)
+    )
+    assert plain.finger_volume_clearance_m is not None and plain.finger_volume_clearance_m > 0
+    assert plain.vetoed is None and plain.hand_clearance_m is not None
+    if hits:
+        assert plain.hand_clearance_m == pytest.approx(0.089 - neighbour_height_m, abs=0.005)
+        assert vetoing.checks[0].vetoed is not None and "hand" in vetoing.checks[0].vetoed
+    else:
+        assert plain.hand_clearance_m == pytest.approx(0.089 - neighbour_height_m, abs=0.005)
+        assert vetoing.checks[0].vetoed is None
+
+
+def test_a_gripper_gives_all_three_hand_sizes_or_none() -> None:
+    from app.errors import GripperError
+
+    with pytest.raises(GripperError, match="hand needs all of"):
+        parse_gripper('{"max_opening_m": 0.06, "plate_width_m": 0.008, "hand_length_m": 0.1}')
+    assert not Gripper.preset("rethink_electric").has_hand

@@ -102,6 +102,7 @@ def _checks_out(grasp: Grasp, found: DetectedObject) -> ChecksOut:
         clearance_m=None if check is None else check.clearance_m,
         neighbour_clearance_m=None if check is None else check.neighbour_clearance_m,
         finger_volume_clearance_m=None if check is None else check.finger_volume_clearance_m,
+        hand_clearance_m=None if check is None else check.hand_clearance_m,
         unseen_share=None if check is None else check.unseen_share,
         across_offset_fraction=None if check is None else check.across_offset_fraction,
         width_m=None if check is None else check.width_m,
@@ -234,10 +235,13 @@ def grasp(
         str | None,
         Form(
             description="A preset (rethink_electric, robotiq_2f85, franka_hand) or JSON {max_opening_m, plate_width_m, "
-            "finger_depth_m?, min_opening_m?, finger_thickness_m?} in metres: the searched openings and plate width, "
-            "converted to pixels at the object's depth (needs intrinsics and depth), and the fingers' bodies the "
-            "checks keep clear (finger_thickness_m: beyond the pads along the closing axis, 0.01 when not given). "
-            "Default: the sizes of the training labels."
+            "finger_depth_m?, min_opening_m?, finger_thickness_m?, hand_length_m?, hand_width_m?, "
+            "hand_above_tips_m?} in metres: the searched openings and plate width, converted to pixels at the "
+            "object's depth (needs intrinsics and depth), and the fingers' bodies the checks keep clear "
+            "(finger_thickness_m: beyond the pads along the closing axis, 0.01 when not given; the hand: the palm "
+            "above the fingers, its length along the closing axis, width across and lowest point above the "
+            "fingertips, all three or none, checked as checks.hand_clearance_m). Default: the sizes of the training "
+            "labels."
         ),
     ] = None,
     max_objects: Annotated[int, Form(ge=1, le=10, description="Objects to search at most, largest first.")] = 3,
