@@ -649,9 +649,7 @@ class GraspChecker:
             ]
             return GraspChecks(checks, dict(self.skipped), None)
         scene = self._prepare()
-        reach = np.maximum(params[:, 3], self._reach_px)
-        profile = strip_profiles(self.shape, params, reach, self.objects)
-        checks = _check_many(scene, profile, self.frame, self.neighbours, self.gripper, self.config)
+        checks = _check_many(scene, self.profiles(params), self.frame, self.neighbours, self.gripper, self.config)
         return GraspChecks(checks, dict(self.skipped), scene.approach)
 
 

@@ -269,16 +269,14 @@ def _contact_angles(
         normal = np.stack([gx[cy, cx], gy[cy, cx]], axis=1).astype(np.float64)
         length = np.linalg.norm(normal, axis=1)
         usable &= length > 1e-3
-        cosine = sign * (normal * axis).sum(axis=1) / np.where(length > 0, length, 1.0)
-        cosine = np.clip(cosine, -1.0, 1.0)
+        towards = sign * (normal * axis).sum(axis=1)  # the normal (reversed at the near end) along the axis
+        cosine = np.clip(towards / np.where(length > 0, length, 1.0), -1.0, 1.0)
         unsigned.append(np.where(usable, np.degrees(np.arccos(cosine)), np.nan))
         turned = sign * (axis[:, 0] * normal[:, 1] - axis[:, 1] * normal[:, 0])
-        signed.append(np.where(usable, np.arctan2(turned, sign * (normal * axis).sum(axis=1)), np.nan))
+        signed.append(np.where(usable, np.arctan2(turned, towards), np.nan))
     both = np.stack(unsigned, axis=1)
     worst = np.where(np.isnan(both).all(axis=1), np.nan, np.nanmax(np.where(np.isnan(both), -1.0, both), axis=1))
-    worst = np.where(worst < 0, np.nan, worst)
-    angles = np.stack(signed, axis=1)
-    return worst, angles
+    return np.where(worst < 0, np.nan, worst), np.stack(signed, axis=1)
 
 
 def _features(

@@ -287,11 +287,10 @@ def test_a_tall_neighbour_under_the_hand_gives_a_negative_hand_clearance_and_the
     )
     assert plain.finger_volume_clearance_m is not None and plain.finger_volume_clearance_m > 0
     assert plain.vetoed is None and plain.hand_clearance_m is not None
+    assert plain.hand_clearance_m == pytest.approx(0.089 - neighbour_height_m, abs=0.005)
     if hits:
-        assert plain.hand_clearance_m == pytest.approx(0.089 - neighbour_height_m, abs=0.005)
         assert vetoing.checks[0].vetoed is not None and "hand" in vetoing.checks[0].vetoed
     else:
-        assert plain.hand_clearance_m == pytest.approx(0.089 - neighbour_height_m, abs=0.005)
         assert vetoing.checks[0].vetoed is None
 
 
