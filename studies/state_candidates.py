@@ -1,0 +1,138 @@
+"""The service's next answers tried on the same table states: how often a lower answer lifts where its best fails
+(issue #32)::
+
+    MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/state_candidates.py --answers K --out OUT.json SEED …
+    PYTHONPATH=. .venv-sim/bin/python studies/state_candidates.py --report OUT.json [OUT.json …]
+
+The clearing loop is the defaults' (this process's settings), exactly as :func:`clients.baxter_sim.clutter.clear_table`
+runs it: three objects a table, at most six attempts. At each attempt, once the service has answered and before its
+grasp is executed, the simulator's whole state is saved (``paired_states.SavedState``). The service is then asked
+again about the same capture with its earlier answers as ``exclude`` (the field a robot sends for grasps it will
+not try again), up to ``K − 1`` times: each answer is the service's best among the candidates not matching an
+earlier one, posed and checked as the service poses its best, and passed by the client's floor as the loop passes
+it. Each is executed and judged from the saved state, which is restored after it. Then the loop's own grasp (answer
+1) is executed and decides how the table goes on. Answer 1's outcome is the loop's.
+
+Writes ``OUT.json``: per state, each answer's rank, cause, rise, probability, ranking score, execution probability,
+rectangle and checks; and the loop's summary (:func:`summarise_tables`). Prints per table the causes by rank, then
+the totals: states, the loop's lifted, the states where some answer of the first k lifted (k = 1 … K), and the
+share lifted at each rank. ``--report`` prints the totals of runs made in parts, joined. A measurement, like the
+robot client: a study's plan says which seeds (the collection range, for anything fitted on it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from paired_states import SavedState  # studies/paired_states.py, the script's own folder
+
+from clients.baxter_sim import clutter
+from clients.baxter_sim.scene import BaxterScene
+from clients.grasp_client import GraspClient
+from clients.robot_client import PollPolicy, poll, select, spawned_service
+
+OBJECTS = 3
+ATTEMPTS = 6
+
+
+def _record(rank: int, answer: Any) -> dict[str, Any]:
+    best = answer.best
+    return {
+        "rank": rank,
+        "probability": best.probability,
+        "ranking_score": best.ranking_score,
+        "execution_probability": best.execution_probability,
+        "rectangle": list(best.rectangle),
+        "opening_m": float(answer.pose_base.opening_m),
+        "checks": dict(best.checks or {}),
+    }
+
+
+def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int) -> list[dict[str, Any]]:
+    """Each table's states (see the module docstring), ``answers`` answers a state at most."""
+    policy = PollPolicy()
+    tables = []
+    for seed in seeds:
+        states: list[dict[str, Any]] = []
+
+        def try_next(number: int, capture: Any, result: Any, states: list[dict[str, Any]] = states) -> None:
+            state: dict[str, Any] = {"number": number, "on_table": len(scene.on_table()), "answers": []}
+            states.append(state)
+            if result is None:
+                return
+            state["answers"].append(_record(1, result))
+            saved = SavedState.of(scene)
+            tried = [result.best.rectangle]
+            for rank in range(2, answers + 1):
+                answer, _, _, _ = poll(scene, client, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
+                                       exclude=tried)  # fmt: skip
+                if answer is None:
+                    break
+                tried.append(answer.best.rectangle)
+                chosen = select(capture, answer, "service")
+                outcome = scene.execute(chosen, chosen.opening_m)
+                record = _record(rank, answer)
+                record["cause"], record["lift_m"] = str(outcome.cause), outcome.to_json()["lift_m"]
+                state["answers"].append(record)
+                saved.restore(scene)
+
+        table = clutter.clear_table(scene, client, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
+                                    max_attempts=ATTEMPTS, before_grasp=try_next)  # fmt: skip
+        for state, attempt in zip(states, table.attempts, strict=True):
+            state["loop"] = attempt.cause
+            if state["answers"]:
+                state["answers"][0]["cause"] = attempt.cause
+                state["answers"][0]["lift_m"] = attempt.outcome.get("lift_m", 0.0)
+        tables.append({"seed": seed, "states": states, "table": table})
+        print(f"table {seed}: " + "; ".join(",".join(a["cause"] for a in s["answers"]) or "-" for s in states), flush=True)
+    return tables
+
+
+def report(tables: list[dict[str, Any]]) -> list[str]:
+    """The totals' lines (see the module docstring)."""
+    states = [s for t in tables for s in t["states"]]
+    most = max((len(s["answers"]) for s in states), default=0)
+    lines = [f"{len(states)} states on {len(tables)} tables; the loop lifted {sum(s['loop'] == 'success' for s in states)}"]
+    for k in range(1, most + 1):
+        some = sum(any(a["cause"] == "success" for a in s["answers"][:k]) for s in states)
+        at = [s["answers"][k - 1] for s in states if len(s["answers"]) >= k]
+        lifted = sum(a["cause"] == "success" for a in at)
+        lines.append(f"answers 1..{k}: some lifted in {some}/{len(states)} states; answer {k} lifted {lifted}/{len(at)}")
+    failed = [s for s in states if s["loop"] != "success"]
+    rescued = sum(any(a["cause"] == "success" for a in s["answers"][1:]) for s in failed)
+    lines.append(f"of the {len(failed)} states the loop failed, a later answer lifted in {rescued}")
+    return lines
+
+
+def main(argv: list[str]) -> None:
+    if argv[:1] == ["--report"]:
+        tables = [t for path in argv[1:] for t in json.loads(Path(path).read_text())["tables"]]
+        print("\n".join(report(tables)))
+        return
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--answers", type=int, default=5, help="answers tried a state at most (the loop's is one)")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("seeds", type=int, nargs="+")
+    args = parser.parse_args(argv)
+    if args.answers < 1:
+        parser.error("--answers must be at least 1")
+    with contextlib.ExitStack() as stack:
+        client = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
+        scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
+        tables = run(scene, client, args.seeds, args.answers)
+    lines = report(tables)
+    print("\n".join(lines))
+    summary = clutter.summarise_tables([t["table"] for t in tables], answers=args.answers)
+    states = [{"seed": t["seed"], "states": t["states"]} for t in tables]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"answers": args.answers, "report": lines, "tables": states, "loop": summary},
+                                   indent=1, default=str))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
