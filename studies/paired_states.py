@@ -1,7 +1,8 @@
 """Two service configurations' grasps compared on the same table states (issue #32)::
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
-        (--arm-b NAME=VALUE … | --b-separate-touching | --self-check) [--b-gripper JSON] --out OUT.json SEED …
+        (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --self-check) [--b-gripper JSON]
+        --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
@@ -11,7 +12,9 @@ saved (MuJoCo's integration state and the scene's own: the arms' targets, the gr
 actuators' state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the
 same defaults, is asked about the same capture, as the loop asks (its probability floor included; with
 ``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch; with
-``--b-gripper``, its requests send that gripper instead of the loop's); its
+``--b-gripper``, its requests send that gripper instead of the loop's; with ``--b-rerank``, B is the defaults
+asked up to ``--b-answers`` times with its earlier answers as ``exclude``, as ``studies/state_candidates.py`` asks,
+and the answer the re-ranker of ``studies/fit_answer_reranker.py`` scores highest is B's); its
 grasp is executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the
 table goes on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the
 table carries into the other's figure. Where both arms answer the same grasp (the same pose and opening), B's
@@ -40,7 +43,9 @@ from typing import Any
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from fit_answer_reranker import answer_row, score  # studies/fit_answer_reranker.py, the script's own folder
 from paired_tables import bootstrap_difference  # studies/paired_tables.py, the script's own folder
+from state_candidates import _record  # studies/state_candidates.py, the script's own folder
 
 from clients.baxter_sim import clutter
 from clients.baxter_sim.scene import BaxterScene
@@ -105,9 +110,12 @@ def run(
     seeds: list[int],
     b_separate_touching: bool = False,
     b_gripper: str = GRIPPER,
+    b_reranker: dict[str, Any] | None = None,
+    b_answers: int = 5,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
-    arm B's requests split touching objects; ``b_gripper``: the gripper they send."""
+    arm B's requests split touching objects; ``b_gripper``: the gripper they send; ``b_reranker``: B's answer is
+    the best scored of up to ``b_answers`` (see the module docstring)."""
     policy = PollPolicy()
     tables = []
     for seed in seeds:
@@ -118,6 +126,8 @@ def run(
             state: dict[str, Any] = {"number": number, "on_table": len(scene.on_table())}
             if b is None:
                 answer = result
+            elif b_reranker is not None:
+                answer = _reranked(scene, b, capture, policy, result, b_reranker, b_answers, state)
             else:
                 answer, _, _, _ = poll(scene, b, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
                                        gripper=b_gripper, separate_touching=b_separate_touching)  # fmt: skip
@@ -144,6 +154,24 @@ def run(
         tables.append({"seed": seed, "states": states, "table": table})
         print(f"table {seed}: A {[s['a'] for s in states]}; B {[s['b'] for s in states]}", flush=True)
     return tables
+
+
+def _reranked(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
+              reranker: dict[str, Any], answers: int, state: dict[str, Any]) -> Any:  # fmt: skip
+    """Of ``first`` and up to ``answers`` − 1 more answers about ``capture`` (each asked with the earlier ones as
+    ``exclude``), the one ``reranker`` scores highest (``None`` when ``first`` is); its rank goes in ``state``."""
+    if first is None:
+        return None
+    found = [first]
+    while len(found) < answers:
+        answer, _, _, _ = poll(scene, client, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
+                               exclude=[a.best.rectangle for a in found])  # fmt: skip
+        if answer is None:
+            break
+        found.append(answer)
+    scores = score(reranker, np.array([answer_row(_record(k + 1, a)) for k, a in enumerate(found)]))
+    state["b_rank"] = int(np.argmax(scores)) + 1
+    return found[state["b_rank"] - 1]
 
 
 def report(tables: list[dict[str, Any]], self_check: bool) -> list[str]:
@@ -175,7 +203,9 @@ def main(argv: list[str]) -> None:
     arm = parser.add_mutually_exclusive_group(required=True)
     arm.add_argument("--arm-b", nargs="+", metavar="NAME=VALUE", help="arm B's service settings")
     arm.add_argument("--b-separate-touching", action="store_true", help="arm B's requests split touching objects")
+    arm.add_argument("--b-rerank", type=Path, metavar="RERANKER.json", help="arm B re-ranks the first answers")
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
+    parser.add_argument("--b-answers", type=int, default=5, help="with --b-rerank: answers asked for at most")
     parser.add_argument("--b-gripper", default=GRIPPER, metavar="JSON", help="the gripper arm B's requests send")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
@@ -184,10 +214,13 @@ def main(argv: list[str]) -> None:
     with contextlib.ExitStack() as stack:
         a = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
         b = None
-        if not args.self_check:
+        reranker = None if args.b_rerank is None else json.loads(args.b_rerank.read_text())
+        if reranker is not None:
+            b = a  # the defaults' own service: the requests differ, not the settings
+        elif not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
-        tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper)
+        tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, reranker, args.b_answers)
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
@@ -195,6 +228,8 @@ def main(argv: list[str]) -> None:
         arm_b=settings,
         b_separate_touching=args.b_separate_touching,
         b_gripper=args.b_gripper,
+        b_rerank=None if args.b_rerank is None else str(args.b_rerank),
+        b_answers=args.b_answers,
         self_check=args.self_check,
     )
     states = [{"seed": t["seed"], "states": t["states"]} for t in tables]
