@@ -140,6 +140,12 @@ class Settings(BaseSettings):
         "recentred rectangle is the squared one and checks.squared_turn_deg says so. Off until its study "
         "(reports/studies/square_to_outline/).",
     )
+    answer_reranker: Path | None = Field(
+        default=None,
+        description="A JSON file of an answer re-ranker (app/core/answer_ranking.py, fitted by "
+        "studies/fit_answer_reranker.py on a robot's executions of the service's first answers): with a gripper, "
+        "the first five distinct answers are re-ordered by its probability, answer_probability. None: off.",
+    )
     log_level: str = Field(default="INFO", description="Python logging level name, in any case.")
     log_format: Literal["json", "text"] = Field(
         default="json", description="'json': one JSON object per line with the request id; 'text': plain lines."

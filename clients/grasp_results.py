@@ -53,7 +53,8 @@ class Grasp:
     (the API's ``checks`` object: clearance_m, width_m, antipodal_deg, centre_offset_m, vetoed, skipped, …);
     ``ranking_score`` the score the service ranked its candidates by (``None`` where it does not say);
     ``execution_probability`` the service's estimate that the gripper asked for lifts and holds the object (only
-    with a gripper and intrinsics; ``None`` otherwise)."""
+    with a gripper and intrinsics; ``None`` otherwise); ``answer_probability`` the service's answer re-ranker's
+    estimate, for the grasps it re-ordered (``None`` otherwise)."""
 
     x: float
     y: float
@@ -66,6 +67,7 @@ class Grasp:
     checks: Mapping[str, Any] | None = None
     ranking_score: float | None = None
     execution_probability: float | None = None
+    answer_probability: float | None = None
 
     @property
     def executed(self) -> Grasp:
@@ -104,6 +106,7 @@ class Grasp:
             execution_probability=None
             if body.get("execution_probability") is None
             else float(body["execution_probability"]),
+            answer_probability=None if body.get("answer_probability") is None else float(body["answer_probability"]),
         )
 
 

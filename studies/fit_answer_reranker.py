@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.linear_model import LogisticRegression
 
 from app.core.execution_ranking import CLEARANCE_CLIP_M
 
@@ -42,6 +41,20 @@ CLIPPED = ("clearance_m", "finger_volume_clearance_m")
 FOLDS = 5
 
 
+def answer_record(rank: int, answer: Any) -> dict[str, Any]:
+    """What ``studies/state_candidates.py`` records of one answer (a ``GraspResult``), and the row's source."""
+    best = answer.best
+    return {
+        "rank": rank,
+        "probability": best.probability,
+        "ranking_score": best.ranking_score,
+        "execution_probability": best.execution_probability,
+        "rectangle": list(best.rectangle),
+        "opening_m": float(answer.pose_base.opening_m),
+        "checks": dict(best.checks or {}),
+    }
+
+
 def answer_row(answer: dict[str, Any]) -> list[float]:
     """One answer's features (NaN where missing), as :data:`FEATURES` orders them."""
     row = []
@@ -52,7 +65,10 @@ def answer_row(answer: dict[str, Any]) -> list[float]:
     return row
 
 
-def rows(tables: list[dict[str, Any]]) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
+Rows = tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]
+
+
+def rows(tables: list[dict[str, Any]]) -> Rows:
     """Features, lifted, table index and state index of every executed answer."""
     x, lifted, table_of, state_of = [], [], [], []
     state = 0
@@ -68,6 +84,8 @@ def rows(tables: list[dict[str, Any]]) -> tuple[NDArray[np.float64], NDArray[np.
 
 
 def fit(x: NDArray[np.float64], lifted: NDArray[np.bool_]) -> dict[str, Any]:
+    from sklearn.linear_model import LogisticRegression  # (the fit alone: paired_states.py scores without it)
+
     means = np.nanmean(x, axis=0)
     filled = np.where(np.isnan(x), means, x)
     scales = filled.std(axis=0)
@@ -113,10 +131,15 @@ def main(argv: list[str]) -> None:
     low, high = np.percentile(draws, [2.5, 97.5])
     reranker = fit(x, lifted)
     reranker.update(
+        answers=max(int(json.loads(path.read_text())["answers"]) for path in args.states),
         seeds=sorted(int(t["seed"]) for t in tables),
         rows=int(lifted.size),
-        cross_validated={"states": states, "chosen_lifted": chosen, "first_lifted": first,
-                         "difference_points_95ci": [round(float(low), 1), round(float(high), 1)]},  # fmt: skip
+        cross_validated={
+            "states": states,
+            "chosen_lifted": chosen,
+            "first_lifted": first,
+            "difference_points_95ci": [round(float(low), 1), round(float(high), 1)],
+        },
     )
     for name, weight in zip(FEATURES, reranker["weights"], strict=True):
         print(f"{name:28s} {weight:+.3f}")

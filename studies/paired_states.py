@@ -42,10 +42,9 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from fit_answer_reranker import answer_record, answer_row, score  # studies/, the script's own folder
 from numpy.typing import NDArray
-from fit_answer_reranker import answer_row, score  # studies/fit_answer_reranker.py, the script's own folder
 from paired_tables import bootstrap_difference  # studies/paired_tables.py, the script's own folder
-from state_candidates import _record  # studies/state_candidates.py, the script's own folder
 
 from clients.baxter_sim import clutter
 from clients.baxter_sim.scene import BaxterScene
@@ -169,7 +168,7 @@ def _reranked(scene: BaxterScene, client: GraspClient, capture: Any, policy: Pol
         if answer is None:
             break
         found.append(answer)
-    scores = score(reranker, np.array([answer_row(_record(k + 1, a)) for k, a in enumerate(found)]))
+    scores = score(reranker, np.array([answer_row(answer_record(k + 1, a)) for k, a in enumerate(found)]))
     state["b_rank"] = int(np.argmax(scores)) + 1
     return found[state["b_rank"] - 1]
 

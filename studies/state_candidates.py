@@ -29,6 +29,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fit_answer_reranker import answer_record  # studies/fit_answer_reranker.py, the script's own folder
 from paired_states import SavedState  # studies/paired_states.py, the script's own folder
 
 from clients.baxter_sim import clutter
@@ -38,19 +39,6 @@ from clients.robot_client import PollPolicy, poll, select, spawned_service
 
 OBJECTS = 3
 ATTEMPTS = 6
-
-
-def _record(rank: int, answer: Any) -> dict[str, Any]:
-    best = answer.best
-    return {
-        "rank": rank,
-        "probability": best.probability,
-        "ranking_score": best.ranking_score,
-        "execution_probability": best.execution_probability,
-        "rectangle": list(best.rectangle),
-        "opening_m": float(answer.pose_base.opening_m),
-        "checks": dict(best.checks or {}),
-    }
 
 
 def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int) -> list[dict[str, Any]]:
@@ -65,7 +53,7 @@ def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int)
             states.append(state)
             if result is None:
                 return
-            state["answers"].append(_record(1, result))
+            state["answers"].append(answer_record(1, result))
             saved = SavedState.of(scene)
             tried = [result.best.rectangle]
             for rank in range(2, answers + 1):
@@ -76,7 +64,7 @@ def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int)
                 tried.append(answer.best.rectangle)
                 chosen = select(capture, answer, "service")
                 outcome = scene.execute(chosen, chosen.opening_m)
-                record = _record(rank, answer)
+                record = answer_record(rank, answer)
                 record["cause"], record["lift_m"] = str(outcome.cause), outcome.to_json()["lift_m"]
                 state["answers"].append(record)
                 saved.restore(scene)
@@ -89,7 +77,8 @@ def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int)
                 state["answers"][0]["cause"] = attempt.cause
                 state["answers"][0]["lift_m"] = attempt.outcome.get("lift_m", 0.0)
         tables.append({"seed": seed, "states": states, "table": table})
-        print(f"table {seed}: " + "; ".join(",".join(a["cause"] for a in s["answers"]) or "-" for s in states), flush=True)
+        causes = "; ".join(",".join(a["cause"] for a in s["answers"]) or "-" for s in states)
+        print(f"table {seed}: {causes}", flush=True)
     return tables
 
 
@@ -97,12 +86,13 @@ def report(tables: list[dict[str, Any]]) -> list[str]:
     """The totals' lines (see the module docstring)."""
     states = [s for t in tables for s in t["states"]]
     most = max((len(s["answers"]) for s in states), default=0)
-    lines = [f"{len(states)} states on {len(tables)} tables; the loop lifted {sum(s['loop'] == 'success' for s in states)}"]
+    lifted = sum(s["loop"] == "success" for s in states)
+    lines = [f"{len(states)} states on {len(tables)} tables; the loop lifted {lifted}"]
     for k in range(1, most + 1):
         some = sum(any(a["cause"] == "success" for a in s["answers"][:k]) for s in states)
         at = [s["answers"][k - 1] for s in states if len(s["answers"]) >= k]
-        lifted = sum(a["cause"] == "success" for a in at)
-        lines.append(f"answers 1..{k}: some lifted in {some}/{len(states)} states; answer {k} lifted {lifted}/{len(at)}")
+        at_k = sum(a["cause"] == "success" for a in at)
+        lines.append(f"answers 1..{k}: some lifted in {some}/{len(states)} states; answer {k} lifted {at_k}/{len(at)}")
     failed = [s for s in states if s["loop"] != "success"]
     rescued = sum(any(a["cause"] == "success" for a in s["answers"][1:]) for s in failed)
     lines.append(f"of the {len(failed)} states the loop failed, a later answer lifted in {rescued}")

@@ -19,6 +19,7 @@ from fastapi import FastAPI
 from app.api.memory import release_unused_heap
 from app.api.state import ServiceState
 from app.config import Settings
+from app.core.answer_ranking import AnswerRanker
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.grasp_checks import CheckConfig
 from app.errors import ModelStoreError, NoObjectFound
@@ -38,7 +39,12 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
     except ModelStoreError as error:
         return ServiceState(model=None, not_ready_reason=f"{error.code}: {error}")
     logger.info("loaded model %s %s (%s)", stored.name, stored.version, stored.model.feature_set_name)
+    try:
+        answer_ranker = None if settings.answer_reranker is None else AnswerRanker.load(settings.answer_reranker)
+    except ValueError as error:
+        return ServiceState(model=None, not_ready_reason=f"answer_reranker: {error}")
     config = DetectorConfig(
+        answer_ranker=answer_ranker,
         execution_ranking=settings.execution_ranking,
         split_when_all_vetoed=settings.split_when_all_vetoed,
         split_when_past_reach=settings.split_when_past_reach,

@@ -159,6 +159,14 @@ class GraspOut(BaseModel):
         "the stage, the grasps are ordered by it; null where it did not rank them (then ranking_score orders).",
         examples=[0.93],
     )
+    answer_probability: float | None = Field(
+        default=None,
+        description="The answer re-ranker's probability that a robot closing there lifts the object (learnt from a "
+        "simulated robot executing each of the service's first answers from the same table state; "
+        "GRASP_ANSWER_RERANKER): where it is given, these grasps come first, ordered by it; null for a grasp it did "
+        "not re-order, or when no re-ranker is configured.",
+        examples=[0.9],
+    )
     recentred: RectangleOut = Field(
         description="The rectangle moved along its closing axis onto the middle of the object between its jaws: "
         "what a gripper should execute (the poses are computed for it)."

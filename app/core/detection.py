@@ -36,7 +36,9 @@ class Grasp:
     docstring); the forest's own probability; the first step's log-odds; the rectangle moved onto the object's
     middle along its closing axis (``recentred``, what a gripper should execute) and its geometric checks
     (:mod:`app.core.grasp_checks`; ``None`` for a detection that did not check); ``execution_probability`` the
-    execution stage's P(lifted) (:mod:`app.core.execution_ranking`; ``None`` where it did not rank)."""
+    execution stage's P(lifted) (:mod:`app.core.execution_ranking`; ``None`` where it did not rank);
+    ``answer_probability`` the answer re-ranker's P(lifted) (:mod:`app.core.answer_ranking`; ``None`` for a grasp
+    it did not re-order)."""
 
     rectangle: GraspRectangle
     probability: float
@@ -46,6 +48,7 @@ class Grasp:
     recentred: GraspRectangle | None = None
     check: GraspCheck | None = None
     execution_probability: float | None = None
+    answer_probability: float | None = None
 
     @property
     def order_score(self) -> float:
@@ -62,8 +65,10 @@ class Grasp:
         for name in ("probability", "forest_probability", "ranking_score"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        if self.execution_probability is not None and not 0.0 <= self.execution_probability <= 1.0:
-            raise ValueError(f"execution_probability must be in [0, 1], got {self.execution_probability}")
+        for name in ("execution_probability", "answer_probability"):
+            value = getattr(self, name)
+            if value is not None and not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
 
 
 def _check_ranked(grasps: tuple[Grasp, ...]) -> None:
@@ -72,8 +77,12 @@ def _check_ranked(grasps: tuple[Grasp, ...]) -> None:
     staged = [g.execution_probability is not None for g in grasps]
     if any(staged) and not all(staged):
         raise ValueError("the execution stage ranks all of an object's grasps or none")
-    scores = [g.order_score for g in grasps]
-    if scores != sorted(scores, reverse=True):
+    # The answer re-ranker's grasps come first, by its probability; the rest after them, by the order score.
+    reranked = [g.answer_probability for g in grasps if g.answer_probability is not None]
+    if any(g.answer_probability is None for g in grasps[: len(reranked)]):
+        raise ValueError("the answer re-ranker's grasps come before the others")
+    scores = [g.order_score for g in grasps[len(reranked) :]]
+    if reranked != sorted(reranked, reverse=True) or scores != sorted(scores, reverse=True):
         raise ValueError("grasps must be ordered best first")
 
 

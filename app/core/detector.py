@@ -42,12 +42,13 @@ same as without the fallback. ``Detection.touching_split`` says which happened. 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import astuple, dataclass, field, replace
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from app.core.answer_ranking import AnswerRanker, answer_features, first_answers
 from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
 from app.core.depth_cues import DepthCues, depth_cues
@@ -102,7 +103,9 @@ class DetectorConfig:
     ``split_when_past_reach``: the same when the best grasp's object reaches past the edge checks' reach on both
     sides (see :meth:`GraspDetector._split_reason`); ``square_to_outline``: with a gripper and metres, square each
     executable candidate to the object's outline before the execution stage orders them (:mod:`app.core.squaring`;
-    off by default until its study, ``reports/studies/square_to_outline/``)."""
+    off by default until its study, ``reports/studies/square_to_outline/``); ``answer_ranker``: with a gripper, let
+    this re-ranker (:mod:`app.core.answer_ranking`) re-order the first answers the execution stage ordered
+    (``None``: off)."""
 
     search: SearchConfig = field(default_factory=SearchConfig)
     nms_distance_px: float = 10.0
@@ -118,6 +121,7 @@ class DetectorConfig:
     split_when_all_vetoed: bool = True
     split_when_past_reach: bool = False
     square_to_outline: bool = False
+    answer_ranker: AnswerRanker | None = None
 
     def __post_init__(self) -> None:
         if self.first_step_weight is not None and not 0.0 <= self.first_step_weight <= 1.0:
@@ -323,7 +327,10 @@ class GraspDetector:
             foreground = split_touching(foreground, frame)
         timings = {"foreground": time.perf_counter() - start}
         excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
-        search_objects = _ObjectSearch(self, frame, limit, top_k, search, gripper, timings, deadline, excluded)
+        reranker = self.config.answer_ranker if gripper is not None else None
+        # (the re-ranker reads more of each object's grasps than are answered; the same pool is checked either way)
+        searched_k = top_k if reranker is None else max(top_k, 2 * reranker.answers)
+        search_objects = _ObjectSearch(self, frame, limit, searched_k, search, gripper, timings, deadline, excluded)
         results = search_objects(foreground)
         touching: TouchingSplit = "requested" if separate_touching else "none"
         reason = None if separate_touching or gripper is None else self._split_reason(results, gripper)
@@ -331,7 +338,11 @@ class GraspDetector:
             touching, split_results = self._split_and_search(frame, foreground, search_objects, timings, reason)
             if split_results is not None:
                 results = split_results
-        best, candidates = results[_chosen(results)]
+        chosen = _chosen(results)
+        if reranker is not None:
+            results, chosen = _rerank_answers(reranker, results, chosen)
+            results = [(replace(found, grasps=found.grasps[:top_k]), rest) for found, rest in results]
+        best, candidates = results[chosen]
         timings["total"] = time.perf_counter() - start
         detection = Detection(
             grasps=best.grasps,
@@ -559,6 +570,45 @@ class GraspDetector:
         if not executable:
             return survivors[:top_k], checks, checker.skipped, checker.approach, True
         return executable[:top_k], checks, checker.skipped, checker.approach, False
+
+
+def _rerank_answers(
+    ranker: AnswerRanker, results: list[tuple[DetectedObject, Candidates]], chosen: int
+) -> tuple[list[tuple[DetectedObject, Candidates]], int]:
+    """The objects with the re-ranker's best answer first (:mod:`app.core.answer_ranking`): of the executable
+    grasps of every object in the service's order (by order score, then object, then rank: the order
+    :func:`_chosen` and each object's ranking give), the first ``ranker.answers`` distinct ones are scored; the
+    object of the best scored becomes the chosen one, with its re-ranked grasps first (by the re-ranker's
+    probability) and its others after them. Unchanged when no object has an executable grasp the execution stage
+    ordered."""
+    entries = [
+        (k, r)
+        for k, (found, _) in enumerate(results)
+        if not found.all_vetoed
+        for r, grasp in enumerate(found.grasps)
+        if grasp.execution_probability is not None
+    ]
+    if len(entries) < 2:
+        return results, chosen
+    entries.sort(key=lambda e: (-results[e[0]][0].grasps[e[1]].order_score, e[0], e[1]))
+    grasp_of = {e: results[e[0]][0].grasps[e[1]] for e in entries}
+    rectangles = np.array([astuple(grasp_of[e].rectangle) for e in entries], dtype=np.float64)
+    answers = [entries[i] for i in first_answers(rectangles, ranker.answers)]
+    rows = [
+        answer_features((g.execution_probability, g.probability, g.ranking_score), g.check)
+        for g in (grasp_of[e] for e in answers)
+    ]
+    lifted = ranker.probability(np.array(rows))
+    scored = {e: float(p) for e, p in zip(answers, lifted, strict=True)}
+    chosen = max(answers, key=lambda e: (scored[e], -answers.index(e)))[0]
+    found, found_candidates = results[chosen]
+    ranked = sorted((r for k, r in answers if k == chosen), key=lambda r: -scored[(chosen, r)])
+    grasps = tuple(replace(found.grasps[r], answer_probability=scored[(chosen, r)]) for r in ranked) + tuple(
+        g for r, g in enumerate(found.grasps) if r not in ranked
+    )
+    results = list(results)
+    results[chosen] = (replace(found, grasps=grasps), found_candidates)
+    return results, chosen
 
 
 def _chosen(results: list[tuple[DetectedObject, Candidates]]) -> int:

@@ -132,6 +132,7 @@ def _grasp_out(grasp: Grasp, found: DetectedObject) -> GraspOut:
         forest_probability=grasp.forest_probability,
         first_step_score=grasp.first_step_score,
         execution_probability=grasp.execution_probability,
+        answer_probability=grasp.answer_probability,
         recentred=_rectangle_out(grasp.executed),
         checks=_checks_out(grasp, found),
     )

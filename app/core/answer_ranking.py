@@ -1,0 +1,135 @@
+"""The answer re-ranker: which of the service's first few distinct answers a robot should execute, learnt from a
+robot executing each of them from the same table state.
+
+The execution stage (:mod:`app.core.execution_ranking`) orders each object's executable candidates, and the objects
+by their best; its weights were fitted on one try per table state, so they learnt what makes one state easier than
+another as much as what makes one grasp better than another on the same state. Executing each of the service's
+first answers from one saved state (``studies/state_candidates.py``: the service asked again with its earlier
+answers as ``exclude``, as a robot asks after a failure) measures the second directly: on the collection tables,
+some later answer lifted in most of the states where the first failed. The re-ranker reads what every answer
+carries — the execution stage's and the forest's probabilities, the ranking score and the checks in metres — in
+one logistic model of "lifted and held":
+
+    P(lifted) = σ(bias + Σ wₖ · (featureₖ − meanₖ) / scaleₖ),  features :data:`FEATURE_NAMES`
+
+fitted on those executions (``studies/fit_answer_reranker.py``; collection seeds only, never those that then
+measure it). It re-orders only what it was fitted on: the first :attr:`AnswerRanker.answers` answers the service
+would give one after another, i.e. the executable grasps of every object in the service's order
+(:attr:`app.core.detection.Grasp.order_score`), each kept only if it is not the same grasp as an earlier one by
+the rectangle metric (:data:`app.core.metrics.CORNELL_METRIC`, as ``exclude`` matches). A missing check reads as
+its mean; the clearances are clipped as the execution stage clips them.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.core.execution_ranking import CLEARANCE_CLIP_M
+from app.core.grasp_checks import GraspCheck
+from app.core.metrics import CORNELL_METRIC
+
+#: What the re-ranker reads of each answer, in this order: three of the answer's own estimates, then its checks.
+FEATURE_NAMES: tuple[str, ...] = (
+    "execution_probability",
+    "probability",
+    "ranking_score",
+    "width_m",
+    "antipodal_deg",
+    "centre_offset_m",
+    "clearance_m",
+    "finger_volume_clearance_m",
+    "edge_margin_m",
+    "across_offset_fraction",
+)
+_ESTIMATES = FEATURE_NAMES[:3]
+_CLIPPED = ("clearance_m", "finger_volume_clearance_m")
+#: How many first answers a re-ranker fitted on ``studies/state_candidates.py --answers 5`` re-orders.
+ANSWERS = 5
+
+
+def answer_features(
+    estimates: tuple[float | None, float | None, float | None], check: GraspCheck | dict[str, Any] | None
+) -> list[float]:
+    """One answer's row: its (execution probability, probability, ranking score) and its checks (a
+    :class:`GraspCheck`, or the API's ``checks`` object as a robot recorded it); NaN where one is missing."""
+    row = [np.nan if value is None else float(value) for value in estimates]
+    for name in FEATURE_NAMES[len(_ESTIMATES) :]:
+        got = None if check is None else (check.get(name) if isinstance(check, dict) else getattr(check, name))
+        value = np.nan if got is None else float(got)
+        row.append(float(np.clip(value, -CLEARANCE_CLIP_M, CLEARANCE_CLIP_M)) if name in _CLIPPED else value)
+    return row
+
+
+@dataclass(eq=False)
+class AnswerRanker:
+    """A fitted re-ranker: ``weights`` and ``bias`` over the standardised :data:`FEATURE_NAMES` (``means``,
+    ``scales``); it re-orders the first ``answers`` answers."""
+
+    weights: NDArray[np.float64]
+    bias: float
+    means: NDArray[np.float64]
+    scales: NDArray[np.float64]
+    answers: int = ANSWERS
+
+    def __post_init__(self) -> None:
+        size = len(FEATURE_NAMES)
+        for name in ("weights", "means", "scales"):
+            array = np.asarray(getattr(self, name), dtype=np.float64)
+            if array.shape != (size,) or not np.isfinite(array).all():
+                raise ValueError(f"{name} must be {size} finite numbers, got {array.shape}")
+            setattr(self, name, array)
+        if (self.scales <= 0).any():
+            raise ValueError("scales must be positive")
+        if not np.isfinite(self.bias):
+            raise ValueError("bias must be finite")
+        if self.answers < 2:
+            raise ValueError(f"a re-ranker re-orders at least 2 answers, got {self.answers}")
+
+    @classmethod
+    def from_json(cls, body: dict[str, Any]) -> AnswerRanker:
+        """From what ``studies/fit_answer_reranker.py`` writes; ``ValueError`` when its features are not
+        :data:`FEATURE_NAMES`."""
+        if tuple(body.get("features", ())) != FEATURE_NAMES:
+            raise ValueError(f"a re-ranker must read {FEATURE_NAMES}, this one reads {body.get('features')}")
+        return cls(
+            weights=np.asarray(body["weights"], dtype=np.float64),
+            bias=float(body["bias"]),
+            means=np.asarray(body["means"], dtype=np.float64),
+            scales=np.asarray(body["scales"], dtype=np.float64),
+            answers=int(body.get("answers", ANSWERS)),
+        )
+
+    @classmethod
+    def load(cls, path: Path) -> AnswerRanker:
+        """From a JSON file (see :meth:`from_json`); ``ValueError`` naming the file when it cannot be read."""
+        try:
+            return cls.from_json(json.loads(Path(path).read_text()))
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+            raise ValueError(f"cannot read an answer re-ranker from {path}: {error}") from error
+
+    def probability(self, rows: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n,) P(lifted) for rows (n, len(:data:`FEATURE_NAMES`)) of :func:`answer_features`."""
+        x = np.asarray(rows, dtype=np.float64).reshape(-1, len(FEATURE_NAMES))
+        x = np.where(np.isnan(x), self.means, x)
+        z = ((x - self.means) / self.scales) @ self.weights + self.bias
+        return 1.0 / (1.0 + np.exp(-z))
+
+
+def first_answers(rectangles: NDArray[np.float64], answers: int) -> list[int]:
+    """Indices, in their order, of the first ``answers`` of ``rectangles`` (n, 5: frame pixels, in the service's
+    order) none of which is the same grasp as an earlier kept one by :data:`CORNELL_METRIC`: the answers the
+    service would give one after another, each asked with the earlier ones as ``exclude``."""
+    kept: list[int] = []
+    for index in range(len(rectangles)):
+        if len(kept) >= answers:
+            break
+        if kept and CORNELL_METRIC.match_matrix(rectangles[index : index + 1], rectangles[kept]).any():
+            continue
+        kept.append(index)
+    return kept
