@@ -281,6 +281,41 @@ def test_an_operator_can_turn_the_stage_off(served_store: Path, tmp_path_factory
         assert all((g["execution_probability"] is not None) == enabled for g in grasps)
 
 
+def test_an_answer_reranker_puts_its_best_first_and_says_so(
+    staged_client: TestClient, tmp_path: Path, served_scene: SyntheticScene
+) -> None:
+    """``GRASP_ANSWER_RERANKER``: the first answers re-ordered by the re-ranker's probability (here the widest
+    first), ``answer_probability`` given for them and null for the others; a file it cannot read leaves the
+    service not ready, saying why."""
+    import json
+
+    from app.core.answer_ranking import FEATURE_NAMES
+
+    weights, scales = np.zeros(len(FEATURE_NAMES)), np.ones(len(FEATURE_NAMES))
+    weights[FEATURE_NAMES.index("width_m")], scales[FEATURE_NAMES.index("width_m")] = 3.0, 0.01
+    path = tmp_path / "reranker.json"
+    body = {"features": list(FEATURE_NAMES), "weights": weights.tolist(), "means": [0.0] * len(FEATURE_NAMES),
+            "scales": scales.tolist(), "bias": 0.0, "answers": 5}  # fmt: skip
+    path.write_text(json.dumps(body))
+    data = {"intrinsics": "kinect_v1", "gripper": "rethink_electric", "top_k": "8"}
+    plain = staged_client.post("/grasp", files=_files(served_scene), data=data).json()
+    assert all(g["answer_probability"] is None for g in plain["grasps"])
+    store = staged_client.app.state.settings.model_store_dir
+    with TestClient(create_app(Settings(model_store_dir=store, answer_reranker=path))) as test_client:
+        reranked = test_client.post("/grasp", files=_files(served_scene), data=data).json()
+    scored = [g["answer_probability"] for g in reranked["grasps"] if g["answer_probability"] is not None]
+    assert len(scored) >= 2 and scored == sorted(scored, reverse=True)
+    assert all(isinstance(p, float) and 0.0 <= p <= 1.0 for p in scored)
+    assert reranked["best"] == reranked["grasps"][0] and reranked["best"]["answer_probability"] == scored[0]
+    widths = [g["checks"]["width_m"] for g in reranked["grasps"][: len(scored)]]
+    assert widths == sorted(widths, reverse=True)
+    assert reranked["best"]["checks"]["width_m"] >= max(g["checks"]["width_m"] for g in plain["grasps"][:1])
+    path.write_text(json.dumps({**body, "features": ["width_m"]}))
+    with TestClient(create_app(Settings(model_store_dir=store, answer_reranker=path))) as test_client:
+        ready = test_client.get("/ready")
+    assert ready.status_code == 503 and "answer_reranker" in ready.text
+
+
 def test_separate_touching_splits_two_touching_boxes_into_two_objects(client: TestClient) -> None:
     from tests.scene_geometry import Box, box_scene
 
