@@ -9,7 +9,8 @@ checks, as the answer carries them; a missing one reads as its mean, the clearan
 standardised features, the execution stage's form. Prints the weights and, cross-validated over the tables (five
 folds, a fixed shuffle), how many states the answer with the highest score would have lifted against the first
 answer, with a 95 % bootstrap interval over the tables. Writes ``RERANKER.json``: ``features``, ``means``,
-``scales``, ``weights``, ``bias``, the seeds fitted on and the cross-validated counts.
+``scales``, ``weights``, ``bias``, ``answers``, ``min_probability`` (:data:`MIN_PROBABILITY`), the seeds fitted on
+and the cross-validated counts: what ``app.core.answer_ranking.AnswerRanker.load`` reads.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ FEATURES = (
     "across_offset_fraction",
 )
 CLIPPED = ("clearance_m", "finger_volume_clearance_m")
+#: The floor of the robot that executed the answers (``clients.robot_client.PollPolicy``'s): it refused those under
+#: it, so the re-ranker was fitted on none and re-orders none.
+MIN_PROBABILITY = 0.05
 FOLDS = 5
 
 
@@ -132,6 +136,7 @@ def main(argv: list[str]) -> None:
     reranker = fit(x, lifted)
     reranker.update(
         answers=max(int(json.loads(path.read_text())["answers"]) for path in args.states),
+        min_probability=MIN_PROBABILITY,
         seeds=sorted(int(t["seed"]) for t in tables),
         rows=int(lifted.size),
         cross_validated={

@@ -16,8 +16,10 @@ fitted on those executions (``studies/fit_answer_reranker.py``; collection seeds
 measure it). It re-orders only what it was fitted on: the first :attr:`AnswerRanker.answers` answers the service
 would give one after another, i.e. the executable grasps of every object in the service's order
 (:attr:`app.core.detection.Grasp.order_score`), each kept only if it is not the same grasp as an earlier one by
-the rectangle metric (:data:`app.core.metrics.CORNELL_METRIC`, as ``exclude`` matches). A missing check reads as
-its mean; the clearances are clipped as the execution stage clips them.
+the rectangle metric (:data:`app.core.metrics.CORNELL_METRIC`, as ``exclude`` matches), and only answers whose
+``probability`` reaches the floor of the robot that executed them (:attr:`AnswerRanker.min_probability`: it
+refused the others, so none was fitted on). A missing check reads as its mean; the clearances are clipped as the
+execution stage clips them.
 """
 
 from __future__ import annotations
@@ -69,13 +71,14 @@ def answer_features(
 @dataclass(eq=False)
 class AnswerRanker:
     """A fitted re-ranker: ``weights`` and ``bias`` over the standardised :data:`FEATURE_NAMES` (``means``,
-    ``scales``); it re-orders the first ``answers`` answers."""
+    ``scales``); it re-orders the first ``answers`` answers whose probability is at least ``min_probability``."""
 
     weights: NDArray[np.float64]
     bias: float
     means: NDArray[np.float64]
     scales: NDArray[np.float64]
     answers: int = ANSWERS
+    min_probability: float = 0.0
 
     def __post_init__(self) -> None:
         size = len(FEATURE_NAMES)
@@ -90,6 +93,8 @@ class AnswerRanker:
             raise ValueError("bias must be finite")
         if self.answers < 2:
             raise ValueError(f"a re-ranker re-orders at least 2 answers, got {self.answers}")
+        if not 0.0 <= self.min_probability <= 1.0:
+            raise ValueError(f"min_probability must be in [0, 1], got {self.min_probability}")
 
     @classmethod
     def from_json(cls, body: dict[str, Any]) -> AnswerRanker:
@@ -103,6 +108,7 @@ class AnswerRanker:
             means=np.asarray(body["means"], dtype=np.float64),
             scales=np.asarray(body["scales"], dtype=np.float64),
             answers=int(body.get("answers", ANSWERS)),
+            min_probability=float(body.get("min_probability", 0.0)),
         )
 
     @classmethod

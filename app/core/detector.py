@@ -577,7 +577,8 @@ def _rerank_answers(
 ) -> tuple[list[tuple[DetectedObject, Candidates]], int]:
     """The objects with the re-ranker's best answer first (:mod:`app.core.answer_ranking`): of the executable
     grasps of every object in the service's order (by order score, then object, then rank: the order
-    :func:`_chosen` and each object's ranking give), the first ``ranker.answers`` distinct ones are scored; the
+    :func:`_chosen` and each object's ranking give) that reach its floor, the first ``ranker.answers`` distinct
+    ones are scored; the
     object of the best scored becomes the chosen one, with its re-ranked grasps first (by the re-ranker's
     probability) and its others after them. Unchanged when no object has an executable grasp the execution stage
     ordered."""
@@ -586,7 +587,7 @@ def _rerank_answers(
         for k, (found, _) in enumerate(results)
         if not found.all_vetoed
         for r, grasp in enumerate(found.grasps)
-        if grasp.execution_probability is not None
+        if grasp.execution_probability is not None and grasp.probability >= ranker.min_probability
     ]
     if len(entries) < 2:
         return results, chosen

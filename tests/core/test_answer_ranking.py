@@ -139,10 +139,16 @@ def test_with_a_gripper_the_best_scored_of_the_first_answers_comes_first(scene, 
     assert reranked.best.execution_probability is not None  # the stage's own estimate stays beside it
 
 
-def test_without_a_gripper_or_an_execution_stage_the_answer_is_unchanged(scene, staged_model) -> None:
-    config = DetectorConfig(answer_ranker=_ranker())
-    for model, gripper in ((staged_model, None), (make_grasp_model(5, n_trees=8), RETHINK)):
+def test_without_a_gripper_an_execution_stage_or_answers_above_its_floor_the_answer_is_unchanged(
+    scene, staged_model
+) -> None:
+    above_all = dataclasses.replace(_ranker(), min_probability=1.0)  # (no answer was fitted on: none re-ordered)
+    for model, gripper, ranker in (
+        (staged_model, None, _ranker()),
+        (make_grasp_model(5, n_trees=8), RETHINK, _ranker()),
+        (staged_model, RETHINK, above_all),
+    ):
         plain = GraspDetector(model).detect(scene, top_k=3, gripper=gripper)
-        reranked = GraspDetector(model, config).detect(scene, top_k=3, gripper=gripper)
+        reranked = GraspDetector(model, DetectorConfig(answer_ranker=ranker)).detect(scene, top_k=3, gripper=gripper)
         assert [g.rectangle for g in reranked.grasps] == [g.rectangle for g in plain.grasps]
         assert all(g.answer_probability is None for g in reranked.grasps)
