@@ -14,12 +14,14 @@ one logistic model of "lifted and held":
 
 fitted on those executions (``studies/fit_answer_reranker.py``; collection seeds only, never those that then
 measure it). It re-orders only what it was fitted on: the first :attr:`AnswerRanker.answers` answers the service
-would give one after another, i.e. the executable grasps of every object in the service's order
-(:attr:`app.core.detection.Grasp.order_score`), each kept only if it is not the same grasp as an earlier one by
-the rectangle metric (:data:`app.core.metrics.CORNELL_METRIC`, as ``exclude`` matches), and only answers whose
-``probability`` reaches the floor of the robot that executed them (:attr:`AnswerRanker.min_probability`: it
-refused the others, so none was fitted on). A missing check reads as its mean; the clearances are clipped as the
-execution stage clips them.
+would give one after another. The detector computes them in the one request: for each object, its candidates
+matching an earlier answer by the rectangle metric (:data:`app.core.metrics.CORNELL_METRIC`, as ``exclude``
+matches) dropped, the rest thinned, checked and ordered as a request does, the best the next answer
+(:attr:`app.core.detection.DetectedObject.answers`); the objects' answers merged in the service's order
+(:attr:`app.core.detection.Grasp.order_score`), up to the first whose ``probability`` is under the floor of the
+robot that executed them (:attr:`AnswerRanker.min_probability`: it refused that one and asked no more, so none
+was fitted on). An earlier answer of one object is not matched against another object's candidates (objects do
+not overlap). A missing check reads as its mean; the clearances are clipped as the execution stage clips them.
 """
 
 from __future__ import annotations
@@ -34,7 +36,6 @@ from numpy.typing import NDArray
 
 from app.core.execution_ranking import CLEARANCE_CLIP_M
 from app.core.grasp_checks import GraspCheck
-from app.core.metrics import CORNELL_METRIC
 
 #: What the re-ranker reads of each answer, in this order: three of the answer's own estimates, then its checks.
 FEATURE_NAMES: tuple[str, ...] = (
@@ -125,17 +126,3 @@ class AnswerRanker:
         x = np.where(np.isnan(x), self.means, x)
         z = ((x - self.means) / self.scales) @ self.weights + self.bias
         return 1.0 / (1.0 + np.exp(-z))
-
-
-def first_answers(rectangles: NDArray[np.float64], answers: int) -> list[int]:
-    """Indices, in their order, of the first ``answers`` of ``rectangles`` (n, 5: frame pixels, in the service's
-    order) none of which is the same grasp as an earlier kept one by :data:`CORNELL_METRIC`: the answers the
-    service would give one after another, each asked with the earlier ones as ``exclude``."""
-    kept: list[int] = []
-    for index in range(len(rectangles)):
-        if len(kept) >= answers:
-            break
-        if kept and CORNELL_METRIC.match_matrix(rectangles[index : index + 1], rectangles[kept]).any():
-            continue
-        kept.append(index)
-    return kept

@@ -104,6 +104,8 @@ class DetectedObject:
         checks_approach: the direction the checks bring the gripper in along (``support_normal``: top-down onto
             the table; ``optical_axis``; ``None`` when nothing was checked in metres).
         all_vetoed: every candidate checked was vetoed (its grasps are the best ones, each saying why).
+        answers: with an answer re-ranker (:mod:`app.core.answer_ranking`), the object's first answers as a robot
+            asking again with ``exclude`` would get them one after another, best first (empty otherwise).
     """
 
     label: int
@@ -118,6 +120,7 @@ class DetectedObject:
     checks_skipped: dict[str, str] = field(default_factory=dict)
     checks_approach: str | None = None
     all_vetoed: bool = False
+    answers: tuple[Grasp, ...] = ()
 
     def __post_init__(self) -> None:
         _check_ranked(self.grasps)

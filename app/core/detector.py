@@ -42,13 +42,14 @@ same as without the fallback. ``Detection.touching_split`` says which happened. 
 from __future__ import annotations
 
 import time
-from dataclasses import astuple, dataclass, field, replace
+from dataclasses import dataclass, field, replace
+from itertools import takewhile
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.answer_ranking import AnswerRanker, answer_features, first_answers
+from app.core.answer_ranking import AnswerRanker, answer_features
 from app.core.budget import NO_DEADLINE, Deadline
 from app.core.canonical import CanonicalView, canonical_view
 from app.core.depth_cues import DepthCues, depth_cues
@@ -328,9 +329,7 @@ class GraspDetector:
         timings = {"foreground": time.perf_counter() - start}
         excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
         reranker = self.config.answer_ranker if gripper is not None else None
-        # (the re-ranker reads more of each object's grasps than are answered; the same pool is checked either way)
-        searched_k = top_k if reranker is None else max(top_k, 2 * reranker.answers)
-        search_objects = _ObjectSearch(self, frame, limit, searched_k, search, gripper, timings, deadline, excluded)
+        search_objects = _ObjectSearch(self, frame, limit, top_k, search, gripper, timings, deadline, excluded)
         results = search_objects(foreground)
         touching: TouchingSplit = "requested" if separate_touching else "none"
         reason = None if separate_touching or gripper is None else self._split_reason(results, gripper)
@@ -340,8 +339,7 @@ class GraspDetector:
                 results = split_results
         chosen = _chosen(results)
         if reranker is not None:
-            results, chosen = _rerank_answers(reranker, results, chosen)
-            results = [(replace(found, grasps=found.grasps[:top_k]), rest) for found, rest in results]
+            results, chosen = _rerank_answers(reranker, results, chosen, top_k)
         best, candidates = results[chosen]
         timings["total"] = time.perf_counter() - start
         detection = Detection(
@@ -503,25 +501,36 @@ class GraspDetector:
         if stage is not None and gripper is not None and not all_vetoed:
             kept, execution = _execution_order(stage, gripper, kept, checks, score, top_k)
         kept = kept[:top_k]
-        executed = np.array([checks[i].recentred for i in kept])
-        if plan.source == "gripper" and gripper is not None and frame.intrinsics is not None:
-            assert frame.depth_m is not None
-            widest, plate = plan.sizes_px.max(axis=0) / view.factor
-            executed = within_gripper(executed, gripper, frame.depth_m, frame.intrinsics, (widest, plate))
-        timings["checks"] = timings.get("checks", 0.0) + time.perf_counter() - mark
-        grasps = tuple(
-            Grasp(
-                rectangle=GraspRectangle(*params[i]),
-                probability=float(probability[i]),
-                forest_probability=float(forest[i]),
-                first_step_score=float(candidates.scores[i]),
-                ranking_score=float(score[i]),
-                recentred=GraspRectangle(*executed[rank]),
-                check=checks[i],
-                execution_probability=None if execution is None else float(execution[rank]),
+
+        def graspsof(rows: list[int], lifted: NDArray[np.float64] | None) -> tuple[Grasp, ...]:
+            executed = np.array([checks[i].recentred for i in rows])
+            if plan.source == "gripper" and gripper is not None and frame.intrinsics is not None:
+                assert frame.depth_m is not None
+                widest, plate = plan.sizes_px.max(axis=0) / view.factor
+                executed = within_gripper(executed, gripper, frame.depth_m, frame.intrinsics, (widest, plate))
+            return tuple(
+                Grasp(
+                    rectangle=GraspRectangle(*params[i]),
+                    probability=float(probability[i]),
+                    forest_probability=float(forest[i]),
+                    first_step_score=float(candidates.scores[i]),
+                    ranking_score=float(score[i]),
+                    recentred=GraspRectangle(*executed[rank]),
+                    check=checks[i],
+                    execution_probability=None if lifted is None else float(lifted[rank]),
+                )
+                for rank, i in enumerate(rows)
             )
-            for rank, i in enumerate(kept)
-        )
+
+        grasps = graspsof(kept, execution)
+        answers: tuple[Grasp, ...] = ()
+        reranker = self.config.answer_ranker
+        if reranker is not None and stage is not None and gripper is not None and not all_vetoed:
+            rows, lifted = self._successive_answers(
+                checker, candidates.params, order, params, pool, stage, gripper, score, checks, reranker.answers
+            )
+            answers = graspsof(rows, lifted)
+        timings["checks"] = timings.get("checks", 0.0) + time.perf_counter() - mark
         region = viewed.region
         if not view.identity:
             corners = view.to_frame(np.array([[region.x0, region.y0, 0.0, 1.0, 1.0], [region.x1, region.y1, 0, 1, 1]]))
@@ -539,8 +548,42 @@ class GraspDetector:
             checks_skipped=skipped,
             checks_approach=approach,
             all_vetoed=all_vetoed,
+            answers=answers,
         )
         return found, Candidates(params, candidates.scores, candidates.evaluated)
+
+    def _successive_answers(
+        self,
+        checker: GraspChecker,
+        view_params: NDArray[np.float64],
+        order: NDArray[np.intp],
+        frame_params: NDArray[np.float64],
+        pool: int,
+        stage: ExecutionRanker,
+        gripper: Gripper,
+        score: NDArray[np.float64],
+        checks: dict[int, GraspCheck],
+        answers: int,
+    ) -> tuple[list[int], NDArray[np.float64]]:
+        """This object's first ``answers`` answers as a robot would get them one after another, each asked with
+        the earlier ones as ``exclude`` (:mod:`app.core.answer_ranking`): the candidates matching an earlier answer
+        dropped, the rest thinned, checked (``checks``: those made already are reused) and ordered by the execution
+        stage as one request does, its best the next answer. Returns their rows and the stage's P(lifted)."""
+        rows: list[int] = []
+        lifted: list[float] = []
+        left = order
+        while len(rows) < answers:
+            if rows:
+                left = left[~CORNELL_METRIC.match_matrix(frame_params[left], frame_params[rows[-1:]]).any(axis=1)]
+            if left.size == 0:
+                break
+            kept, checks, _, _, all_vetoed = self._executable(checker, view_params, left, frame_params, pool, checks)
+            if all_vetoed:
+                break
+            best, probability = _execution_order(stage, gripper, kept, checks, score, 1)
+            rows.append(best[0])
+            lifted.append(float(probability[0]))
+        return rows, np.array(lifted)
 
     def _executable(
         self,
@@ -549,13 +592,15 @@ class GraspDetector:
         order: NDArray[np.intp],
         frame_params: NDArray[np.float64],
         top_k: int,
+        checks: dict[int, GraspCheck] | None = None,
     ) -> tuple[list[int], dict[int, GraspCheck], dict[str, str], str | None, bool]:
         """The candidates to return, best first: the first ``top_k`` after thinning (``view_params``, in
         ``order``) that no check vetoes, their checks (of the same rectangles in the frame, ``frame_params``; each
         check re-centres its rectangle), what was skipped,
         the checks' approach, and whether every candidate was vetoed (then the best ``top_k`` are returned as they
-        are, each saying why). Candidates are checked a batch at a time, as far down the ranking as it takes."""
-        checks: dict[int, GraspCheck] = {}
+        are, each saying why). Candidates are checked a batch at a time, as far down the ranking as it takes;
+        ``checks``: those already made (added to, and returned)."""
+        checks = {} if checks is None else checks
         limit = top_k
         distance, angle = self.config.nms_distance_px, self.config.nms_angle_deg
         while True:
@@ -573,42 +618,36 @@ class GraspDetector:
 
 
 def _rerank_answers(
-    ranker: AnswerRanker, results: list[tuple[DetectedObject, Candidates]], chosen: int
+    ranker: AnswerRanker, results: list[tuple[DetectedObject, Candidates]], chosen: int, top_k: int
 ) -> tuple[list[tuple[DetectedObject, Candidates]], int]:
-    """The objects with the re-ranker's best answer first (:mod:`app.core.answer_ranking`): of the executable
-    grasps of every object in the service's order (by order score, then object, then rank: the order
-    :func:`_chosen` and each object's ranking give) that reach its floor, the first ``ranker.answers`` distinct
-    ones are scored; the
-    object of the best scored becomes the chosen one, with its re-ranked grasps first (by the re-ranker's
-    probability) and its others after them. Unchanged when no object has an executable grasp the execution stage
-    ordered."""
-    entries = [
-        (k, r)
-        for k, (found, _) in enumerate(results)
-        if not found.all_vetoed
-        for r, grasp in enumerate(found.grasps)
-        if grasp.execution_probability is not None and grasp.probability >= ranker.min_probability
-    ]
-    if len(entries) < 2:
+    """The objects with the re-ranker's best answer first (:mod:`app.core.answer_ranking`). The service's first
+    ``ranker.answers`` answers, as a robot asking with ``exclude`` would get them one after another, are each
+    object's successive answers (:attr:`DetectedObject.answers`) merged in the service's order (by order score,
+    then object, then rank: the order :func:`_chosen` gives), up to the first whose probability is under the
+    re-ranker's floor. The object of the best scored becomes the chosen one, its re-ranked answers first (by the
+    re-ranker's probability), then its other grasps; ``top_k`` of them. Unchanged when fewer than two answers are
+    left."""
+    entries = sorted(
+        ((k, r) for k, (found, _) in enumerate(results) for r in range(len(found.answers))),
+        key=lambda e: (-results[e[0]][0].answers[e[1]].order_score, e[0], e[1]),
+    )
+    # (a robot's floor refuses an answer under it, and asks no further: those after it were never fitted on)
+    reaching = takewhile(lambda e: results[e[0]][0].answers[e[1]].probability >= ranker.min_probability, entries)
+    answers = list(reaching)[: ranker.answers]
+    if len(answers) < 2:
         return results, chosen
-    entries.sort(key=lambda e: (-results[e[0]][0].grasps[e[1]].order_score, e[0], e[1]))
-    grasp_of = {e: results[e[0]][0].grasps[e[1]] for e in entries}
-    rectangles = np.array([astuple(grasp_of[e].rectangle) for e in entries], dtype=np.float64)
-    answers = [entries[i] for i in first_answers(rectangles, ranker.answers)]
+    grasp_of = {e: results[e[0]][0].answers[e[1]] for e in answers}
     rows = [
-        answer_features((g.execution_probability, g.probability, g.ranking_score), g.check)
-        for g in (grasp_of[e] for e in answers)
+        answer_features((g.execution_probability, g.probability, g.ranking_score), g.check) for g in grasp_of.values()
     ]
-    lifted = ranker.probability(np.array(rows))
-    scored = {e: float(p) for e, p in zip(answers, lifted, strict=True)}
+    scored = dict(zip(answers, (float(p) for p in ranker.probability(np.array(rows))), strict=True))
     chosen = max(answers, key=lambda e: (scored[e], -answers.index(e)))[0]
     found, found_candidates = results[chosen]
-    ranked = sorted((r for k, r in answers if k == chosen), key=lambda r: -scored[(chosen, r)])
-    grasps = tuple(replace(found.grasps[r], answer_probability=scored[(chosen, r)]) for r in ranked) + tuple(
-        g for r, g in enumerate(found.grasps) if r not in ranked
-    )
+    ranked = sorted((e for e in answers if e[0] == chosen), key=lambda e: -scored[e])
+    first = tuple(replace(grasp_of[e], answer_probability=scored[e]) for e in ranked)
+    others = tuple(g for g in found.grasps if all(g.rectangle != f.rectangle for f in first))
     results = list(results)
-    results[chosen] = (replace(found, grasps=grasps), found_candidates)
+    results[chosen] = (replace(found, grasps=(first + others)[:top_k]), found_candidates)
     return results, chosen
 
 

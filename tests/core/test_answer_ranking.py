@@ -10,7 +10,7 @@ from dataclasses import astuple
 import numpy as np
 import pytest
 
-from app.core.answer_ranking import FEATURE_NAMES, AnswerRanker, answer_features, first_answers
+from app.core.answer_ranking import FEATURE_NAMES, AnswerRanker, answer_features
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.execution_ranking import FEATURE_NAMES as STAGE_FEATURES
 from app.core.execution_ranking import ExecutionRanker
@@ -107,31 +107,21 @@ def test_a_file_must_name_the_features_it_was_fitted_on(tmp_path) -> None:
         dataclasses.replace(ranker, answers=1)
 
 
-def test_the_first_answers_skip_what_matches_an_earlier_one() -> None:
-    rectangles = np.array(
-        [
-            [100.0, 100.0, 0.0, 40.0, 20.0],
-            [102.0, 100.0, 0.1, 40.0, 20.0],  # the same grasp as the first by the rectangle metric
-            [200.0, 100.0, 0.0, 40.0, 20.0],
-            [100.0, 100.0, np.pi / 2, 40.0, 20.0],  # the first's place, across it: another grasp
-            [300.0, 100.0, 0.0, 40.0, 20.0],
-        ]
-    )
-    assert first_answers(rectangles, 5) == [0, 2, 3, 4]
-    assert first_answers(rectangles, 2) == [0, 2]
-
-
 def test_with_a_gripper_the_best_scored_of_the_first_answers_comes_first(scene, staged_model) -> None:
-    plain = GraspDetector(staged_model).detect(scene, top_k=10, gripper=RETHINK)
-    ranker = _ranker()
+    ranker = _ranker(weight=-3.0)  # the narrowest first
+    plain = GraspDetector(staged_model)
+    # What a robot asking five times with exclude gets, one answer after another, scored by the re-ranker.
+    asked: list = []
+    for _ in range(ranker.answers):
+        tried = np.array([astuple(g.rectangle) for g in asked]) if asked else None
+        asked.append(plain.detect(scene, top_k=1, gripper=RETHINK, exclude=tried).best)
+    widths = [g.check.width_m for g in asked]
+    assert int(np.argmin(widths)) != 0  # (the scene asks the re-ranker for a change)
     reranked = GraspDetector(staged_model, DetectorConfig(answer_ranker=ranker)).detect(scene, top_k=3, gripper=RETHINK)
-    # What a robot asking five times with exclude would have had, scored by the re-ranker.
-    rectangles = np.array([astuple(g.rectangle) for g in plain.grasps])
-    first = [plain.grasps[i] for i in first_answers(rectangles, ranker.answers)]
-    assert len(first) >= 2
-    widths = [g.check.width_m for g in first]
-    assert int(np.argmax(widths)) != 0  # (the scene asks the re-ranker for a change)
-    assert reranked.best.rectangle == first[int(np.argmax(widths))].rectangle
+    answers = reranked.objects[0].answers
+    assert [g.rectangle for g in answers] == [g.rectangle for g in asked]  # the same answers, in one request
+    assert [g.execution_probability for g in answers] == pytest.approx([g.execution_probability for g in asked])
+    assert reranked.best.rectangle == asked[int(np.argmin(widths))].rectangle
     assert len(reranked.grasps) == 3
     scored = [g.answer_probability for g in reranked.grasps if g.answer_probability is not None]
     assert scored and scored == sorted(scored, reverse=True)
