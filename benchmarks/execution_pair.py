@@ -2,7 +2,7 @@
 
 Run with ``python -m benchmarks.execution_pair [--switch SWITCH] [--store DIR] [--runs N]`` (writes
 ``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise); ``SWITCH`` is one of
-``stage|finger_volume|edge_margin|unseen|across_offset|split_fallback|square_to_outline``.
+``stage|finger_volume|edge_margin|unseen|across_offset|split_fallback|square_to_outline|answer_reranker``.
 ``stage`` (the default): the execution stage (:mod:`app.core.execution_ranking`; the store's active model must have
 one); ``finger_volume``: the fingers' volumes checked in 3-D (:mod:`app.core.finger_volume`); ``edge_margin``: the
 plates' edge margin (:mod:`app.core.plate_edge`); ``unseen``: the fingers' unseen share
@@ -10,7 +10,9 @@ plates' edge margin (:mod:`app.core.plate_edge`); ``unseen``: the fingers' unsee
 is measured either way, with the edge margin); ``split_fallback``: touching objects split when every candidate is
 vetoed (:mod:`app.core.detector`; it runs only on such frames); ``square_to_outline``: each executable candidate
 squared to the object's outline (:mod:`app.core.squaring`; off by default, so "on" is the default configuration
-with it on and "off" the default). Per Cornell frame (with intrinsics, as a user
+with it on and "off" the default); ``answer_reranker``: the first answers re-ordered by the committed re-ranker
+(:mod:`app.core.answer_ranking`, ``reports/studies/state_candidates/reranker.json``; off by default, likewise). Per
+Cornell frame (with intrinsics, as a user
 sending ``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of
 5, the two detectors alternate (which goes first flips every round), so both meet the same moments of a machine
 whose speed drifts; the report gives each one's median and the median of the paired differences (on minus off).
@@ -23,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.core.answer_ranking import AnswerRanker
 from app.core.detector import DetectorConfig, GraspDetector
 from app.core.grasp_checks import CheckConfig
 from app.core.gripper import Gripper
@@ -44,9 +47,15 @@ SWITCHES = {
     "across_offset": DetectorConfig(checks=CheckConfig(across_offset_veto=False)),
     "split_fallback": DetectorConfig(split_when_all_vetoed=False),
     "square_to_outline": DetectorConfig(),
+    "answer_reranker": DetectorConfig(),
 }
+#: The re-ranker the ``answer_reranker`` switch turns on.
+RERANKER = Path(__file__).resolve().parents[1] / "reports" / "studies" / "state_candidates" / "reranker.json"
 #: A switch that the default configuration leaves off: its configuration when on.
-ON = {"square_to_outline": DetectorConfig(square_to_outline=True)}
+ON = {
+    "square_to_outline": lambda: DetectorConfig(square_to_outline=True),
+    "answer_reranker": lambda: DetectorConfig(answer_ranker=AnswerRanker.load(RERANKER)),
+}
 
 
 def _median(values: list[float]) -> float:
@@ -57,7 +66,7 @@ def run(store_path: Path, runs: int, out: Path, switch: str = "stage", cornell: 
     stored = ModelStore(store_path).load("grasp-forest")
     if switch == "stage" and stored.model.execution_ranker is None:
         raise SystemExit(f"{stored.name} {stored.version} has no execution stage: nothing to measure")
-    on = ON.get(switch, DetectorConfig())
+    on = ON[switch]() if switch in ON else DetectorConfig()
     detectors = {"on": GraspDetector(stored.model, on), "off": GraspDetector(stored.model, SWITCHES[switch])}
     gripper = Gripper.preset("rethink_electric")
     if cornell:  # other Cornell frames than the serving benchmark's (e.g. where a switch acts)

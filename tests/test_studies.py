@@ -95,3 +95,20 @@ def test_paired_tables_marks_an_attempt_whose_executed_grasp_was_squared(tmp_pat
     report = study_output("paired_tables.py", str(paths[0]), str(paths[1]), "squared")
     assert "marked ('squared' in the second run): 1" in report and "success*" in report
     assert "per attempt, after minus before: +50.0 points" in report
+
+
+def test_the_answer_reranker_fit_reproduces_its_committed_file(tmp_path: Path) -> None:
+    """``reports/studies/state_candidates/reranker.json`` is what the fit makes of the committed states."""
+    import json
+
+    folder = ROOT / "reports" / "studies" / "state_candidates"
+    states = sorted(str(p.relative_to(ROOT)) for p in folder.glob("states_*.json"))
+    assert len(states) == 4
+    out = tmp_path / "reranker.json"
+    printed = study_output("fit_answer_reranker.py", "--out", str(out), *states)
+    fitted, committed = json.loads(out.read_text()), json.loads((folder / "reranker.json").read_text())
+    assert fitted["features"] == committed["features"] and fitted["seeds"] == committed["seeds"]
+    for name in ("weights", "means", "scales"):
+        assert fitted[name] == pytest.approx(committed[name], rel=1e-6, abs=1e-9)
+    assert fitted["cross_validated"] == committed["cross_validated"]
+    assert "the first answer 336" in printed and len(fitted["seeds"]) == 120
