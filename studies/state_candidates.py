@@ -15,9 +15,11 @@ it. Each is executed and judged from the saved state, which is restored after it
 
 Writes ``OUT.json``: per state, each answer's rank, cause, rise, probability, ranking score, execution probability,
 rectangle and checks; and the loop's summary (:func:`summarise_tables`). Prints per table the causes by rank, then
-the totals: states, the loop's lifted, the states where some answer of the first k lifted (k = 1 … K), and the
-share lifted at each rank. ``--report`` prints the totals of runs made in parts, joined. A measurement, like the
-robot client: a study's plan says which seeds (the collection range, for anything fitted on it).
+the totals: states, the loop's lifted, the states where some answer of the first k lifted (k = 1 … K), the
+share lifted at each rank, how often the later answers lifted where the first lifted and where it failed, and how
+many of the loop's failed states a later answer rescued. ``--report`` prints the totals of runs made in parts,
+joined. A measurement, like the robot client: a study's plan says which seeds (the collection range, for anything
+fitted on it).
 """
 
 from __future__ import annotations
@@ -93,9 +95,18 @@ def report(tables: list[dict[str, Any]]) -> list[str]:
         at = [s["answers"][k - 1] for s in states if len(s["answers"]) >= k]
         at_k = sum(a["cause"] == "success" for a in at)
         lines.append(f"answers 1..{k}: some lifted in {some}/{len(states)} states; answer {k} lifted {at_k}/{len(at)}")
+    for first in (True, False):
+        later = [a for s in states if s["answers"] and (s["loop"] == "success") == first for a in s["answers"][1:]]
+        lifted_later = sum(a["cause"] == "success" for a in later)
+        lines.append(
+            f"where answer 1 {'lifted' if first else 'failed'}, later answers lifted {lifted_later}/{len(later)}"
+        )
     failed = [s for s in states if s["loop"] != "success"]
     rescued = sum(any(a["cause"] == "success" for a in s["answers"][1:]) for s in failed)
-    lines.append(f"of the {len(failed)} states the loop failed, a later answer lifted in {rescued}")
+    answered = sum(bool(s["answers"]) for s in failed)
+    lines.append(
+        f"of the {len(failed)} states the loop failed ({answered} with an answer), a later answer lifted in {rescued}"
+    )
     return lines
 
 

@@ -276,6 +276,14 @@ def test_a_grasp_without_an_execution_probability_is_judged_by_its_probability()
     assert GraspResult.from_json(body, 1.0, None).best.success_probability == 0.8
 
 
+def test_a_grasp_carries_the_answer_rerankers_probability_where_the_service_gives_one() -> None:
+    body = answer(0.3)
+    assert GraspResult.from_json(body, 1.0, None).best.answer_probability is None
+    body["best"]["answer_probability"] = 0.7
+    grasp = GraspResult.from_json(body, 1.0, None).best
+    assert grasp.answer_probability == 0.7 and grasp.success_probability == 0.3  # the floor reads what it read
+
+
 def test_a_lone_object_is_not_separated_unless_asked() -> None:
     client, seen = service([(200, answer())])
     run_episode(FakeScene(), client, 7, PollPolicy(polls=1), sleep=lambda _: None)
