@@ -502,7 +502,7 @@ class GraspDetector:
             kept, execution = _execution_order(stage, gripper, kept, checks, score, top_k)
         kept = kept[:top_k]
 
-        def graspsof(rows: list[int], lifted: NDArray[np.float64] | None) -> tuple[Grasp, ...]:
+        def grasps_of(rows: list[int], lifted: NDArray[np.float64] | None) -> tuple[Grasp, ...]:
             executed = np.array([checks[i].recentred for i in rows])
             if plan.source == "gripper" and gripper is not None and frame.intrinsics is not None:
                 assert frame.depth_m is not None
@@ -522,14 +522,14 @@ class GraspDetector:
                 for rank, i in enumerate(rows)
             )
 
-        grasps = graspsof(kept, execution)
+        grasps = grasps_of(kept, execution)
         answers: tuple[Grasp, ...] = ()
         reranker = self.config.answer_ranker
         if reranker is not None and stage is not None and gripper is not None and not all_vetoed:
             rows, lifted = self._successive_answers(
                 checker, candidates.params, order, params, pool, stage, gripper, score, checks, reranker.answers
             )
-            answers = graspsof(rows, lifted)
+            answers = grasps_of(rows, lifted)
         timings["checks"] = timings.get("checks", 0.0) + time.perf_counter() - mark
         region = viewed.region
         if not view.identity:
