@@ -24,21 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.execution_ranking import CLEARANCE_CLIP_M
+from app.core.answer_ranking import FEATURE_NAMES, answer_features
 
-FEATURES = (
-    "execution_probability",
-    "probability",
-    "ranking_score",
-    "width_m",
-    "antipodal_deg",
-    "centre_offset_m",
-    "clearance_m",
-    "finger_volume_clearance_m",
-    "edge_margin_m",
-    "across_offset_fraction",
-)
-CLIPPED = ("clearance_m", "finger_volume_clearance_m")
+FEATURES = FEATURE_NAMES
 #: The floor of the robot that executed the answers (``clients.robot_client.PollPolicy``'s): it refused those under
 #: it, so the re-ranker was fitted on none and re-orders none.
 MIN_PROBABILITY = 0.05
@@ -60,13 +48,9 @@ def answer_record(rank: int, answer: Any) -> dict[str, Any]:
 
 
 def answer_row(answer: dict[str, Any]) -> list[float]:
-    """One answer's features (NaN where missing), as :data:`FEATURES` orders them."""
-    row = []
-    for name in FEATURES:
-        value = answer[name] if name in answer else answer["checks"].get(name)
-        value = np.nan if value is None else float(value)
-        row.append(float(np.clip(value, -CLEARANCE_CLIP_M, CLEARANCE_CLIP_M)) if name in CLIPPED else value)
-    return row
+    """One recorded answer's features (NaN where missing), as the service's re-ranker reads them."""
+    estimates = (answer["execution_probability"], answer["probability"], answer["ranking_score"])
+    return answer_features(estimates, answer["checks"])
 
 
 Rows = tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]

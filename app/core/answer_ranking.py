@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.core.execution_ranking import CLEARANCE_CLIP_M
+from app.core.execution_ranking import CLEARANCE_CLIP_M, validate_logistic
 from app.core.grasp_checks import GraspCheck
 
 #: What the re-ranker reads of each answer, in this order: three of the answer's own estimates, then its checks.
@@ -82,16 +82,7 @@ class AnswerRanker:
     min_probability: float = 0.0
 
     def __post_init__(self) -> None:
-        size = len(FEATURE_NAMES)
-        for name in ("weights", "means", "scales"):
-            array = np.asarray(getattr(self, name), dtype=np.float64)
-            if array.shape != (size,) or not np.isfinite(array).all():
-                raise ValueError(f"{name} must be {size} finite numbers, got {array.shape}")
-            setattr(self, name, array)
-        if (self.scales <= 0).any():
-            raise ValueError("scales must be positive")
-        if not np.isfinite(self.bias):
-            raise ValueError("bias must be finite")
+        validate_logistic(self, len(FEATURE_NAMES))
         if self.answers < 2:
             raise ValueError(f"a re-ranker re-orders at least 2 answers, got {self.answers}")
         if not 0.0 <= self.min_probability <= 1.0:

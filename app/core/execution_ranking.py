@@ -90,6 +90,20 @@ def execution_features(
     return np.column_stack([log_odds(scores), geometry])
 
 
+def validate_logistic(model: object, size: int) -> None:
+    """Check a fitted logistic model's ``weights``, ``means`` and ``scales`` (each ``size`` finite numbers, made
+    float arrays in place; scales positive) and its finite ``bias``; ``ValueError`` saying which is wrong."""
+    for name in ("weights", "means", "scales"):
+        array = np.asarray(getattr(model, name), dtype=np.float64)
+        if array.shape != (size,) or not np.isfinite(array).all():
+            raise ValueError(f"{name} must be {size} finite numbers, got {array.shape}")
+        setattr(model, name, array)
+    if (model.scales <= 0).any():  # type: ignore[attr-defined]
+        raise ValueError("scales must be positive")
+    if not np.isfinite(model.bias):  # type: ignore[attr-defined]
+        raise ValueError("bias must be finite")
+
+
 @dataclass(eq=False)
 class ExecutionRanker:
     """The fitted stage: ``weights`` and ``bias`` over the standardised features ``feature_names`` (``means``,
@@ -106,15 +120,7 @@ class ExecutionRanker:
         size = len(self.feature_names)
         if not readable_features(self.feature_names):
             raise ValueError(f"a stage of the features {self.feature_names} cannot read {FEATURE_NAMES}")
-        for name in ("weights", "means", "scales"):
-            array = np.asarray(getattr(self, name), dtype=np.float64)
-            if array.shape != (size,) or not np.isfinite(array).all():
-                raise ValueError(f"{name} must be {size} finite numbers, got {array.shape}")
-            setattr(self, name, array)
-        if (self.scales <= 0).any():
-            raise ValueError("scales must be positive")
-        if not np.isfinite(self.bias):
-            raise ValueError("bias must be finite")
+        validate_logistic(self, size)
 
     def probability(self, features: NDArray[np.float64]) -> NDArray[np.float64]:
         """(n,) P(lifted) for features (n, k) of :func:`execution_features` (the columns of this stage's features
