@@ -6,7 +6,9 @@
 same saved state). One row per executed answer: the features :data:`FEATURES` (the service's own estimates and
 checks, as the answer carries them; a missing one reads as its mean, the clearances clipped at
 ``app.core.execution_ranking.CLEARANCE_CLIP_M``) and whether it lifted. A logistic regression (L2, C = 1) over the
-standardised features, the execution stage's form. Prints the weights and, cross-validated over the tables (five
+standardised features, the execution stage's form. Prints the weights, each feature's concordance within one state
+(of the pairs of a lifted and a failed answer to the same state, the share where the lifted one's value is higher)
+and, cross-validated over the tables (five
 folds, a fixed shuffle), how many states the answer with the highest score would have lifted against the first
 answer, with a 95 % bootstrap interval over the tables. Writes ``RERANKER.json``: ``features``, ``means``,
 ``scales``, ``weights``, ``bias``, ``answers``, ``min_probability`` (:data:`MIN_PROBABILITY`), the seeds fitted on
@@ -89,6 +91,26 @@ def score(reranker: dict[str, Any], x: NDArray[np.float64]) -> NDArray[np.float6
     return ((filled - means) / scales) @ np.array(reranker["weights"]) + reranker["bias"]
 
 
+def within_state_concordance(
+    x: NDArray[np.float64], lifted: NDArray[np.bool_], state_of: NDArray[np.int64]
+) -> list[tuple[str, float, int]]:
+    """Per feature: over the pairs of a lifted and a failed answer of one state, the share where the lifted one's
+    value is the higher (ties count half; pairs missing the feature left out), and the pairs counted."""
+    out = []
+    for column, name in enumerate(FEATURES):
+        higher, pairs = 0.0, 0
+        for state in np.unique(state_of):
+            rows_of = np.flatnonzero(state_of == state)
+            good = [x[i, column] for i in rows_of if lifted[i] and np.isfinite(x[i, column])]
+            bad = [x[i, column] for i in rows_of if not lifted[i] and np.isfinite(x[i, column])]
+            for g in good:
+                for b in bad:
+                    higher += 1.0 if g > b else 0.5 if g == b else 0.0
+                    pairs += 1
+        out.append((name, higher / pairs if pairs else float("nan"), pairs))
+    return out
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
@@ -130,8 +152,10 @@ def main(argv: list[str]) -> None:
             "difference_points_95ci": [round(float(low), 1), round(float(high), 1)],
         },
     )
-    for name, weight in zip(FEATURES, reranker["weights"], strict=True):
-        print(f"{name:28s} {weight:+.3f}")
+    concordance = within_state_concordance(x, lifted, state_of)
+    print("feature                      weight  within one state: lifted answer's value higher, of pairs")
+    for (name, share, pairs), weight in zip(concordance, reranker["weights"], strict=True):
+        print(f"{name:28s} {weight:+.3f}  {share:.3f} of {pairs}")
     print(f"{lifted.size} answers in {states} states on {len(tables)} tables; cross-validated over the tables: the "
           f"highest score lifted {chosen}, the first answer {first} ({100.0 * (chosen - first) / states:+.1f} points, "
           f"95 % bootstrap [{low:+.1f}, {high:+.1f}])")  # fmt: skip
