@@ -112,3 +112,5 @@ def test_the_answer_reranker_fit_reproduces_its_committed_file(tmp_path: Path) -
         assert fitted[name] == pytest.approx(committed[name], rel=1e-6, abs=1e-9)
     assert fitted["cross_validated"] == committed["cross_validated"]
     assert "the first answer 336" in printed and len(fitted["seeds"]) == 120
+    command, expected = (folder / "fit_output.txt").read_text().split("\n", 1)
+    assert "studies/fit_answer_reranker.py" in command and printed == expected
