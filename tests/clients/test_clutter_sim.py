@@ -173,3 +173,29 @@ def test_a_saved_table_state_restored_runs_the_same_grasp_again_exactly() -> Non
     first, again = _last_json(_in_sim_venv("-c", RESTORE_FACTS))
     assert first[0] == "success" and first[1] > 0.1
     assert again == first
+
+
+STATE_CANDIDATES_REPORT = """
+import json, sys
+sys.path.insert(0, "studies")
+from state_candidates import report
+answer = lambda rank, cause: {"rank": rank, "cause": cause}
+tables = [{"seed": 1, "states": [
+    {"loop": "success", "answers": [answer(1, "success"), answer(2, "slip")]},
+    {"loop": "slip", "answers": [answer(1, "slip"), answer(2, "slip"), answer(3, "success")]},
+    {"loop": "no_detection", "answers": []},
+]}]
+print(json.dumps(report(tables)))
+"""
+
+
+def test_the_state_candidates_report_counts_what_later_answers_rescue() -> None:
+    """``studies/state_candidates.py --report``: a state the loop failed, where the third answer lifted, is rescued;
+    one with no answer is counted as failed but cannot be."""
+    lines = _last_json(_in_sim_venv("-c", STATE_CANDIDATES_REPORT))
+    assert lines[0] == "3 states on 1 tables; the loop lifted 1"
+    assert lines[1] == "answers 1..1: some lifted in 1/3 states; answer 1 lifted 1/2"
+    assert lines[3] == "answers 1..3: some lifted in 2/3 states; answer 3 lifted 1/1"
+    assert lines[4] == "where answer 1 lifted, later answers lifted 0/1"
+    assert lines[5] == "where answer 1 failed, later answers lifted 1/2"
+    assert lines[6] == "of the 2 states the loop failed (1 with an answer), a later answer lifted in 1"
