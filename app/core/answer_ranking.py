@@ -21,7 +21,9 @@ matches) dropped, the rest thinned, checked and ordered as a request does, the b
 (:attr:`app.core.detection.Grasp.order_score`), up to the first whose ``probability`` is under the floor of the
 robot that executed them (:attr:`AnswerRanker.min_probability`: it refused that one and asked no more, so none
 was fitted on). An earlier answer of one object is not matched against another object's candidates (objects do
-not overlap). A missing check reads as its mean; the clearances are clipped as the execution stage clips them.
+not overlap), and the split of touching objects that a request makes when nothing else is executable is not
+modelled: a robot's later answers can come from it where the successive answers here have ended. A missing check
+reads as its mean; the clearances are clipped as the execution stage clips them.
 """
 
 from __future__ import annotations
