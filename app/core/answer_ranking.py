@@ -24,6 +24,8 @@ was fitted on). An earlier answer of one object is not matched against another o
 not overlap), and the split of touching objects that a request makes when nothing else is executable is not
 modelled: a robot's later answers can come from it where the successive answers here have ended. A missing check
 reads as its mean; the clearances are clipped as the execution stage clips them.
+
+Off by default (``GRASP_ANSWER_RERANKER`` unset): its study did not adopt it (``reports/studies/state_candidates/``).
 """
 
 from __future__ import annotations
