@@ -155,12 +155,10 @@ def run(
     return tables
 
 
-def _reranked(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
-              reranker: dict[str, Any], answers: int, state: dict[str, Any]) -> Any:  # fmt: skip
-    """Of ``first`` and up to ``answers`` − 1 more answers about ``capture`` (each asked with the earlier ones as
-    ``exclude``), the one ``reranker`` scores highest (``None`` when ``first`` is); its rank goes in ``state``."""
-    if first is None:
-        return None
+def next_answers(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
+                 answers: int) -> list[Any]:  # fmt: skip
+    """``first`` and up to ``answers`` − 1 more answers about ``capture``, each asked with the earlier ones as
+    ``exclude`` and passed by ``policy``'s floor as the loop passes its own (the first refused ends them)."""
     found = [first]
     while len(found) < answers:
         answer, _, _, _ = poll(scene, client, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
@@ -168,6 +166,16 @@ def _reranked(scene: BaxterScene, client: GraspClient, capture: Any, policy: Pol
         if answer is None:
             break
         found.append(answer)
+    return found
+
+
+def _reranked(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
+              reranker: dict[str, Any], answers: int, state: dict[str, Any]) -> Any:  # fmt: skip
+    """Of :func:`next_answers`, the one ``reranker`` scores highest (``None`` when ``first`` is); its rank goes in
+    ``state``."""
+    if first is None:
+        return None
+    found = next_answers(scene, client, capture, policy, first, answers)
     scores = score(reranker, np.array([answer_row(answer_record(k + 1, a)) for k, a in enumerate(found)]))
     state["b_rank"] = int(np.argmax(scores)) + 1
     return found[state["b_rank"] - 1]

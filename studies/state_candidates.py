@@ -32,12 +32,12 @@ from pathlib import Path
 from typing import Any
 
 from fit_answer_reranker import answer_record  # studies/fit_answer_reranker.py, the script's own folder
-from paired_states import SavedState  # studies/paired_states.py, the script's own folder
+from paired_states import SavedState, next_answers  # studies/paired_states.py, the script's own folder
 
 from clients.baxter_sim import clutter
 from clients.baxter_sim.scene import BaxterScene
 from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy, poll, select, spawned_service
+from clients.robot_client import PollPolicy, select, spawned_service
 
 OBJECTS = 3
 ATTEMPTS = 6
@@ -57,13 +57,8 @@ def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int)
                 return
             state["answers"].append(answer_record(1, result))
             saved = SavedState.of(scene)
-            tried = [result.best.rectangle]
-            for rank in range(2, answers + 1):
-                answer, _, _, _ = poll(scene, client, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                       exclude=tried)  # fmt: skip
-                if answer is None:
-                    break
-                tried.append(answer.best.rectangle)
+            later = next_answers(scene, client, capture, policy, result, answers)[1:]
+            for rank, answer in enumerate(later, start=2):
                 chosen = select(capture, answer, "service")
                 outcome = scene.execute(chosen, chosen.opening_m)
                 record = answer_record(rank, answer)

@@ -526,8 +526,19 @@ class GraspDetector:
         answers: tuple[Grasp, ...] = ()
         reranker = self.config.answer_ranker
         if reranker is not None and stage is not None and gripper is not None and not all_vetoed:
+            assert execution is not None  # (the stage ordered them above)
             rows, lifted = self._successive_answers(
-                checker, candidates.params, order, params, pool, stage, gripper, score, checks, reranker.answers
+                checker,
+                candidates.params,
+                order,
+                params,
+                pool,
+                stage,
+                gripper,
+                score,
+                checks,
+                reranker.answers,
+                (kept[0], float(execution[0])),
             )
             answers = grasps_of(rows, lifted)
         timings["checks"] = timings.get("checks", 0.0) + time.perf_counter() - mark
@@ -564,17 +575,17 @@ class GraspDetector:
         score: NDArray[np.float64],
         checks: dict[int, GraspCheck],
         answers: int,
+        first: tuple[int, float],
     ) -> tuple[list[int], NDArray[np.float64]]:
         """This object's first ``answers`` answers as a robot would get them one after another, each asked with
-        the earlier ones as ``exclude`` (:mod:`app.core.answer_ranking`): the candidates matching an earlier answer
-        dropped, the rest thinned, checked (``checks``: those made already are reused) and ordered by the execution
-        stage as one request does, its best the next answer. Returns their rows and the stage's P(lifted)."""
-        rows: list[int] = []
-        lifted: list[float] = []
+        the earlier ones as ``exclude`` (:mod:`app.core.answer_ranking`): after ``first`` (the request's own best
+        row and its P(lifted)), the candidates matching an earlier answer dropped, the rest thinned, checked
+        (``checks``: those made already are reused) and ordered by the execution stage as one request does, its
+        best the next answer. Returns their rows and the stage's P(lifted)."""
+        rows, lifted = [first[0]], [first[1]]
         left = order
         while len(rows) < answers:
-            if rows:
-                left = left[~CORNELL_METRIC.match_matrix(frame_params[left], frame_params[rows[-1:]]).any(axis=1)]
+            left = left[~CORNELL_METRIC.match_matrix(frame_params[left], frame_params[rows[-1:]]).any(axis=1)]
             if left.size == 0:
                 break
             kept, checks, _, _, all_vetoed = self._executable(checker, view_params, left, frame_params, pool, checks)
