@@ -1,8 +1,8 @@
 """Two service configurations' grasps compared on the same table states (issue #32)::
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
-        (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --self-check) [--b-gripper JSON]
-        --out OUT.json SEED …
+        (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --b-finger-ranges joints |
+         --self-check) [--b-gripper JSON] --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
@@ -14,13 +14,16 @@ same defaults, is asked about the same capture, as the loop asks (its probabilit
 ``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch; with
 ``--b-gripper``, its requests send that gripper instead of the loop's; with ``--b-rerank``, B is the defaults
 asked up to ``--b-answers`` times with its earlier answers as ``exclude``, as ``studies/state_candidates.py`` asks,
-and the answer the re-ranker of ``studies/fit_answer_reranker.py`` scores highest is B's); its
-grasp is executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the
-table goes on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the
-table carries into the other's figure. Where both arms answer the same grasp (the same pose and opening), B's
-outcome is A's and its execution is skipped. ``--self-check`` makes arm B arm A itself: its grasp executed from the
-saved state, then again after the restore, which must agree (cause, and rise to the 0.1 mm an outcome records), or
-the restore is not exact.
+and the answer the re-ranker of ``studies/fit_answer_reranker.py`` scores highest is B's; with
+``--b-finger-ranges joints``, B is the defaults' service told the gripper those ranges span
+(:func:`clients.robot_client.sim_gripper`, unless ``--b-gripper`` says otherwise), and its grasp is executed with
+the fingers' actuators given their own joints' ranges, :meth:`~clients.baxter_sim.scene.BaxterScene.fingers_use`,
+A's ranges back after the restore); its grasp is executed and judged; the state is restored; then A's grasp is
+executed, and A's outcome decides how the table goes on. So both arms' grasps meet every table state A's loop
+reached, and nothing either grasp did to the table carries into the other's figure. Where both arms answer the
+same grasp (the same pose and opening) with the same fingers, B's outcome is A's and its execution is skipped.
+``--self-check`` makes arm B arm A itself: its grasp executed from the saved state, then again after the restore,
+which must agree (cause, and rise to the 0.1 mm an outcome records), or the restore is not exact.
 
 Writes ``OUT.json`` (each state's two causes, and the loop's own summary, :func:`summarise_tables`) and prints per
 table the states both ways, then the totals: A's and B's lifted / states, the discordant pairs, and B − A per state
@@ -49,7 +52,7 @@ from paired_tables import bootstrap_difference  # studies/paired_tables.py, the 
 from clients.baxter_sim import clutter
 from clients.baxter_sim.scene import BaxterScene
 from clients.grasp_client import GraspClient
-from clients.robot_client import GRIPPER, PollPolicy, poll, select, spawned_service
+from clients.robot_client import GRIPPER, PollPolicy, poll, select, sim_gripper, spawned_service
 
 OBJECTS = 3
 ATTEMPTS = 6
@@ -111,10 +114,13 @@ def run(
     b_gripper: str = GRIPPER,
     b_reranker: dict[str, Any] | None = None,
     b_answers: int = 5,
+    b_finger_ranges: str | None = None,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
     arm B's requests split touching objects; ``b_gripper``: the gripper they send; ``b_reranker``: B's answer is
-    the best scored of up to ``b_answers`` (see the module docstring)."""
+    the best scored of up to ``b_answers``; ``b_finger_ranges``: the fingers' ranges B's grasp is executed with
+    (``None``: the scene's own, A's; see the module docstring)."""
+    b_fingers = scene.finger_ranges if b_finger_ranges is None else b_finger_ranges
     policy = PollPolicy()
     tables = []
     for seed in seeds:
@@ -134,13 +140,20 @@ def run(
             chosen_b = None if answer is None else select(capture, answer, "service")
             if chosen_b is None:
                 state["b"] = "no_detection"
-            elif b is not None and chosen_a is not None and _same_grasp(chosen_a, chosen_b):
+            elif (
+                b is not None
+                and chosen_a is not None
+                and b_fingers == scene.finger_ranges
+                and _same_grasp(chosen_a, chosen_b)
+            ):
                 state["b"] = "same"
             else:
+                scene.fingers_use(b_fingers)
                 outcome = scene.execute(chosen_b, chosen_b.opening_m)
                 state["b"], state["b_lift_m"] = str(outcome.cause), outcome.to_json()["lift_m"]
                 state["b_checks"] = dict(answer.best.checks or {})
             saved.restore(scene)
+            scene.fingers_use(scene.finger_ranges)
             states.append(state)
 
         table = clutter.clear_table(scene, a, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
@@ -211,23 +224,27 @@ def main(argv: list[str]) -> None:
     arm.add_argument("--arm-b", nargs="+", metavar="NAME=VALUE", help="arm B's service settings")
     arm.add_argument("--b-separate-touching", action="store_true", help="arm B's requests split touching objects")
     arm.add_argument("--b-rerank", type=Path, metavar="RERANKER.json", help="arm B re-ranks the first answers")
+    arm.add_argument("--b-finger-ranges", choices=["joints"], help="arm B's fingers get their joints' ranges")
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
     parser.add_argument("--b-answers", type=int, default=5, help="with --b-rerank: answers asked for at most")
-    parser.add_argument("--b-gripper", default=GRIPPER, metavar="JSON", help="the gripper arm B's requests send")
+    parser.add_argument("--b-gripper", metavar="JSON", help="the gripper arm B's requests send (default: A's, or "
+                        "what --b-finger-ranges spans)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
     args = parser.parse_args(argv)
     settings = dict(item.split("=", 1) for item in args.arm_b or [])
+    args.b_gripper = args.b_gripper or (GRIPPER if args.b_finger_ranges is None else sim_gripper(args.b_finger_ranges))
     with contextlib.ExitStack() as stack:
         a = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
         b = None
         reranker = None if args.b_rerank is None else json.loads(args.b_rerank.read_text())
-        if reranker is not None:
-            b = a  # the defaults' own service: the requests differ, not the settings
+        if reranker is not None or args.b_finger_ranges is not None:
+            b = a  # the defaults' own service: the requests (and the fingers) differ, not the settings
         elif not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
-        tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, reranker, args.b_answers)
+        tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, reranker, args.b_answers,
+                     args.b_finger_ranges)  # fmt: skip
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
@@ -237,6 +254,7 @@ def main(argv: list[str]) -> None:
         b_gripper=args.b_gripper,
         b_rerank=None if args.b_rerank is None else str(args.b_rerank),
         b_answers=args.b_answers,
+        b_finger_ranges=args.b_finger_ranges,
         self_check=args.self_check,
     )
     states = [{"seed": t["seed"], "states": t["states"]} for t in tables]

@@ -284,8 +284,11 @@ class BaxterScene:
         # and the process grew episode by episode (the summary's rss_mb). Collected here, every episode.
         gc.collect()
         robot = self.env.robots[0]
-        if self.finger_ranges == "joints":
-            self._give_fingers_their_joint_ranges()
+        self._xml_finger_ranges = {
+            arm: self.env.sim.model.actuator_ctrlrange[robot._ref_joint_gripper_actuator_indexes[arm]].copy()
+            for arm in ("right", "left")
+        }
+        self.fingers_use(self.finger_ranges)
         self.gripper_models = robot.gripper
         self.object = self.env.cube
         self.object_body_id = self.env.cube_body_id
@@ -307,17 +310,24 @@ class BaxterScene:
         self.last_capture: Capture | None = None
         return self.env.object_spec
 
-    def _give_fingers_their_joint_ranges(self) -> None:
-        """Each finger's position actuator given its own joint's range (``finger_ranges="joints"``): robosuite's
-        ``rethink_gripper.xml`` gives each the other finger's, so the pads open to where the two ranges overlap.
-        The model is rebuilt at every reset, and robosuite's gripper controller keeps its own copy of the ranges,
-        so both are set here, after each reset."""
+    def fingers_use(self, finger_ranges: str) -> None:
+        """Each finger's position actuator given the control range ``finger_ranges`` names, until the next reset
+        (which sets the scene's own, ``self.finger_ranges``): ``"joints"`` its own joint's range, ``"robosuite"``
+        the range ``rethink_gripper.xml`` gives it, the other finger's, so that the pads open only to where the two
+        ranges overlap. The model is rebuilt at every reset, and robosuite's gripper controller keeps its own copy
+        of the ranges, so both are set. A study may switch between them on one table
+        (``studies/paired_states.py --b-finger-ranges``); the fingers move to the new range at the next step."""
+        if finger_ranges not in FINGER_RANGES:
+            raise ValueError(f"finger_ranges must be one of {FINGER_RANGES}, got {finger_ranges!r}")
         model = self.env.sim.model
         robot = self.env.robots[0]
         for arm in ("right", "left"):
             actuators = robot._ref_joint_gripper_actuator_indexes[arm]
-            for actuator in actuators:
-                model.actuator_ctrlrange[actuator] = model.jnt_range[model.actuator_trnid[actuator, 0]]
+            for k, actuator in enumerate(actuators):
+                joint_range = model.jnt_range[model.actuator_trnid[actuator, 0]]
+                model.actuator_ctrlrange[actuator] = (
+                    joint_range if finger_ranges == "joints" else self._xml_finger_ranges[arm][k]
+                )
             controller = robot.part_controllers[robot.get_gripper_name(arm)]
             controller.actuator_min = model.actuator_ctrlrange[actuators, 0].copy()
             controller.actuator_max = model.actuator_ctrlrange[actuators, 1].copy()
