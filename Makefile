@@ -185,8 +185,10 @@ test: sim-venv
 # a scratch store); (2) the simulated Baxter tries that model's grasps (seeds 2000–2119, 6 tries each, the requests
 # sending the `rethink_electric` preset, as v0007's trials were made) into a dataset of trials; (3) the recipe on
 # Cornell + Jacquard + those trials (`grasp-forest-recipe`, the scratch store); (4) the simulated Baxter tries that
-# model's candidates spread over its top 20, the requests sending its fingers' true span (the collector's default),
-# seeds 2200–2259 and 2260–2319 by two collectors, 4 tries each (as v0009's were made: reports/studies/true_span/);
+# model's candidates spread over its top 20, the requests sending its fingers' true span, seeds 2200–2259 and
+# 2260–2319 by two collectors, 4 tries each (as v0009's were made: reports/studies/true_span/); both collections
+# with the simulated fingers ranged as robosuite ranges them (--finger-ranges robosuite, as v0009's tries were made;
+# the simulator's default became Baxter's own span afterwards, reports/studies/baxter_span_paired/);
 # (5) the same recipe again, with the execution stage fitted on (4)'s trials (its forest is (3)'s, fingerprint for
 # fingerprint), published as the next version of `grasp-forest` in $(MODEL_STORE). Another processor's BLAS
 # kernels may train another model (README, Models). The service's settings adopted after v0009's tries were made
@@ -210,13 +212,15 @@ model: $(BIN)/.installed $(SIM_VENV)/.installed
 	  --seed $(MODEL_SEED) --no-cv --quiet
 	$(MODEL_COLLECT_ENV) GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) GRASP_MODEL_NAME=grasp-forest-base \
 	  $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --seed $(SIM_COLLECT_SEED) \
-	  --episodes $(SIM_COLLECT_EPISODES) --tries $(SIM_TRIES) --gripper rethink_electric --out $(MODEL_BUILD)/baxter-sim
+	  --episodes $(SIM_COLLECT_EPISODES) --tries $(SIM_TRIES) --gripper rethink_electric --finger-ranges robosuite \
+	  --out $(MODEL_BUILD)/baxter-sim
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim \
 	  --store $(MODEL_BUILD)/store --name grasp-forest-recipe --seed $(MODEL_SEED) --no-cv --quiet
 	for seed in $(SIM_SPREAD_SEEDS); do \
 	  $(MODEL_COLLECT_ENV) GRASP_MODEL_STORE_DIR=$(abspath $(MODEL_BUILD)/store) \
 	  GRASP_MODEL_NAME=grasp-forest-recipe $(SIM_BIN)/python -m clients.baxter_sim.collect --spawn-service --pick spread \
-	  --seed $$seed --episodes $(SIM_SPREAD_EPISODES) --tries $(SIM_SPREAD_TRIES) --out $(MODEL_BUILD)/baxter-spread-$$seed \
+	  --seed $$seed --episodes $(SIM_SPREAD_EPISODES) --tries $(SIM_SPREAD_TRIES) --finger-ranges robosuite \
+	  --out $(MODEL_BUILD)/baxter-spread-$$seed \
 	  || exit 1; done
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --dataset $(MODEL_BUILD)/baxter-sim \
 	  $(foreach seed,$(SIM_SPREAD_SEEDS),--execution-trials $(MODEL_BUILD)/baxter-spread-$(seed)) \

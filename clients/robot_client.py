@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
-from clients.baxter_sim.scene import FINGER_RANGES
+from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES
 from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
 from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
 from clients.grasp_results import Grasp
@@ -78,9 +78,11 @@ SIM_GRIPPER_JOINT_RANGES = (
 SIM_GRIPPER_WITH_HAND = (
     SIM_GRIPPER[:-1] + ', "hand_length_m": 0.104, "hand_width_m": 0.066, "hand_above_tips_m": 0.054}'
 )
-#: What every request sends unless ``--gripper`` says otherwise: the gripper this robot has. The default model's
-#: execution stage (v0009) was fitted on tries made with it (``reports/studies/true_span/``).
-GRIPPER = SIM_GRIPPER
+#: What every request sends unless ``--gripper`` says otherwise: the gripper this robot has, its fingers ranged as
+#: :data:`clients.baxter_sim.scene.DEFAULT_FINGER_RANGES` (Baxter's own span, ``reports/studies/baxter_span_paired/``).
+#: The default model's execution stage (v0009) was fitted on tries made with :data:`SIM_GRIPPER`
+#: (``reports/studies/true_span/``): it reads the width as a fraction of the opening.
+GRIPPER = SIM_GRIPPER_JOINT_RANGES if DEFAULT_FINGER_RANGES == "joints" else SIM_GRIPPER
 SELECTIONS = ("robot", "service", "legacy")
 
 
@@ -507,15 +509,16 @@ def main(argv: list[str] | None = None) -> int:
         "--gripper",
         default=None,
         help="the gripper sent with every request: a preset name (e.g. rethink_electric) or the service's JSON; "
-        f"default what the simulated Baxter's fingers reach: '{GRIPPER}', or with --finger-ranges joints "
-        f"'{SIM_GRIPPER_JOINT_RANGES}'",
+        f"default what the simulated Baxter's fingers reach: '{SIM_GRIPPER_JOINT_RANGES}', or with --finger-ranges "
+        f"robosuite '{SIM_GRIPPER}'",
     )
     parser.add_argument(
         "--finger-ranges",
         choices=FINGER_RANGES,
-        default="robosuite",
-        help="robosuite (default): the simulated fingers' actuators as robosuite ranges them (each the other "
-        "finger's range: 1.34-5.96 cm); joints: each its own joint's range (1.44-7.86 cm, Baxter's span)",
+        default=DEFAULT_FINGER_RANGES,
+        help="joints (default): each simulated finger's actuator ranged as its own joint (1.44-7.86 cm, Baxter's "
+        "span); robosuite: as robosuite ranges them (each the other finger's range: 1.34-5.96 cm, the runs reported "
+        "before reports/studies/baxter_span_paired/)",
     )
     parser.add_argument(
         "--exclude-failed",

@@ -1,29 +1,30 @@
 """Two service configurations' grasps compared on the same table states (issue #32)::
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
-        (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --b-finger-ranges joints |
-         --self-check) [--b-gripper JSON] --out OUT.json SEED …
+        (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --b-finger-ranges RANGES |
+         --self-check) [--b-gripper JSON] [--finger-ranges RANGES] --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
 :func:`clients.baxter_sim.clutter.clear_table` runs it: three objects a table, the default client, at most six
-attempts. At each attempt, once A has answered and before its grasp is executed, the simulator's whole state is
-saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their
+attempts, the fingers ranged as ``--finger-ranges`` says (the scene's default unless told), the requests sending the
+span they reach. At each attempt, once A has answered and before its grasp is executed, the simulator's whole state
+is saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their
 actuators' state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the
 same defaults, is asked about the same capture, as the loop asks (its probability floor included; with
 ``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch; with
-``--b-gripper``, its requests send that gripper instead of the loop's; with ``--b-rerank``, B is the defaults
-asked up to ``--b-answers`` times with its earlier answers as ``exclude``, as ``studies/state_candidates.py`` asks,
-and the answer the re-ranker of ``studies/fit_answer_reranker.py`` scores highest is B's; with
-``--b-finger-ranges joints``, B is the defaults' service told the gripper those ranges span
-(:func:`clients.robot_client.sim_gripper`, unless ``--b-gripper`` says otherwise), and its grasp is executed with
-the fingers' actuators given their own joints' ranges, :meth:`~clients.baxter_sim.scene.BaxterScene.fingers_use`,
-A's ranges back after the restore); its grasp is executed and judged; the state is restored; then A's grasp is
-executed, and A's outcome decides how the table goes on. So both arms' grasps meet every table state A's loop
-reached, and nothing either grasp did to the table carries into the other's figure. Where both arms answer the
-same grasp (the same pose and opening) with the same fingers, B's outcome is A's and its execution is skipped.
-``--self-check`` makes arm B arm A itself: its grasp executed from the saved state, then again after the restore,
-which must agree (cause, and rise to the 0.1 mm an outcome records), or the restore is not exact.
+``--b-gripper``, its requests send that gripper instead of the loop's; with ``--b-rerank``, B is the defaults asked
+up to ``--b-answers`` times with its earlier answers as ``exclude``, as ``studies/state_candidates.py`` asks, and
+the answer the re-ranker of ``studies/fit_answer_reranker.py`` scores highest is B's; with ``--b-finger-ranges``, B
+is the defaults' service told the gripper those ranges span (:func:`clients.robot_client.sim_gripper`, unless
+``--b-gripper`` says otherwise), and its grasp is executed with the fingers' actuators ranged so
+(:meth:`~clients.baxter_sim.scene.BaxterScene.fingers_use`, A's ranges back after the restore); its grasp is
+executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the table goes
+on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the table carries
+into the other's figure. Where both arms answer the same grasp (the same pose and opening) with the same fingers,
+B's outcome is A's and its execution is skipped. ``--self-check`` makes arm B arm A itself: its grasp executed from
+the saved state, then again after the restore, which must agree (cause, and rise to the 0.1 mm an outcome records),
+or the restore is not exact.
 
 Writes ``OUT.json`` (each state's two causes, and the loop's own summary, :func:`summarise_tables`) and prints per
 table the states both ways, then the totals: A's and B's lifted / states, the discordant pairs, and B − A per state
@@ -50,7 +51,7 @@ from numpy.typing import NDArray
 from paired_tables import bootstrap_difference  # studies/paired_tables.py, the script's own folder
 
 from clients.baxter_sim import clutter
-from clients.baxter_sim.scene import BaxterScene
+from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES, BaxterScene
 from clients.grasp_client import GraspClient
 from clients.robot_client import GRIPPER, PollPolicy, poll, select, sim_gripper, spawned_service
 
@@ -112,12 +113,14 @@ def run(
     seeds: list[int],
     b_separate_touching: bool = False,
     b_gripper: str = GRIPPER,
+    gripper: str = GRIPPER,
     b_reranker: dict[str, Any] | None = None,
     b_answers: int = 5,
     b_finger_ranges: str | None = None,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
-    arm B's requests split touching objects; ``b_gripper``: the gripper they send; ``b_reranker``: B's answer is
+    arm B's requests split touching objects; ``b_gripper``: the gripper they send (``gripper`` the loop's);
+    ``b_reranker``: B's answer is
     the best scored of up to ``b_answers``; ``b_finger_ranges``: the fingers' ranges B's grasp is executed with
     (``None``: the scene's own, A's; see the module docstring)."""
     b_fingers = scene.finger_ranges if b_finger_ranges is None else b_finger_ranges
@@ -132,7 +135,7 @@ def run(
             if b is None:
                 answer = result
             elif b_reranker is not None:
-                answer = _reranked(scene, b, capture, policy, result, b_reranker, b_answers, state)
+                answer = _reranked(scene, b, capture, policy, result, b_reranker, b_answers, state, b_gripper)
             else:
                 answer, _, _, _ = poll(scene, b, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
                                        gripper=b_gripper, separate_touching=b_separate_touching)  # fmt: skip
@@ -157,7 +160,7 @@ def run(
             states.append(state)
 
         table = clutter.clear_table(scene, a, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                    max_attempts=ATTEMPTS, before_grasp=try_arm_b)  # fmt: skip
+                                    max_attempts=ATTEMPTS, before_grasp=try_arm_b, gripper=gripper)  # fmt: skip
         for state, attempt in zip(states, table.attempts, strict=True):
             state["a"] = attempt.cause
             state["a_lift_m"] = attempt.outcome.get("lift_m", 0.0)
@@ -169,13 +172,14 @@ def run(
 
 
 def next_answers(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
-                 answers: int) -> list[Any]:  # fmt: skip
-    """``first`` and up to ``answers`` − 1 more answers about ``capture``, each asked with the earlier ones as
-    ``exclude`` and passed by ``policy``'s floor as the loop passes its own (the first refused ends them)."""
+                 answers: int, gripper: str = GRIPPER) -> list[Any]:  # fmt: skip
+    """``first`` and up to ``answers`` − 1 more answers about ``capture``, each asked (sending ``gripper``) with the
+    earlier ones as ``exclude`` and passed by ``policy``'s floor as the loop passes its own (the first refused ends
+    them)."""
     found = [first]
     while len(found) < answers:
         answer, _, _, _ = poll(scene, client, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                               exclude=[a.best.rectangle for a in found])  # fmt: skip
+                               exclude=[a.best.rectangle for a in found], gripper=gripper)  # fmt: skip
         if answer is None:
             break
         found.append(answer)
@@ -183,12 +187,13 @@ def next_answers(scene: BaxterScene, client: GraspClient, capture: Any, policy: 
 
 
 def _reranked(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
-              reranker: dict[str, Any], answers: int, state: dict[str, Any]) -> Any:  # fmt: skip
-    """Of :func:`next_answers`, the one ``reranker`` scores highest (``None`` when ``first`` is); its rank goes in
-    ``state``."""
+              reranker: dict[str, Any], answers: int, state: dict[str, Any],
+              gripper: str = GRIPPER) -> Any:  # fmt: skip
+    """Of :func:`next_answers` (asked sending ``gripper``), the one ``reranker`` scores highest (``None`` when
+    ``first`` is); its rank goes in ``state``."""
     if first is None:
         return None
-    found = next_answers(scene, client, capture, policy, first, answers)
+    found = next_answers(scene, client, capture, policy, first, answers, gripper)
     scores = score(reranker, np.array([answer_row(answer_record(k + 1, a)) for k, a in enumerate(found)]))
     state["b_rank"] = int(np.argmax(scores)) + 1
     return found[state["b_rank"] - 1]
@@ -224,16 +229,19 @@ def main(argv: list[str]) -> None:
     arm.add_argument("--arm-b", nargs="+", metavar="NAME=VALUE", help="arm B's service settings")
     arm.add_argument("--b-separate-touching", action="store_true", help="arm B's requests split touching objects")
     arm.add_argument("--b-rerank", type=Path, metavar="RERANKER.json", help="arm B re-ranks the first answers")
-    arm.add_argument("--b-finger-ranges", choices=["joints"], help="arm B's fingers get their joints' ranges")
+    arm.add_argument("--b-finger-ranges", choices=FINGER_RANGES, help="the fingers' ranges of arm B's grasps")
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
     parser.add_argument("--b-answers", type=int, default=5, help="with --b-rerank: answers asked for at most")
     parser.add_argument("--b-gripper", metavar="JSON", help="the gripper arm B's requests send (default: A's, or "
                         "what --b-finger-ranges spans)")  # fmt: skip
+    parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default=DEFAULT_FINGER_RANGES,
+                        help="the fingers' ranges of the loop's (arm A's) grasps")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
     args = parser.parse_args(argv)
     settings = dict(item.split("=", 1) for item in args.arm_b or [])
-    args.b_gripper = args.b_gripper or (GRIPPER if args.b_finger_ranges is None else sim_gripper(args.b_finger_ranges))
+    gripper = sim_gripper(args.finger_ranges)
+    args.b_gripper = args.b_gripper or sim_gripper(args.b_finger_ranges or args.finger_ranges)
     with contextlib.ExitStack() as stack:
         a = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
         b = None
@@ -242,9 +250,10 @@ def main(argv: list[str]) -> None:
             b = a  # the defaults' own service: the requests (and the fingers) differ, not the settings
         elif not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
-        scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
-        tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, reranker, args.b_answers,
-                     args.b_finger_ranges)  # fmt: skip
+        scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS,
+                                                finger_ranges=args.finger_ranges))  # fmt: skip
+        tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, gripper, reranker,
+                     args.b_answers, args.b_finger_ranges)  # fmt: skip
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
@@ -255,6 +264,7 @@ def main(argv: list[str]) -> None:
         b_rerank=None if args.b_rerank is None else str(args.b_rerank),
         b_answers=args.b_answers,
         b_finger_ranges=args.b_finger_ranges,
+        finger_ranges=args.finger_ranges,
         self_check=args.self_check,
     )
     states = [{"seed": t["seed"], "states": t["states"]} for t in tables]

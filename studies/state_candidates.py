@@ -1,17 +1,20 @@
 """The service's next answers tried on the same table states: how often a lower answer lifts where its best fails
 (issue #32)::
 
-    MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/state_candidates.py --answers K --out OUT.json SEED …
+    MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/state_candidates.py --answers K [--finger-ranges RANGES]
+        --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/state_candidates.py --report OUT.json [OUT.json …]
 
-The clearing loop is the defaults' (this process's settings), exactly as :func:`clients.baxter_sim.clutter.clear_table`
-runs it: three objects a table, at most six attempts. At each attempt, once the service has answered and before its
-grasp is executed, the simulator's whole state is saved (``paired_states.SavedState``). The service is then asked
-again about the same capture with its earlier answers as ``exclude`` (the field a robot sends for grasps it will
-not try again), up to ``K − 1`` times: each answer is the service's best among the candidates not matching an
-earlier one, posed and checked as the service poses its best, and passed by the client's floor as the loop passes
-it. Each is executed and judged from the saved state, which is restored after it. Then the loop's own grasp (answer
-1) is executed and decides how the table goes on. Answer 1's outcome is the loop's.
+The clearing loop is the defaults' (this process's settings), exactly as
+:func:`clients.baxter_sim.clutter.clear_table` runs it: three objects a table, at most six attempts, the fingers
+ranged as ``--finger-ranges`` says (the scene's default unless told; the requests send the span they reach). At each
+attempt, once the service has answered and before its grasp is executed, the simulator's whole state is saved
+(``paired_states.SavedState``). The service is then asked again about the same capture with its earlier answers as
+``exclude`` (the field a robot sends for grasps it will not try again), up to ``K − 1`` times: each answer is the
+service's best among the candidates not matching an earlier one, posed and checked as the service poses its best,
+and passed by the client's floor as the loop passes it. Each is executed and judged from the saved state, which is
+restored after it. Then the loop's own grasp (answer 1) is executed and decides how the table goes on. Answer 1's
+outcome is the loop's.
 
 Writes ``OUT.json``: per state, each answer's rank, cause, rise, probability, ranking score, execution probability,
 rectangle and checks; and the loop's summary (:func:`summarise_tables`). Prints per table the causes by rank, then
@@ -35,16 +38,19 @@ from fit_answer_reranker import answer_record  # studies/fit_answer_reranker.py,
 from paired_states import SavedState, next_answers  # studies/paired_states.py, the script's own folder
 
 from clients.baxter_sim import clutter
-from clients.baxter_sim.scene import BaxterScene
+from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES, BaxterScene
 from clients.grasp_client import GraspClient
-from clients.robot_client import PollPolicy, select, spawned_service
+from clients.robot_client import GRIPPER, PollPolicy, select, sim_gripper, spawned_service
 
 OBJECTS = 3
 ATTEMPTS = 6
 
 
-def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int) -> list[dict[str, Any]]:
-    """Each table's states (see the module docstring), ``answers`` answers a state at most."""
+def run(
+    scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int, gripper: str = GRIPPER
+) -> list[dict[str, Any]]:
+    """Each table's states (see the module docstring), ``answers`` answers a state at most, every request sending
+    ``gripper``."""
     policy = PollPolicy()
     tables = []
     for seed in seeds:
@@ -57,7 +63,7 @@ def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int)
                 return
             state["answers"].append(answer_record(1, result))
             saved = SavedState.of(scene)
-            later = next_answers(scene, client, capture, policy, result, answers)[1:]
+            later = next_answers(scene, client, capture, policy, result, answers, gripper)[1:]
             for rank, answer in enumerate(later, start=2):
                 chosen = select(capture, answer, "service")
                 outcome = scene.execute(chosen, chosen.opening_m)
@@ -67,7 +73,7 @@ def run(scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int)
                 saved.restore(scene)
 
         table = clutter.clear_table(scene, client, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                    max_attempts=ATTEMPTS, before_grasp=try_next)  # fmt: skip
+                                    max_attempts=ATTEMPTS, before_grasp=try_next, gripper=gripper)  # fmt: skip
         for state, attempt in zip(states, table.attempts, strict=True):
             state["loop"] = attempt.cause
             if state["answers"]:
@@ -112,6 +118,8 @@ def main(argv: list[str]) -> None:
         return
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--answers", type=int, default=5, help="answers tried a state at most (the loop's is one)")
+    parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default=DEFAULT_FINGER_RANGES,
+                        help="the simulated fingers' ranges (the requests send the span they reach)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
     args = parser.parse_args(argv)
@@ -119,8 +127,9 @@ def main(argv: list[str]) -> None:
         parser.error("--answers must be at least 1")
     with contextlib.ExitStack() as stack:
         client = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
-        scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS))
-        tables = run(scene, client, args.seeds, args.answers)
+        scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS,
+                                                finger_ranges=args.finger_ranges))  # fmt: skip
+        tables = run(scene, client, args.seeds, args.answers, sim_gripper(args.finger_ranges))
     lines = report(tables)
     print("\n".join(lines))
     summary = clutter.summarise_tables([t["table"] for t in tables], answers=args.answers)

@@ -54,7 +54,8 @@ class GripperGeometry:
 
     #: (min opening, max opening, plate width, finger depth), copied from ``app/core/gripper.py`` (the engine may
     #: not import ``app``): robosuite's ``rethink_gripper.xml`` for Baxter over its finger joints' range; the other
-    #: two approximate. ``baxter_sim`` is the same gripper as the simulated Baxter really moves it: the xml gives
+    #: two approximate. ``baxter_sim`` is the same gripper as the simulated Baxter moves it with robosuite's ranges
+    #: (``--finger-ranges robosuite``; the scene's default is now the joints', ``rethink_electric``'s): the xml gives
     #: each finger's actuator the other's control range, so the fingers travel only ±0.0115 m and the pads stand
     #: 1.34–5.96 cm apart (measured from the pad geoms in ``clients/baxter_sim``'s scene).
     PRESETS: ClassVar[dict[str, tuple[float, float, float, float]]] = {

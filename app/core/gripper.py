@@ -10,8 +10,9 @@ Presets (``Gripper.preset(name)``):
 
 * ``rethink_electric`` — Rethink Robotics' electric parallel gripper as robosuite 1.5 models it for Baxter
   (``rethink_gripper.xml``): the fingertip pads are 0.0145–0.079 m apart over the finger joints' range, 0.008 m
-  wide, on fingers 0.075 m long. Its position actuators have each other's control ranges, so the simulated fingers
-  reach only 0.0134–0.0596 m: the simulated robot sends that span as JSON (``clients/robot_client.py``).
+  wide, on fingers 0.075 m long. Its position actuators have each other's control ranges, so robosuite's fingers
+  reach only 0.0134–0.0596 m; the simulated robot ranges each as its own joint by default and sends the span its
+  fingers reach as JSON (``clients/robot_client.py``).
 * ``robotiq_2f85`` — Robotiq 2F-85: 0–0.085 m stroke (its name); pads taken as 0.022 m wide and fingers as
   0.038 m deep (approximate: measure yours).
 * ``franka_hand`` — Franka Emika Hand: 0–0.08 m; pads taken as 0.02 m wide, fingers as 0.045 m deep (approximate).

@@ -59,7 +59,7 @@ import numpy as np
 from tqdm import tqdm
 
 from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
-from clients.baxter_sim.scene import FINGER_RANGES
+from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES
 from clients.errors import GraspClientError
 from clients.grasp_client import GraspClient, RetryPolicy
 from clients.grasp_results import Grasp, GraspResult
@@ -369,8 +369,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--finger-ranges",
         choices=FINGER_RANGES,
-        default="robosuite",
-        help="the simulated fingers' actuator ranges, as the robot client takes them (clients/baxter_sim/scene.py)",
+        default=DEFAULT_FINGER_RANGES,
+        help="the simulated fingers' actuator ranges, as the robot client takes them (clients/baxter_sim/scene.py); "
+        "the default model's tries were made with robosuite's",
     )
     args = parser.parse_args(argv)
     args.gripper = args.gripper or sim_gripper(args.finger_ranges)

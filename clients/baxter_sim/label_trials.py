@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from clients.baxter_sim.objects import COMPOSITE, ObjectSpec, Piece
+from clients.baxter_sim.scene import FINGER_RANGES
 from clients.robot_client import wilson_interval
 
 #: Where (world x, y metres, the table's frame) an object's centre is put: the middle of the scene's reach.
@@ -156,11 +157,14 @@ def summarise(trials: list[dict[str, Any]], frames: list[LabelledFrame]) -> dict
     }
 
 
-def run_trials(dataset: Path, positives: int, negatives: int, seed: int, out: Path | None) -> dict[str, Any]:
-    """Draw and execute the labels (see the module docstring); writes ``trials.jsonl`` (as it goes) and
-    ``summary.json`` under ``out``; returns the summary."""
+def run_trials(
+    dataset: Path, positives: int, negatives: int, seed: int, out: Path | None, finger_ranges: str | None = None
+) -> dict[str, Any]:
+    """Draw and execute the labels (see the module docstring), the fingers ranged as ``finger_ranges`` says (the
+    scene's default unless given); writes ``trials.jsonl`` (as it goes) and ``summary.json`` under ``out``; returns
+    the summary."""
     from clients.baxter_sim.grasping import MAX_OPENING_M
-    from clients.baxter_sim.scene import TABLE_TOP_Z, BaxterScene
+    from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, TABLE_TOP_Z, BaxterScene
 
     frames = read_frames(dataset)
     if not frames:
@@ -171,7 +175,8 @@ def run_trials(dataset: Path, positives: int, negatives: int, seed: int, out: Pa
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         log = (out / "trials.jsonl").open("w")
-    scene = BaxterScene(seed)
+    finger_ranges = finger_ranges or DEFAULT_FINGER_RANGES
+    scene = BaxterScene(seed, finger_ranges=finger_ranges)
     started = time.perf_counter()
     try:
         for number, (index, kind, row) in enumerate(drawn):
@@ -207,7 +212,11 @@ def run_trials(dataset: Path, positives: int, negatives: int, seed: int, out: Pa
         "frames_usable": len(frames),
         "wall_s": round(time.perf_counter() - started, 1),
         **summarise(trials, frames),
-        "settings": {"table_xy_m": TABLE_XY_M, "opening": "contact width + 2 cm, at most the gripper's widest"},
+        "settings": {
+            "table_xy_m": TABLE_XY_M,
+            "opening": "contact width + 2 cm, at most the gripper's widest",
+            "finger_ranges": finger_ranges,
+        },
         "first_object_spec": asdict(frames[0].spec) if frames else None,
     }
     if out is not None:
@@ -224,11 +233,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--negatives", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument(
+        "--finger-ranges",
+        choices=FINGER_RANGES,
+        default=None,
+        help="the simulated fingers' ranges (clients/baxter_sim/scene.py; default the scene's, joints); the "
+        "committed label trials were made with robosuite's",
+    )
     args = parser.parse_args(argv)
     if args.positives < 0 or args.negatives < 0:
         parser.error("--positives and --negatives must not be negative")
     try:
-        summary = run_trials(args.dataset, args.positives, args.negatives, args.seed, args.out)
+        summary = run_trials(args.dataset, args.positives, args.negatives, args.seed, args.out, args.finger_ranges)
     except ValueError as error:
         parser.error(str(error))
     shown = {k: summary[k] for k in ("positives_tried", "positives_lifted", "precision", "negatives_tried",

@@ -198,12 +198,15 @@ def nearest_symmetric(closing_xy: NDArray[np.float64], current: NDArray[np.float
     return options[int(np.argmin(angles))]
 
 
-#: How the fingers' actuators are ranged: ``robosuite`` as its ``rethink_gripper.xml`` has them (each finger the
-#: other's control range, so the pads open only where the two overlap: the simulator every reported run used), or
-#: ``joints`` (each its own joint's range: the span of Baxter's electric gripper, which the ``rethink_electric``
-#: preset and the objects' sizes (:mod:`.objects`) take). The spans each gives are the robot client's
-#: ``SIM_GRIPPER`` and ``SIM_GRIPPER_JOINT_RANGES``, which the self-check measures.
+#: How the fingers' actuators are ranged: ``joints`` (each its own joint's range: the span of Baxter's electric
+#: gripper, which the ``rethink_electric`` preset and the objects' sizes (:mod:`.objects`) take), or ``robosuite`` as
+#: its ``rethink_gripper.xml`` has them (each finger the other's control range, so the pads open only where the two
+#: overlap: the simulator of every run reported before ``reports/studies/baxter_span_paired/``, and of the default
+#: model's tries). The spans each gives are the robot client's ``SIM_GRIPPER_JOINT_RANGES`` and ``SIM_GRIPPER``,
+#: which the self-check measures.
 FINGER_RANGES = ("robosuite", "joints")
+#: The scene's ranges unless told: Baxter's own span (adopted in ``reports/studies/baxter_span_paired/``).
+DEFAULT_FINGER_RANGES = "joints"
 
 
 class BaxterScene:
@@ -224,7 +227,7 @@ class BaxterScene:
         objects_per_scene: int = 1,
         width: int = IMAGE_WIDTH,
         height: int = IMAGE_HEIGHT,
-        finger_ranges: str = "robosuite",
+        finger_ranges: str = DEFAULT_FINGER_RANGES,
     ) -> None:
         from robosuite.controllers import load_composite_controller_config
 

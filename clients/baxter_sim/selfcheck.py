@@ -13,7 +13,7 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from clients.baxter_sim.scene import FINGER_RANGES, TABLE_TOP_Z, BaxterScene
+from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES, TABLE_TOP_Z, BaxterScene
 
 
 def project(scene: BaxterScene, capture, point_world) -> tuple[float, float]:
@@ -49,7 +49,7 @@ def pad_span_m(scene: BaxterScene, arm: str, action: float, steps: int = 60) -> 
     return float(centres - model.geom_size[pads[0]][1] - model.geom_size[pads[1]][1])
 
 
-def check(seed: int, finger_ranges: str = "robosuite") -> dict[str, object]:
+def check(seed: int, finger_ranges: str = DEFAULT_FINGER_RANGES) -> dict[str, object]:
     start = time.perf_counter()
     with BaxterScene(seed, finger_ranges=finger_ranges) as scene:
         built_s = time.perf_counter() - start
@@ -74,6 +74,12 @@ def check(seed: int, finger_ranges: str = "robosuite") -> dict[str, object]:
         outcome = scene.execute(true_pose(scene), 0.05)
         idle = "left" if outcome.arm == "right" else "right"
         span = {"open": pad_span_m(scene, idle, -1.0), "closed": pad_span_m(scene, idle, 1.0)}
+        # The ranges switched on the same scene and back (``BaxterScene.fingers_use``, what a paired study does).
+        other = next(name for name in FINGER_RANGES if name != scene.finger_ranges)
+        scene.fingers_use(other)
+        switched = {"ranges": other, "open": pad_span_m(scene, idle, -1.0)}
+        scene.fingers_use(scene.finger_ranges)
+        switched["open_back"] = pad_span_m(scene, idle, -1.0)
         return {
             "seed": seed,
             "kind": scene.object_spec.kind,
@@ -89,6 +95,7 @@ def check(seed: int, finger_ranges: str = "robosuite") -> dict[str, object]:
             "robot_pixels_in_view": robot_pixels,
             "outcome": outcome.to_json(),
             "pad_span_m": span,
+            "pad_span_switched_m": switched,
             "build_s": built_s,
             "grasp_s": time.perf_counter() - grasp_start,
         }
@@ -97,7 +104,7 @@ def check(seed: int, finger_ranges: str = "robosuite") -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m clients.baxter_sim.selfcheck")
     parser.add_argument("--seed", type=int, default=1003)
-    parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default="robosuite")
+    parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default=DEFAULT_FINGER_RANGES)
     args = parser.parse_args(argv)
     print(json.dumps(check(args.seed, args.finger_ranges)))
     return 0

@@ -69,30 +69,45 @@ def test_a_grasp_at_the_true_pose_lifts_the_object(selfcheck: dict) -> None:
 
 
 def test_the_fingers_span_what_the_robot_client_says_they_do(selfcheck: dict) -> None:
-    """robosuite's Rethink gripper reaches less than its joints' range (each actuator has the other finger's
-    control range): the pads' span, open and closed, is ``SIM_GRIPPER``'s, not the ``rethink_electric`` preset's."""
+    """The scene's default ranges (each finger's actuator ranged as its own joint): the pads' span, open and
+    closed, is what the client sends by default (``GRIPPER``, ``SIM_GRIPPER_JOINT_RANGES``), about the
+    ``rethink_electric`` preset's: Baxter's electric gripper."""
     from app.core.gripper import Gripper
-    from clients.robot_client import SIM_GRIPPER
+    from clients.robot_client import GRIPPER, SIM_GRIPPER_JOINT_RANGES
 
-    sim = json.loads(SIM_GRIPPER)
+    sim = json.loads(SIM_GRIPPER_JOINT_RANGES)
+    assert GRIPPER == SIM_GRIPPER_JOINT_RANGES
     assert selfcheck["pad_span_m"]["open"] == pytest.approx(sim["max_opening_m"], abs=0.001)
     assert selfcheck["pad_span_m"]["closed"] == pytest.approx(sim["min_opening_m"], abs=0.001)
-    assert Gripper.preset("rethink_electric").max_opening_m - selfcheck["pad_span_m"]["open"] > 0.015
+    assert Gripper.preset("rethink_electric").max_opening_m == pytest.approx(selfcheck["pad_span_m"]["open"], abs=0.002)
 
 
-def test_fingers_given_their_own_joint_ranges_span_what_the_client_says() -> None:
-    """``--finger-ranges joints``: each finger's actuator ranged as its own joint, the pads open as far as Baxter's
-    electric gripper does (about the ``rethink_electric`` preset), and a grasp at the true pose still lifts."""
+def test_the_fingers_ranges_switch_on_one_scene_and_back(selfcheck: dict) -> None:
+    """``BaxterScene.fingers_use`` (``studies/paired_states.py --b-finger-ranges``): on the default (the joints')
+    ranges, robosuite's open the pads only as far as ``SIM_GRIPPER`` says, and switched back they open as
+    ``SIM_GRIPPER_JOINT_RANGES`` says again."""
+    from clients.robot_client import SIM_GRIPPER, SIM_GRIPPER_JOINT_RANGES
+
+    switched = selfcheck["pad_span_switched_m"]
+    assert switched["ranges"] == "robosuite"
+    assert switched["open"] == pytest.approx(json.loads(SIM_GRIPPER)["max_opening_m"], abs=0.001)
+    assert switched["open_back"] == pytest.approx(json.loads(SIM_GRIPPER_JOINT_RANGES)["max_opening_m"], abs=0.001)
+
+
+def test_fingers_as_robosuite_ranges_them_span_what_the_client_says() -> None:
+    """``--finger-ranges robosuite`` (the default model's tries were made so): each finger's actuator has the other
+    finger's control range, the pads open less than Baxter's electric gripper does (``SIM_GRIPPER``, not the
+    ``rethink_electric`` preset), and a grasp at the true pose still lifts."""
     from app.core.gripper import Gripper
     from clients.robot_client import SIM_GRIPPER, SIM_GRIPPER_JOINT_RANGES
 
-    done = _run_in_sim_venv("clients.baxter_sim.selfcheck", "--seed", "1003", "--finger-ranges", "joints")
+    done = _run_in_sim_venv("clients.baxter_sim.selfcheck", "--seed", "1003", "--finger-ranges", "robosuite")
     check = json.loads(done.stdout.strip().splitlines()[-1])
-    joints = json.loads(SIM_GRIPPER_JOINT_RANGES)
-    assert check["pad_span_m"]["open"] == pytest.approx(joints["max_opening_m"], abs=0.001)
-    assert check["pad_span_m"]["closed"] == pytest.approx(joints["min_opening_m"], abs=0.001)
-    assert check["pad_span_m"]["open"] - json.loads(SIM_GRIPPER)["max_opening_m"] > 0.015
-    assert Gripper.preset("rethink_electric").max_opening_m == pytest.approx(check["pad_span_m"]["open"], abs=0.002)
+    sim = json.loads(SIM_GRIPPER)
+    assert check["pad_span_m"]["open"] == pytest.approx(sim["max_opening_m"], abs=0.001)
+    assert check["pad_span_m"]["closed"] == pytest.approx(sim["min_opening_m"], abs=0.001)
+    assert json.loads(SIM_GRIPPER_JOINT_RANGES)["max_opening_m"] - check["pad_span_m"]["open"] > 0.015
+    assert Gripper.preset("rethink_electric").max_opening_m - check["pad_span_m"]["open"] > 0.015
     assert check["outcome"]["cause"] == "success", check["outcome"]
 
 

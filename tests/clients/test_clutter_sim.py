@@ -175,6 +175,40 @@ def test_a_saved_table_state_restored_runs_the_same_grasp_again_exactly() -> Non
     assert again == first
 
 
+SWITCHED_RESTORE_FACTS = """
+import json, sys
+from types import SimpleNamespace
+import numpy as np
+sys.path.insert(0, "studies")
+from paired_states import SavedState
+from clients.baxter_sim.scene import BaxterScene
+facts = []
+with BaxterScene(1000, objects_per_scene=3) as scene:
+    scene.capture()
+    world_to_base = np.linalg.inv(scene.base_to_world())
+    position = (world_to_base @ np.append(scene.object_positions()[0], 1.0))[:3]
+    pose = SimpleNamespace(position_m=position, closing_axis=world_to_base[:3, :3] @ np.array([1.0, 0.0, 0.0]))
+    saved = SavedState.of(scene)
+    for ranges in (scene.finger_ranges, "robosuite", scene.finger_ranges):
+        scene.fingers_use(ranges)
+        outcome = scene.execute(pose, 0.05)
+        facts.append([ranges, outcome.cause, outcome.lift_m, np.asarray(scene.env.sim.data.qpos).tolist()])
+        saved.restore(scene)
+        scene.fingers_use(scene.finger_ranges)
+print(json.dumps(facts))
+"""
+
+
+def test_a_grasp_with_other_finger_ranges_leaves_nothing_behind_the_restore() -> None:
+    """``studies/paired_states.py --b-finger-ranges``: arm B's grasp executed with the other ranges, the state
+    restored and the scene's own ranges back, and the grasp then ends exactly as it did before that detour; the
+    detour itself is another grasp (the fingers open to another span)."""
+    own, other, again = _last_json(_in_sim_venv("-c", SWITCHED_RESTORE_FACTS))
+    assert own[0] == "joints" and other[0] == "robosuite"
+    assert own[1] == "success" and again == own
+    assert other[3] != own[3]
+
+
 STATE_CANDIDATES_REPORT = """
 import json, sys
 sys.path.insert(0, "studies")

@@ -147,29 +147,33 @@ def test_an_episode_records_whether_the_service_split_touching_objects() -> None
 
 
 def test_the_request_carries_intrinsics_camera_to_base_and_the_baxter_gripper() -> None:
-    """The simulated Baxter's gripper as its fingers really move, in metres, and the service's reader takes it."""
+    """The simulated Baxter's gripper as its fingers really move under the scene's default ranges (Baxter's own
+    span), in metres, and the service's reader takes it."""
     from app.core.gripper import parse_gripper
-    from clients.robot_client import SIM_GRIPPER
+    from clients.robot_client import SIM_GRIPPER_JOINT_RANGES
 
     client, seen = service([(200, answer())])
     run_episode(FakeScene(), client, 0, PollPolicy(), sleep=lambda _: None)
     body = seen[0].content
-    assert f'name="gripper"\r\n\r\n{SIM_GRIPPER}'.encode() in body
-    gripper = parse_gripper(SIM_GRIPPER)
-    assert gripper is not None and (gripper.min_opening_m, gripper.max_opening_m) == (0.0134, 0.0596)
+    assert f'name="gripper"\r\n\r\n{SIM_GRIPPER_JOINT_RANGES}'.encode() in body
+    gripper = parse_gripper(SIM_GRIPPER_JOINT_RANGES)
+    assert gripper is not None and (gripper.min_opening_m, gripper.max_opening_m) == (0.0144, 0.0786)
     assert b'name="intrinsics"\r\n\r\n60.0,60.0,31.5,23.5' in body
     assert b'name="camera_to_base"\r\n\r\n1.0,0.0,0.0,0.0,0.0,1.0' in body
     assert b'name="depth_kind"\r\n\r\nz' in body
 
 
 def test_the_sim_gripper_follows_the_finger_ranges() -> None:
-    """``--finger-ranges joints`` sends the span the fingers then reach (the sim's self-check measures both)."""
+    """``--finger-ranges`` sends the span the fingers then reach (the sim's self-check measures both); the default
+    is the scene's default ranges', Baxter's own."""
     from app.core.gripper import parse_gripper
-    from clients.robot_client import GRIPPER, sim_gripper
+    from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES
+    from clients.robot_client import GRIPPER, SIM_GRIPPER, sim_gripper
 
-    assert sim_gripper("robosuite") == GRIPPER
+    assert DEFAULT_FINGER_RANGES == "joints" and sim_gripper("joints") == GRIPPER
     joints = parse_gripper(sim_gripper("joints"))
     assert joints is not None and (joints.min_opening_m, joints.max_opening_m) == (0.0144, 0.0786)
+    assert sim_gripper("robosuite") == SIM_GRIPPER
     with pytest.raises(ValueError, match="finger_ranges"):
         sim_gripper("swapped")
 
