@@ -145,7 +145,9 @@ def test_one_table_cleared_against_the_service(tmp_path: Path) -> None:
     assert summary["grasp_latency_ms_p50"] is not None
 
 
-RESTORE_FACTS = """
+#: A table of three, its state saved with a grasp at its first object's centre ready (``scene``, ``pose``,
+#: ``saved``, ``facts``); a script goes on from it, indented into the scene's ``with``.
+SAVED_TABLE = """
 import json, sys
 from types import SimpleNamespace
 import numpy as np
@@ -159,12 +161,18 @@ with BaxterScene(1000, objects_per_scene=3) as scene:
     position = (world_to_base @ np.append(scene.object_positions()[0], 1.0))[:3]
     pose = SimpleNamespace(position_m=position, closing_axis=world_to_base[:3, :3] @ np.array([1.0, 0.0, 0.0]))
     saved = SavedState.of(scene)
+"""
+
+RESTORE_FACTS = (
+    SAVED_TABLE
+    + """
     for _ in range(2):
         outcome = scene.execute(pose, 0.05)
         facts.append([outcome.cause, outcome.lift_m, np.asarray(scene.env.sim.data.qpos).tolist(), scene.on_table()])
         saved.restore(scene)
 print(json.dumps(facts))
 """
+)
 
 
 def test_a_saved_table_state_restored_runs_the_same_grasp_again_exactly() -> None:
@@ -175,20 +183,9 @@ def test_a_saved_table_state_restored_runs_the_same_grasp_again_exactly() -> Non
     assert again == first
 
 
-SWITCHED_RESTORE_FACTS = """
-import json, sys
-from types import SimpleNamespace
-import numpy as np
-sys.path.insert(0, "studies")
-from paired_states import SavedState
-from clients.baxter_sim.scene import BaxterScene
-facts = []
-with BaxterScene(1000, objects_per_scene=3) as scene:
-    scene.capture()
-    world_to_base = np.linalg.inv(scene.base_to_world())
-    position = (world_to_base @ np.append(scene.object_positions()[0], 1.0))[:3]
-    pose = SimpleNamespace(position_m=position, closing_axis=world_to_base[:3, :3] @ np.array([1.0, 0.0, 0.0]))
-    saved = SavedState.of(scene)
+SWITCHED_RESTORE_FACTS = (
+    SAVED_TABLE
+    + """
     for ranges in (scene.finger_ranges, "robosuite", scene.finger_ranges):
         scene.fingers_use(ranges)
         outcome = scene.execute(pose, 0.05)
@@ -197,6 +194,7 @@ with BaxterScene(1000, objects_per_scene=3) as scene:
         scene.fingers_use(scene.finger_ranges)
 print(json.dumps(facts))
 """
+)
 
 
 def test_a_grasp_with_other_finger_ranges_leaves_nothing_behind_the_restore() -> None:
