@@ -261,6 +261,17 @@ def select(capture: Any, result: GraspResult, selection: str) -> ChosenGrasp:
     )
 
 
+def preshape_width_m(result: GraspResult, clearance_m: float, widest_m: float) -> float | None:
+    """How far apart the fingers stand on the way down to the service's best grasp of ``result``: the object's width
+    where the pads close (its ``checks.width_m``) and ``clearance_m`` a side, at most ``widest_m``; ``None`` (open
+    fully) without a width or with no clearance asked for. The service checks the fingers fully open, so a narrower
+    opening is never checked less strictly than it is executed."""
+    width = (result.best.checks or {}).get("width_m")
+    if clearance_m <= 0 or width is None:
+        return None
+    return min(widest_m, float(width) + 2 * clearance_m)
+
+
 def rss_mb() -> float | None:
     """This process's resident set (MiB), from ``/proc/self/status``; ``None`` where there is none."""
     try:

@@ -2,7 +2,7 @@
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
         (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --b-finger-ranges RANGES |
-         --self-check) [--b-gripper JSON] [--finger-ranges RANGES] --out OUT.json SEED …
+         --b-preshape CLEARANCE_M | --self-check) [--b-gripper JSON] [--finger-ranges RANGES] --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
@@ -18,13 +18,15 @@ up to ``--b-answers`` times with its earlier answers as ``exclude``, as ``studie
 the answer the re-ranker of ``studies/fit_answer_reranker.py`` scores highest is B's; with ``--b-finger-ranges``, B
 is the defaults' service told the gripper those ranges span (:func:`clients.robot_client.sim_gripper`, unless
 ``--b-gripper`` says otherwise), and its grasp is executed with the fingers' actuators ranged so
-(:meth:`~clients.baxter_sim.scene.BaxterScene.fingers_use`, A's ranges back after the restore); its grasp is
-executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the table goes
-on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the table carries
-into the other's figure. Where both arms answer the same grasp (the same pose and opening) with the same fingers,
-B's outcome is A's and its execution is skipped. ``--self-check`` makes arm B arm A itself: its grasp executed from
-the saved state, then again after the restore, which must agree (cause, and rise to the 0.1 mm an outcome records),
-or the restore is not exact.
+(:meth:`~clients.baxter_sim.scene.BaxterScene.fingers_use`, A's ranges back after the restore); with
+``--b-preshape``, B's grasp is A's answer, executed with the fingers standing its ``checks.width_m`` and that
+clearance a side apart on the way down instead of fully open (:func:`clients.robot_client.preshape_width_m`); its
+grasp is executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the
+table goes on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the
+table carries into the other's figure. Where both arms answer the same grasp (the same pose and opening) with the
+same fingers, B's outcome is A's and its execution is skipped. ``--self-check`` makes arm B arm A itself: its grasp
+executed from the saved state, then again after the restore, which must agree (cause, and rise to the 0.1 mm an
+outcome records), or the restore is not exact.
 
 Writes ``OUT.json`` (each state's two causes, and the loop's own summary, :func:`summarise_tables`) and prints per
 table the states both ways, then the totals: A's and B's lifted / states, the discordant pairs, and B − A per state
@@ -53,7 +55,7 @@ from paired_tables import bootstrap_difference  # studies/paired_tables.py, the 
 from clients.baxter_sim import clutter
 from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES, BaxterScene
 from clients.grasp_client import GraspClient
-from clients.robot_client import GRIPPER, PollPolicy, poll, select, sim_gripper, spawned_service
+from clients.robot_client import GRIPPER, PollPolicy, poll, preshape_width_m, select, sim_gripper, spawned_service
 
 OBJECTS = 3
 ATTEMPTS = 6
@@ -117,12 +119,15 @@ def run(
     b_reranker: dict[str, Any] | None = None,
     b_answers: int = 5,
     b_finger_ranges: str | None = None,
+    b_preshape_m: float | None = None,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
     arm B's requests split touching objects; ``b_gripper``: the gripper they send (``gripper`` the loop's);
     ``b_reranker``: B's answer is
     the best scored of up to ``b_answers``; ``b_finger_ranges``: the fingers' ranges B's grasp is executed with
-    (``None``: the scene's own, A's; see the module docstring)."""
+    (``None``: the scene's own, A's); ``b_preshape_m``: B executes A's answer with the fingers pre-shaped, that
+    clearance a side (see the module docstring)."""
+    widest_m = float(json.loads(gripper)["max_opening_m"])
     b_fingers = scene.finger_ranges if b_finger_ranges is None else b_finger_ranges
     policy = PollPolicy()
     tables = []
@@ -132,7 +137,7 @@ def run(
         def try_arm_b(number: int, capture: Any, result: Any, states: list[dict[str, Any]] = states) -> None:
             saved = SavedState.of(scene)
             state: dict[str, Any] = {"number": number, "on_table": len(scene.on_table())}
-            if b is None:
+            if b is None or b_preshape_m is not None:
                 answer = result
             elif b_reranker is not None:
                 answer = _reranked(scene, b, capture, policy, result, b_reranker, b_answers, state, b_gripper)
@@ -147,12 +152,16 @@ def run(
                 b is not None
                 and chosen_a is not None
                 and b_fingers == scene.finger_ranges
+                and b_preshape_m is None
                 and _same_grasp(chosen_a, chosen_b)
             ):
                 state["b"] = "same"
             else:
                 scene.fingers_use(b_fingers)
-                outcome = scene.execute(chosen_b, chosen_b.opening_m)
+                preshape = None if b_preshape_m is None else preshape_width_m(answer, b_preshape_m, widest_m)
+                outcome = scene.execute(chosen_b, chosen_b.opening_m, preshape)
+                if preshape is not None:
+                    state["b_preshape_m"] = round(preshape, 4)
                 state["b"], state["b_lift_m"] = str(outcome.cause), outcome.to_json()["lift_m"]
                 state["b_checks"] = dict(answer.best.checks or {})
             saved.restore(scene)
@@ -230,6 +239,8 @@ def main(argv: list[str]) -> None:
     arm.add_argument("--b-separate-touching", action="store_true", help="arm B's requests split touching objects")
     arm.add_argument("--b-rerank", type=Path, metavar="RERANKER.json", help="arm B re-ranks the first answers")
     arm.add_argument("--b-finger-ranges", choices=FINGER_RANGES, help="the fingers' ranges of arm B's grasps")
+    arm.add_argument("--b-preshape", type=float, metavar="CLEARANCE_M", help="arm B: A's answer, the fingers "
+                     "opened to its width and this clearance a side")  # fmt: skip
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
     parser.add_argument("--b-answers", type=int, default=5, help="with --b-rerank: answers asked for at most")
     parser.add_argument("--b-gripper", metavar="JSON", help="the gripper arm B's requests send (default: A's, or "
@@ -246,14 +257,14 @@ def main(argv: list[str]) -> None:
         a = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
         b = None
         reranker = None if args.b_rerank is None else json.loads(args.b_rerank.read_text())
-        if reranker is not None or args.b_finger_ranges is not None:
+        if reranker is not None or args.b_finger_ranges is not None or args.b_preshape is not None:
             b = a  # the defaults' own service: the requests (and the fingers) differ, not the settings
         elif not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS,
                                                 finger_ranges=args.finger_ranges))  # fmt: skip
         tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, gripper, reranker,
-                     args.b_answers, args.b_finger_ranges)  # fmt: skip
+                     args.b_answers, args.b_finger_ranges, args.b_preshape)  # fmt: skip
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
@@ -265,6 +276,7 @@ def main(argv: list[str]) -> None:
         b_answers=args.b_answers,
         b_finger_ranges=args.b_finger_ranges,
         finger_ranges=args.finger_ranges,
+        b_preshape=args.b_preshape,
         self_check=args.self_check,
     )
     states = [{"seed": t["seed"], "states": t["states"]} for t in tables]

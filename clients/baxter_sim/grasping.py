@@ -27,7 +27,8 @@ grasp centre). On the way down, a neighbour (any object but the one aimed at) pu
 :data:`PUSH_TOLERANCE_M` or knocked over (tilted past :data:`KNOCKED_OVER_DEG`) is a collision, as the aimed
 object pushed is. A scene of one object is judged exactly as before (the same steps, reads and decisions).
 
-The opening: the gripper opens fully (robosuite's Rethink gripper is driven open / closed, not to a width); the
+The opening: the gripper opens fully (robosuite's Rethink gripper is driven open / closed, not to a width), or,
+given ``preshape_m``, its target is set to that width (:meth:`~clients.baxter_sim.scene.BaxterScene.preshape`); the
 service's ``opening_m`` is recorded and refused only when it exceeds what the gripper spans.
 """
 
@@ -208,10 +209,12 @@ def _move(scene, arm, position, rotation, steps: int, settle: int, watch=None) -
     return float(np.linalg.norm(scene.eef_pose(arm)[0] - position))
 
 
-def execute(scene, pose_base, opening_m: float) -> Outcome:
+def execute(scene, pose_base, opening_m: float, preshape_m: float | None = None) -> Outcome:
     """Open, pre-grasp :data:`PRE_GRASP_M` above, descend, close, lift :data:`LIFT_M`, hold; judge from the sim.
 
     ``pose_base`` is the service's pose in the base frame (anything with ``position_m`` and ``closing_axis``).
+    ``preshape_m``: on the way to the pre-grasp the fingers go to stand that far apart (``scene.preshape``), not
+    fully open; ``None`` opens them fully.
     When the first arm (:func:`grasp_target`) stalls short of the pre-grasp, it goes back to where it was parked
     and the other arm tries: near the table's midline either may be the one that reaches, and the pre-grasp is in
     free air above the object, so nothing has been touched yet. The outcome's ``detail`` then names the first
@@ -226,7 +229,10 @@ def execute(scene, pose_base, opening_m: float) -> Outcome:
     for arm in (first_arm, OTHER_ARM[first_arm]):
         arm, position, rotation = grasp_target(scene, position_base, closing_base, arm)
         parked = scene.targets[arm]
-        scene.gripper_action[arm] = -1.0
+        if preshape_m is None:
+            scene.gripper_action[arm] = -1.0
+        else:
+            scene.preshape(arm, preshape_m)
         error = _move(scene, arm, position + np.array([0.0, 0.0, PRE_GRASP_M]), rotation, steps=30, settle=30)
         if error <= REACH_TOLERANCE_M:
             outcome = _grasp_from_above(scene, arm, position, rotation, before)

@@ -207,6 +207,9 @@ def nearest_symmetric(closing_xy: NDArray[np.float64], current: NDArray[np.float
 FINGER_RANGES = ("robosuite", "joints")
 #: The scene's ranges unless told: Baxter's own span (adopted in ``reports/studies/baxter_span_paired/``).
 DEFAULT_FINGER_RANGES = "joints"
+#: The pads' span (metres between their inner faces; closed, open) under each ranging, as the self-check measures
+#: it (``clients/baxter_sim/selfcheck.py``; a test holds the robot client's gripper JSON to it).
+PAD_SPAN_M = {"robosuite": (0.0134, 0.0596), "joints": (0.0144, 0.0786)}
 
 
 class BaxterScene:
@@ -322,6 +325,7 @@ class BaxterScene:
         (``studies/paired_states.py --b-finger-ranges``); the fingers move to the new range at the next step."""
         if finger_ranges not in FINGER_RANGES:
             raise ValueError(f"finger_ranges must be one of {FINGER_RANGES}, got {finger_ranges!r}")
+        self.finger_ranges_now = finger_ranges
         model = self.env.sim.model
         robot = self.env.robots[0]
         for arm in ("right", "left"):
@@ -489,12 +493,24 @@ class BaxterScene:
         bodies[valid] = np.asarray(sim.model.geom_bodyid)[geom_ids[valid]]
         return bodies
 
-    def execute(self, pose_base, opening_m: float):
-        """Run the grasp at ``pose_base`` (the service's pose in the base frame) and judge it from the simulator;
-        see :func:`clients.baxter_sim.grasping.execute`."""
+    def preshape(self, arm: str, opening_m: float) -> None:
+        """``arm``'s fingers driven to stand ``opening_m`` apart (clipped to the span :data:`PAD_SPAN_M` gives the
+        fingers' ranges), and held there until the gripper is next commanded open or closed. robosuite's Rethink
+        gripper integrates the sign of its action (−1 opens, +1 closes, 0 holds), so it cannot be commanded to a
+        width: its target (``current_action``, linear in the fingers' positions between the closed and open ends
+        of their ranges) is set here directly, as Baxter's electric gripper takes a position command."""
+        closed, wide = PAD_SPAN_M[self.finger_ranges_now]
+        level = float(np.clip(1.0 - 2.0 * (opening_m - closed) / (wide - closed), -1.0, 1.0))
+        self.gripper_models[arm].current_action = np.array([level, -level])
+        self.gripper_action[arm] = 0.0
+
+    def execute(self, pose_base, opening_m: float, preshape_m: float | None = None):
+        """Run the grasp at ``pose_base`` (the service's pose in the base frame) and judge it from the simulator,
+        the fingers opened to ``preshape_m`` before the descent (fully when ``None``); see
+        :func:`clients.baxter_sim.grasping.execute`."""
         from clients.baxter_sim.grasping import execute
 
-        return execute(self, pose_base, opening_m)
+        return execute(self, pose_base, opening_m, preshape_m)
 
     def close(self) -> None:
         self.env.close()
