@@ -49,6 +49,10 @@ def pad_span_m(scene: BaxterScene, arm: str, action: float, steps: int = 60) -> 
     return float(centres - model.geom_size[pads[0]][1] - model.geom_size[pads[1]][1])
 
 
+#: The width (metres) the self-check drives the idle gripper's fingers to.
+PRESHAPE_CHECK_M = 0.04
+
+
 def check(seed: int, finger_ranges: str = DEFAULT_FINGER_RANGES) -> dict[str, object]:
     start = time.perf_counter()
     with BaxterScene(seed, finger_ranges=finger_ranges) as scene:
@@ -80,6 +84,10 @@ def check(seed: int, finger_ranges: str = DEFAULT_FINGER_RANGES) -> dict[str, ob
         switched = {"ranges": other, "open": pad_span_m(scene, idle, -1.0)}
         scene.fingers_use(scene.finger_ranges)
         switched["open_back"] = pad_span_m(scene, idle, -1.0)
+        # The fingers driven to a width (``BaxterScene.preshape``), as a robot opening to its grasp does.
+        scene.preshape(idle, PRESHAPE_CHECK_M)
+        scene.hold(60)
+        preshaped = {"asked": PRESHAPE_CHECK_M, "span": pad_span_m(scene, idle, 0.0, steps=0)}
         return {
             "seed": seed,
             "kind": scene.object_spec.kind,
@@ -96,6 +104,7 @@ def check(seed: int, finger_ranges: str = DEFAULT_FINGER_RANGES) -> dict[str, ob
             "outcome": outcome.to_json(),
             "pad_span_m": span,
             "pad_span_switched_m": switched,
+            "pad_span_preshaped_m": preshaped,
             "build_s": built_s,
             "grasp_s": time.perf_counter() - grasp_start,
         }

@@ -94,6 +94,14 @@ def test_the_fingers_ranges_switch_on_one_scene_and_back(selfcheck: dict) -> Non
     assert switched["open_back"] == pytest.approx(json.loads(SIM_GRIPPER_JOINT_RANGES)["max_opening_m"], abs=0.001)
 
 
+def test_the_fingers_go_to_a_width_they_are_given(selfcheck: dict) -> None:
+    """``BaxterScene.preshape`` (a robot opening to its grasp, not fully): the pads stand the width asked for, to
+    within 2 mm, between the span's ends."""
+    preshaped = selfcheck["pad_span_preshaped_m"]
+    assert preshaped["span"] == pytest.approx(preshaped["asked"], abs=0.002)
+    assert selfcheck["pad_span_m"]["closed"] + 0.01 < preshaped["span"] < selfcheck["pad_span_m"]["open"] - 0.01
+
+
 def test_fingers_as_robosuite_ranges_them_span_what_the_client_says() -> None:
     """``--finger-ranges robosuite`` (the default model's tries were made so): each finger's actuator has the other
     finger's control range, the pads open less than Baxter's electric gripper does (``SIM_GRIPPER``, not the

@@ -178,6 +178,36 @@ def test_the_sim_gripper_follows_the_finger_ranges() -> None:
         sim_gripper("swapped")
 
 
+def test_the_scenes_pad_spans_are_the_grippers_the_client_sends() -> None:
+    """``PAD_SPAN_M`` (what ``BaxterScene.preshape`` maps a width by) is the span of the gripper JSON the client
+    sends under each finger ranging (the self-check measures the latter)."""
+    from app.core.gripper import parse_gripper
+    from clients.baxter_sim.scene import FINGER_RANGES, PAD_SPAN_M
+    from clients.robot_client import sim_gripper
+
+    for ranges in FINGER_RANGES:
+        gripper = parse_gripper(sim_gripper(ranges))
+        assert gripper is not None and PAD_SPAN_M[ranges] == (gripper.min_opening_m, gripper.max_opening_m)
+
+
+def test_the_fingers_preshape_to_the_answers_width_and_a_clearance() -> None:
+    """``preshape_width_m``: the answer's ``checks.width_m`` and the clearance on each side, at most the widest
+    opening; fully open (``None``) without a width or without a clearance."""
+    from clients.grasp_results import GraspResult
+    from clients.robot_client import preshape_width_m
+
+    def result(checks: dict | None) -> GraspResult:
+        body = answer()
+        body["best"] = {**body["best"], "checks": checks}
+        return GraspResult.from_json(body, latency_ms=1.0, request_id=None)
+
+    assert preshape_width_m(result({"width_m": 0.04}), 0.01, 0.0786) == pytest.approx(0.06)
+    assert preshape_width_m(result({"width_m": 0.07}), 0.01, 0.0786) == pytest.approx(0.0786)
+    assert preshape_width_m(result({"width_m": 0.04}), 0.0, 0.0786) is None
+    assert preshape_width_m(result({"width_m": None}), 0.01, 0.0786) is None
+    assert preshape_width_m(result(None), 0.01, 0.0786) is None
+
+
 def test_another_gripper_is_sent_as_given() -> None:
     """``--gripper rethink_electric``: a preset name reaches the service as it is."""
     client, seen = service([(200, answer())])
