@@ -533,8 +533,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--exclude-failed",
-        action="store_true",
-        help="on a table of several objects, send the table's failed grasps as exclude with every later request",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="on a table of several objects, send the table's failed grasps as exclude with every later request "
+        "(default; adopted in reports/studies/exclude_failed_span/, every clutter run before it was made without)",
     )
     args = parser.parse_args(argv)
     clutter = args.objects_per_scene > 1

@@ -2,7 +2,8 @@
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
         (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --b-finger-ranges RANGES |
-         --b-preshape CLEARANCE_M | --self-check) [--b-gripper JSON] [--finger-ranges RANGES] --out OUT.json SEED …
+         --b-preshape CLEARANCE_M | --self-check) [--b-gripper JSON] [--finger-ranges RANGES] [--no-exclude-failed]
+        --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
@@ -11,7 +12,8 @@ attempts, the fingers ranged as ``--finger-ranges`` says (the scene's default un
 span they reach. At each attempt, once A has answered and before its grasp is executed, the simulator's whole state
 is saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their
 actuators' state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the
-same defaults, is asked about the same capture, as the loop asks (its probability floor included; with
+same defaults, is asked about the same capture, as the loop asks (its probability floor, and the table's failed
+grasps as ``exclude``, included; with
 ``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch; with
 ``--b-gripper``, its requests send that gripper instead of the loop's; with ``--b-rerank``, B is the defaults asked
 up to ``--b-answers`` times with its earlier answers as ``exclude``, as ``studies/state_candidates.py`` asks, and
@@ -120,13 +122,15 @@ def run(
     b_answers: int = 5,
     b_finger_ranges: str | None = None,
     b_preshape_m: float | None = None,
+    exclude_failed: bool = True,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
     arm B's requests split touching objects; ``b_gripper``: the gripper they send (``gripper`` the loop's);
     ``b_reranker``: B's answer is
     the best scored of up to ``b_answers``; ``b_finger_ranges``: the fingers' ranges B's grasp is executed with
     (``None``: the scene's own, A's); ``b_preshape_m``: B executes A's answer with the fingers pre-shaped, that
-    clearance a side (see the module docstring)."""
+    clearance a side (see the module docstring); ``exclude_failed``: the loop's, as
+    :func:`clients.baxter_sim.clutter.clear_table` takes it."""
     widest_m = float(json.loads(gripper)["max_opening_m"])
     b_fingers = scene.finger_ranges if b_finger_ranges is None else b_finger_ranges
     policy = PollPolicy()
@@ -134,16 +138,19 @@ def run(
     for seed in seeds:
         states: list[dict[str, Any]] = []
 
-        def try_arm_b(number: int, capture: Any, result: Any, states: list[dict[str, Any]] = states) -> None:
+        def try_arm_b(number: int, capture: Any, result: Any, excluded: list,
+                      states: list[dict[str, Any]] = states) -> None:  # fmt: skip
             saved = SavedState.of(scene)
             state: dict[str, Any] = {"number": number, "on_table": len(scene.on_table())}
             if b is None or b_preshape_m is not None:
                 answer = result
             elif b_reranker is not None:
-                answer = _reranked(scene, b, capture, policy, result, b_reranker, b_answers, state, b_gripper)
+                answer = _reranked(scene, b, capture, policy, result, b_reranker, b_answers, state, b_gripper,
+                                   excluded)  # fmt: skip
             else:
                 answer, _, _, _ = poll(scene, b, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                       gripper=b_gripper, separate_touching=b_separate_touching)  # fmt: skip
+                                       gripper=b_gripper, separate_touching=b_separate_touching,
+                                       exclude=excluded or None)  # fmt: skip
             chosen_a = None if result is None else select(capture, result, "service")
             chosen_b = None if answer is None else select(capture, answer, "service")
             if chosen_b is None:
@@ -169,7 +176,8 @@ def run(
             states.append(state)
 
         table = clutter.clear_table(scene, a, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                    max_attempts=ATTEMPTS, before_grasp=try_arm_b, gripper=gripper)  # fmt: skip
+                                    max_attempts=ATTEMPTS, before_grasp=try_arm_b, gripper=gripper,
+                                    exclude_failed=exclude_failed)  # fmt: skip
         for state, attempt in zip(states, table.attempts, strict=True):
             state["a"] = attempt.cause
             state["a_lift_m"] = attempt.outcome.get("lift_m", 0.0)
@@ -181,14 +189,15 @@ def run(
 
 
 def next_answers(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
-                 answers: int, gripper: str = GRIPPER) -> list[Any]:  # fmt: skip
-    """``first`` and up to ``answers`` − 1 more answers about ``capture``, each asked (sending ``gripper``) with the
-    earlier ones as ``exclude`` and passed by ``policy``'s floor as the loop passes its own (the first refused ends
-    them)."""
+                 answers: int, gripper: str = GRIPPER, excluded: list | tuple = ()) -> list[Any]:  # fmt: skip
+    """``first`` and up to ``answers`` − 1 more answers about ``capture``, each asked (sending ``gripper``) with
+    ``excluded`` (what the loop's own request excluded: the table's failed grasps) and the earlier answers as
+    ``exclude``, and passed by ``policy``'s floor as the loop passes its own (the first refused ends them)."""
     found = [first]
     while len(found) < answers:
+        exclude = [*excluded, *(a.best.rectangle for a in found)]
         answer, _, _, _ = poll(scene, client, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                               exclude=[a.best.rectangle for a in found], gripper=gripper)  # fmt: skip
+                               exclude=exclude, gripper=gripper)  # fmt: skip
         if answer is None:
             break
         found.append(answer)
@@ -197,12 +206,12 @@ def next_answers(scene: BaxterScene, client: GraspClient, capture: Any, policy: 
 
 def _reranked(scene: BaxterScene, client: GraspClient, capture: Any, policy: PollPolicy, first: Any,
               reranker: dict[str, Any], answers: int, state: dict[str, Any],
-              gripper: str = GRIPPER) -> Any:  # fmt: skip
-    """Of :func:`next_answers` (asked sending ``gripper``), the one ``reranker`` scores highest (``None`` when
-    ``first`` is); its rank goes in ``state``."""
+              gripper: str = GRIPPER, excluded: list | tuple = ()) -> Any:  # fmt: skip
+    """Of :func:`next_answers` (asked sending ``gripper`` and ``excluded``), the one ``reranker`` scores highest
+    (``None`` when ``first`` is); its rank goes in ``state``."""
     if first is None:
         return None
-    found = next_answers(scene, client, capture, policy, first, answers, gripper)
+    found = next_answers(scene, client, capture, policy, first, answers, gripper, excluded)
     scores = score(reranker, np.array([answer_row(answer_record(k + 1, a)) for k, a in enumerate(found)]))
     state["b_rank"] = int(np.argmax(scores)) + 1
     return found[state["b_rank"] - 1]
@@ -247,6 +256,9 @@ def main(argv: list[str]) -> None:
                         "what --b-finger-ranges spans)")  # fmt: skip
     parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default=DEFAULT_FINGER_RANGES,
                         help="the fingers' ranges of the loop's (arm A's) grasps")  # fmt: skip
+    parser.add_argument("--exclude-failed", action=argparse.BooleanOptionalAction, default=True,
+                        help="the loop sends its table's failed grasps as exclude (the default; the runs before "
+                        "reports/studies/exclude_failed_span/ were made without)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
     args = parser.parse_args(argv)
@@ -264,7 +276,7 @@ def main(argv: list[str]) -> None:
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS,
                                                 finger_ranges=args.finger_ranges))  # fmt: skip
         tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, gripper, reranker,
-                     args.b_answers, args.b_finger_ranges, args.b_preshape)  # fmt: skip
+                     args.b_answers, args.b_finger_ranges, args.b_preshape, args.exclude_failed)  # fmt: skip
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
@@ -277,6 +289,7 @@ def main(argv: list[str]) -> None:
         b_finger_ranges=args.b_finger_ranges,
         finger_ranges=args.finger_ranges,
         b_preshape=args.b_preshape,
+        exclude_failed=args.exclude_failed,
         self_check=args.self_check,
     )
     states = [{"seed": t["seed"], "states": t["states"]} for t in tables]

@@ -2,7 +2,7 @@
 (issue #32)::
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/state_candidates.py --answers K [--finger-ranges RANGES]
-        --out OUT.json SEED …
+        [--no-exclude-failed] --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/state_candidates.py --report OUT.json [OUT.json …]
 
 The clearing loop is the defaults' (this process's settings), exactly as
@@ -47,23 +47,30 @@ ATTEMPTS = 6
 
 
 def run(
-    scene: BaxterScene, client: GraspClient, seeds: list[int], answers: int, gripper: str = GRIPPER
+    scene: BaxterScene,
+    client: GraspClient,
+    seeds: list[int],
+    answers: int,
+    gripper: str = GRIPPER,
+    exclude_failed: bool = True,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring), ``answers`` answers a state at most, every request sending
-    ``gripper``."""
+    ``gripper``; ``exclude_failed``: the loop's, as :func:`clients.baxter_sim.clutter.clear_table` takes it (the
+    later answers exclude what the loop's request did, too)."""
     policy = PollPolicy()
     tables = []
     for seed in seeds:
         states: list[dict[str, Any]] = []
 
-        def try_next(number: int, capture: Any, result: Any, states: list[dict[str, Any]] = states) -> None:
+        def try_next(number: int, capture: Any, result: Any, excluded: list,
+                     states: list[dict[str, Any]] = states) -> None:  # fmt: skip
             state: dict[str, Any] = {"number": number, "on_table": len(scene.on_table()), "answers": []}
             states.append(state)
             if result is None:
                 return
             state["answers"].append(answer_record(1, result))
             saved = SavedState.of(scene)
-            later = next_answers(scene, client, capture, policy, result, answers, gripper)[1:]
+            later = next_answers(scene, client, capture, policy, result, answers, gripper, excluded)[1:]
             for rank, answer in enumerate(later, start=2):
                 chosen = select(capture, answer, "service")
                 outcome = scene.execute(chosen, chosen.opening_m)
@@ -73,7 +80,8 @@ def run(
                 saved.restore(scene)
 
         table = clutter.clear_table(scene, client, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
-                                    max_attempts=ATTEMPTS, before_grasp=try_next, gripper=gripper)  # fmt: skip
+                                    max_attempts=ATTEMPTS, before_grasp=try_next, gripper=gripper,
+                                    exclude_failed=exclude_failed)  # fmt: skip
         for state, attempt in zip(states, table.attempts, strict=True):
             state["loop"] = attempt.cause
             if state["answers"]:
@@ -120,6 +128,9 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--answers", type=int, default=5, help="answers tried a state at most (the loop's is one)")
     parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default=DEFAULT_FINGER_RANGES,
                         help="the simulated fingers' ranges (the requests send the span they reach)")  # fmt: skip
+    parser.add_argument("--exclude-failed", action=argparse.BooleanOptionalAction, default=True,
+                        help="the loop sends its table's failed grasps as exclude (the default; the committed "
+                        "states were made without)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("seeds", type=int, nargs="+")
     args = parser.parse_args(argv)
@@ -129,7 +140,7 @@ def main(argv: list[str]) -> None:
         client = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS,
                                                 finger_ranges=args.finger_ranges))  # fmt: skip
-        tables = run(scene, client, args.seeds, args.answers, sim_gripper(args.finger_ranges))
+        tables = run(scene, client, args.seeds, args.answers, sim_gripper(args.finger_ranges), args.exclude_failed)
     lines = report(tables)
     print("\n".join(lines))
     summary = clutter.summarise_tables([t["table"] for t in tables], answers=args.answers)

@@ -5,13 +5,13 @@ A **table** is reset to its seed (N objects, each beside another: :mod:`clients.
 no object is left on it or :data:`ATTEMPTS_PER_OBJECT` × N attempts are used, an **attempt**:
 
 1. capture, and ``POST /grasp`` (``max_objects`` = N unless told; polled as a single-object episode is,
-   :func:`clients.robot_client.poll`); with ``exclude_failed``, the request's ``exclude`` holds the rectangles of
-   this table's failed attempts so far (asked again about a table its last try left as it was, the service would
-   answer the grasp that just failed: the robot knows what it tried, the service is stateless), and with
-   ``separate_touching`` the service splits the objects that touch (:mod:`app.core.touching`). Both are off by
-   default: neither cleared its study's bar (``reports/studies/clutter_retry/``; the split with the service's
-   ``GRASP_UNSEEN_VETO``, ``reports/studies/unseen_veto/``). No usable answer after the polls is a
-   ``no_detection`` attempt;
+   :func:`clients.robot_client.poll`); with ``exclude_failed`` (the default, adopted in
+   ``reports/studies/exclude_failed_span/``), the request's ``exclude`` holds the rectangles of this table's failed
+   attempts so far (asked again about a table its last try left as it was, the service would answer the grasp that
+   just failed: the robot knows what it tried, the service is stateless), and with ``separate_touching`` the
+   service splits the objects that touch (:mod:`app.core.touching`; off by default: it did not clear its study's
+   bar, ``reports/studies/clutter_retry/``, nor with the service's ``GRASP_UNSEEN_VETO``,
+   ``reports/studies/unseen_veto/``). No usable answer after the polls is a ``no_detection`` attempt;
 2. execute the service's best pose (``pose_base``) and judge which object, if any, was lifted and held
    (:mod:`clients.baxter_sim.grasping`: a neighbour pushed or knocked over on the way down is a ``collision``);
 3. an object lifted and held is **teleported off the table** once judged (the scene's ``put_aside``), not carried;
@@ -147,15 +147,16 @@ def clear_table(
     max_objects: int | None = None,
     max_attempts: int | None = None,
     separate_touching: bool = False,
-    exclude_failed: bool = False,
+    exclude_failed: bool = True,
     gripper: str = GRIPPER,
-    before_grasp: Callable[[int, Any, Any], None] | None = None,
+    before_grasp: Callable[[int, Any, Any, list], None] | None = None,
 ) -> Table:
     """Reset to ``seed`` and try until the table is empty or ``max_attempts`` (default :data:`ATTEMPTS_PER_OBJECT`
     per object) are used; see the module's docstring. ``out``: where the table's PNG goes; ``separate_touching``
     and ``exclude_failed``: see the module's docstring; ``gripper``: as :func:`clients.robot_client.ask` sends it;
-    ``before_grasp(number, capture, result)``: called at each attempt once the service has answered (``result``
-    ``None`` without a usable answer), before anything is executed (``studies/paired_states.py`` tries another
+    ``before_grasp(number, capture, result, excluded)``: called at each attempt once the service has answered
+    (``result`` ``None`` without a usable answer; ``excluded`` the rectangles the request sent as ``exclude``),
+    before anything is executed (``studies/paired_states.py`` tries another
     service's grasp on the same table state there)."""
     start = time.perf_counter()
     scene.reset(seed)
@@ -168,6 +169,7 @@ def clear_table(
         left = scene.on_table()
         if not left:
             break
+        excluding = list(failed) if exclude_failed else []
         result, capture, polls, waits = poll(
             scene,
             client,
@@ -176,12 +178,12 @@ def clear_table(
             sleep=sleep,
             top_k=top_k,
             max_objects=max_objects or len(specs),
-            exclude=failed if exclude_failed else None,
+            exclude=excluding or None,
             separate_touching=separate_touching,
             gripper=gripper,
         )
         if before_grasp is not None:
-            before_grasp(number, capture, result)
+            before_grasp(number, capture, result, excluding)
         excluded = len(failed) if exclude_failed else 0
         attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=excluded)
         corners = None
@@ -252,7 +254,7 @@ def run_tables(
     top_k: int = 1,
     max_objects: int | None = None,
     separate_touching: bool = False,
-    exclude_failed: bool = False,
+    exclude_failed: bool = True,
     gripper: str = GRIPPER,
 ) -> list[Table]:
     """One table per seed, with a log line per table and per attempt."""

@@ -253,7 +253,7 @@ def test_each_failed_attempt_is_excluded_from_the_later_requests_of_its_table() 
     assert table.cleared
 
 
-def test_a_new_table_starts_with_nothing_excluded_and_by_default_nothing_is() -> None:
+def test_a_new_table_starts_with_nothing_excluded_and_without_the_option_nothing_is() -> None:
     client, seen = service([(200, answer())])
     scene = FakeTable(("can", "box"), [failure("miss", 0), success(0), success(1)])
     clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, exclude_failed=True)
@@ -262,10 +262,10 @@ def test_a_new_table_starts_with_nothing_excluded_and_by_default_nothing_is() ->
     before = len(seen)
     clear_table(scene, client, 1001, PollPolicy(polls=1), sleep=lambda _: None, exclude_failed=True)
     assert _excluded(seen[before]) is None
-    # Without exclude_failed (the default: it did not clear its study's bar) no request excludes anything.
+    # Without exclude_failed (on by default: reports/studies/exclude_failed_span/) no request excludes anything.
     client, seen = service([(200, answer())])
     table = clear_table(FakeTable(("can", "box"), [failure("miss", 0), success(0), success(1)]), client, 1000,
-                        PollPolicy(polls=1), sleep=lambda _: None)  # fmt: skip
+                        PollPolicy(polls=1), sleep=lambda _: None, exclude_failed=False)  # fmt: skip
     assert [_excluded(r) for r in seen] == [None, None, None] and [a.excluded for a in table.attempts] == [0, 0, 0]
 
 
@@ -312,10 +312,11 @@ def test_before_grasp_sees_each_attempts_answer_before_anything_is_executed() ->
     scene = FakeTable(("can", "box"), [failure("slip", 0), success(0), success(1)])
     seen: list[tuple[int, bool, int, int]] = []
 
-    def before_grasp(number: int, capture, result) -> None:
+    def before_grasp(number: int, capture, result, excluded) -> None:
         assert capture[0].shape == (48, 64, 3)
-        seen.append((number, result is None, len(scene.executed), scene.parks))
+        seen.append((number, result is None, len(scene.executed), scene.parks, len(excluded)))
 
     table = clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, before_grasp=before_grasp)
     assert [a.cause for a in table.attempts] == ["no_detection", "slip", "success", "success"]
-    assert seen == [(1, True, 0, 0), (2, False, 0, 0), (3, False, 1, 1), (4, False, 2, 2)]
+    # By default the table's failed grasps are excluded: the slip (attempt 2) is, from attempt 3 on.
+    assert seen == [(1, True, 0, 0, 0), (2, False, 0, 0, 0), (3, False, 1, 1, 1), (4, False, 2, 2, 1)]
