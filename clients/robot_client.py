@@ -78,12 +78,6 @@ SIM_GRIPPER_JOINT_RANGES = (
 SIM_GRIPPER_WITH_HAND = (
     SIM_GRIPPER[:-1] + ', "hand_length_m": 0.104, "hand_width_m": 0.066, "hand_above_tips_m": 0.054}'
 )
-#: What every request sends unless ``--gripper`` says otherwise: the gripper this robot has, its fingers ranged as
-#: :data:`clients.baxter_sim.scene.DEFAULT_FINGER_RANGES` (Baxter's own span, ``reports/studies/baxter_span_paired/``).
-#: The default model's execution stage (v0009) was fitted on tries made with :data:`SIM_GRIPPER`
-#: (``reports/studies/true_span/``): it reads the width as a fraction of the opening.
-GRIPPER = SIM_GRIPPER_JOINT_RANGES if DEFAULT_FINGER_RANGES == "joints" else SIM_GRIPPER
-SELECTIONS = ("robot", "service", "legacy")
 
 
 def sim_gripper(finger_ranges: str) -> str:
@@ -91,6 +85,14 @@ def sim_gripper(finger_ranges: str) -> str:
     if finger_ranges not in FINGER_RANGES:
         raise ValueError(f"finger_ranges must be one of {FINGER_RANGES}, got {finger_ranges!r}")
     return SIM_GRIPPER_JOINT_RANGES if finger_ranges == "joints" else SIM_GRIPPER
+
+
+#: What every request sends unless ``--gripper`` says otherwise: the gripper this robot has, its fingers ranged as
+#: :data:`clients.baxter_sim.scene.DEFAULT_FINGER_RANGES` (Baxter's own span, ``reports/studies/baxter_span_paired/``).
+#: The default model's execution stage (v0009) was fitted on tries made with :data:`SIM_GRIPPER`
+#: (``reports/studies/true_span/``): it reads the width as a fraction of the opening.
+GRIPPER = sim_gripper(DEFAULT_FINGER_RANGES)
+SELECTIONS = ("robot", "service", "legacy")
 
 
 #: Rectangles asked for when the robot chooses: the service's top probabilities on one object differ by a percent

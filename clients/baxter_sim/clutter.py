@@ -184,8 +184,7 @@ def clear_table(
         )
         if before_grasp is not None:
             before_grasp(number, capture, result, excluding)
-        excluded = len(failed) if exclude_failed else 0
-        attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=excluded)
+        attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=len(excluding))
         corners = None
         if result is not None:
             chosen = select(capture, result, "service")

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from clients.baxter_sim.objects import COMPOSITE, ObjectSpec, Piece
-from clients.baxter_sim.scene import FINGER_RANGES
+from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES
 from clients.robot_client import wilson_interval
 
 #: Where (world x, y metres, the table's frame) an object's centre is put: the middle of the scene's reach.
@@ -158,13 +158,17 @@ def summarise(trials: list[dict[str, Any]], frames: list[LabelledFrame]) -> dict
 
 
 def run_trials(
-    dataset: Path, positives: int, negatives: int, seed: int, out: Path | None, finger_ranges: str | None = None
+    dataset: Path,
+    positives: int,
+    negatives: int,
+    seed: int,
+    out: Path | None,
+    finger_ranges: str = DEFAULT_FINGER_RANGES,
 ) -> dict[str, Any]:
-    """Draw and execute the labels (see the module docstring), the fingers ranged as ``finger_ranges`` says (the
-    scene's default unless given); writes ``trials.jsonl`` (as it goes) and ``summary.json`` under ``out``; returns
-    the summary."""
+    """Draw and execute the labels (see the module docstring), the fingers ranged as ``finger_ranges`` says; writes
+    ``trials.jsonl`` (as it goes) and ``summary.json`` under ``out``; returns the summary."""
     from clients.baxter_sim.grasping import MAX_OPENING_M
-    from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, TABLE_TOP_Z, BaxterScene
+    from clients.baxter_sim.scene import TABLE_TOP_Z, BaxterScene
 
     frames = read_frames(dataset)
     if not frames:
@@ -175,7 +179,6 @@ def run_trials(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         log = (out / "trials.jsonl").open("w")
-    finger_ranges = finger_ranges or DEFAULT_FINGER_RANGES
     scene = BaxterScene(seed, finger_ranges=finger_ranges)
     started = time.perf_counter()
     try:
@@ -236,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--finger-ranges",
         choices=FINGER_RANGES,
-        default=None,
+        default=DEFAULT_FINGER_RANGES,
         help="the simulated fingers' ranges (clients/baxter_sim/scene.py; default the scene's, joints); the "
         "committed label trials were made with robosuite's",
     )
