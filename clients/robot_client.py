@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from clients.baxter_sim.objects import MAX_OBJECTS_PER_SCENE
-from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES
+from clients.baxter_sim.scene import ARM_TRACKINGS, DEFAULT_ARM_TRACKING, DEFAULT_FINGER_RANGES, FINGER_RANGES
 from clients.errors import GraspClientError, NoGraspFound, RequestRejected, ServiceUnavailable
 from clients.grasp_client import GraspClient, GraspResult, RetryPolicy
 from clients.grasp_results import Grasp
@@ -534,6 +534,14 @@ def main(argv: list[str] | None = None) -> int:
         "before reports/studies/baxter_span_paired/)",
     )
     parser.add_argument(
+        "--arm-tracking",
+        choices=ARM_TRACKINGS,
+        default=DEFAULT_ARM_TRACKING,
+        help="osc (default): the simulated arms follow their targets by robosuite's controller alone, short of those "
+        "across the table; corrected: an outer loop feeds the grip site's remaining error back into the command "
+        "(reports/studies/arm_tracking/)",
+    )
+    parser.add_argument(
         "--exclude-failed",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -556,7 +564,12 @@ def main(argv: list[str] | None = None) -> int:
 
     with spawned_service() if args.spawn_service else _given(args.service) as url:
         client = GraspClient(url, api_key=args.api_key, timeout=60.0, retry=RetryPolicy(attempts=3))
-        scene = BaxterScene(seeds[0], objects_per_scene=args.objects_per_scene, finger_ranges=args.finger_ranges)
+        scene = BaxterScene(
+            seeds[0],
+            objects_per_scene=args.objects_per_scene,
+            finger_ranges=args.finger_ranges,
+            arm_tracking=args.arm_tracking,
+        )
         try:
             if clutter:
                 tables = run_tables(
@@ -594,6 +607,7 @@ def main(argv: list[str] | None = None) -> int:
         "model": model,
         "gripper": args.gripper,
         "finger_ranges": args.finger_ranges,
+        "arm_tracking": args.arm_tracking,
         "selection": args.selection,
         "top_k": top_k,
         "poll_policy": policy.__dict__,

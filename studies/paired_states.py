@@ -55,7 +55,13 @@ from numpy.typing import NDArray
 from paired_tables import bootstrap_difference  # studies/paired_tables.py, the script's own folder
 
 from clients.baxter_sim import clutter
-from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES, BaxterScene
+from clients.baxter_sim.scene import (
+    ARM_TRACKINGS,
+    DEFAULT_ARM_TRACKING,
+    DEFAULT_FINGER_RANGES,
+    FINGER_RANGES,
+    BaxterScene,
+)
 from clients.grasp_client import GraspClient
 from clients.robot_client import GRIPPER, PollPolicy, poll, preshape_width_m, select, sim_gripper, spawned_service
 
@@ -85,7 +91,12 @@ class SavedState:
         data = np.empty(mujoco.mj_stateSize(model, INTEGRATION_STATE))
         mujoco.mj_getState(model, live, data, INTEGRATION_STATE)
         python = copy.deepcopy(
-            {"targets": scene.targets, "gripper_action": scene.gripper_action, "aside": scene.put_aside_indices}
+            {
+                "targets": scene.targets,
+                "gripper_action": scene.gripper_action,
+                "aside": scene.put_aside_indices,
+                "tracking_offsets": scene.tracking_offsets,
+            }
         )
         grippers = {arm: np.copy(g.current_action) for arm, g in scene.gripper_models.items()}
         return cls(data, python, grippers, int(scene.env.timestep))
@@ -96,6 +107,7 @@ class SavedState:
         scene.targets = copy.deepcopy(self.python["targets"])
         scene.gripper_action = copy.deepcopy(self.python["gripper_action"])
         scene.put_aside_indices = list(self.python["aside"])
+        scene.tracking_offsets = copy.deepcopy(self.python["tracking_offsets"])
         for arm, action in self.grippers.items():
             scene.gripper_models[arm].current_action = np.copy(action)
         scene.env.timestep = self.timestep
@@ -123,6 +135,7 @@ def run(
     b_finger_ranges: str | None = None,
     b_preshape_m: float | None = None,
     exclude_failed: bool = True,
+    b_arm_tracking: str | None = None,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
     arm B's requests split touching objects; ``b_gripper``: the gripper they send (``gripper`` the loop's);
@@ -130,9 +143,12 @@ def run(
     the best scored of up to ``b_answers``; ``b_finger_ranges``: the fingers' ranges B's grasp is executed with
     (``None``: the scene's own, A's); ``b_preshape_m``: B executes A's answer with the fingers pre-shaped, that
     clearance a side (see the module docstring); ``exclude_failed``: the loop's, as
-    :func:`clients.baxter_sim.clutter.clear_table` takes it."""
+    :func:`clients.baxter_sim.clutter.clear_table` takes it; ``b_arm_tracking``: how the arms follow their targets
+    in B's grasp (``None``: the scene's own, A's)."""
     widest_m = float(json.loads(gripper)["max_opening_m"])
     b_fingers = scene.finger_ranges if b_finger_ranges is None else b_finger_ranges
+    a_tracking = scene.arm_tracking
+    b_tracking = a_tracking if b_arm_tracking is None else b_arm_tracking
     policy = PollPolicy()
     tables = []
     for seed in seeds:
@@ -159,12 +175,14 @@ def run(
                 b is not None
                 and chosen_a is not None
                 and b_fingers == scene.finger_ranges
+                and b_tracking == a_tracking
                 and b_preshape_m is None
                 and _same_grasp(chosen_a, chosen_b)
             ):
                 state["b"] = "same"
             else:
                 scene.fingers_use(b_fingers)
+                scene.arm_tracking = b_tracking
                 preshape = None if b_preshape_m is None else preshape_width_m(answer, b_preshape_m, widest_m)
                 outcome = scene.execute(chosen_b, chosen_b.opening_m, preshape)
                 if preshape is not None:
@@ -173,6 +191,7 @@ def run(
                 state["b_checks"] = dict(answer.best.checks or {})
             saved.restore(scene)
             scene.fingers_use(scene.finger_ranges)
+            scene.arm_tracking = a_tracking
             states.append(state)
 
         table = clutter.clear_table(scene, a, seed, policy, sleep=lambda _: None, max_objects=OBJECTS,
@@ -250,12 +269,16 @@ def main(argv: list[str]) -> None:
     arm.add_argument("--b-finger-ranges", choices=FINGER_RANGES, help="the fingers' ranges of arm B's grasps")
     arm.add_argument("--b-preshape", type=float, metavar="CLEARANCE_M", help="arm B: A's answer, the fingers "
                      "opened to its width and this clearance a side")  # fmt: skip
+    arm.add_argument("--b-arm-tracking", choices=ARM_TRACKINGS, help="how the arms follow their targets in arm B's "
+                     "grasps")  # fmt: skip
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
     parser.add_argument("--b-answers", type=int, default=5, help="with --b-rerank: answers asked for at most")
     parser.add_argument("--b-gripper", metavar="JSON", help="the gripper arm B's requests send (default: A's, or "
                         "what --b-finger-ranges spans)")  # fmt: skip
     parser.add_argument("--finger-ranges", choices=FINGER_RANGES, default=DEFAULT_FINGER_RANGES,
                         help="the fingers' ranges of the loop's (arm A's) grasps")  # fmt: skip
+    parser.add_argument("--arm-tracking", choices=ARM_TRACKINGS, default=DEFAULT_ARM_TRACKING,
+                        help="how the arms follow their targets in the loop's (arm A's) grasps")  # fmt: skip
     parser.add_argument("--exclude-failed", action=argparse.BooleanOptionalAction, default=True,
                         help="the loop sends its table's failed grasps as exclude (the default; the runs before "
                         "reports/studies/exclude_failed_span/ were made without)")  # fmt: skip
@@ -269,14 +292,17 @@ def main(argv: list[str]) -> None:
         a = GraspClient(stack.enter_context(spawned_service()), timeout=60.0)
         b = None
         reranker = None if args.b_rerank is None else json.loads(args.b_rerank.read_text())
-        if reranker is not None or args.b_finger_ranges is not None or args.b_preshape is not None:
+        same_service = (args.b_finger_ranges, args.b_preshape, args.b_arm_tracking)
+        if reranker is not None or any(value is not None for value in same_service):
             b = a  # the defaults' own service: the requests (and the fingers) differ, not the settings
         elif not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
         scene = stack.enter_context(BaxterScene(args.seeds[0], objects_per_scene=OBJECTS,
-                                                finger_ranges=args.finger_ranges))  # fmt: skip
+                                                finger_ranges=args.finger_ranges,
+                                                arm_tracking=args.arm_tracking))  # fmt: skip
         tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, gripper, reranker,
-                     args.b_answers, args.b_finger_ranges, args.b_preshape, args.exclude_failed)  # fmt: skip
+                     args.b_answers, args.b_finger_ranges, args.b_preshape, args.exclude_failed,
+                     args.b_arm_tracking)  # fmt: skip
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
@@ -289,6 +315,8 @@ def main(argv: list[str]) -> None:
         b_finger_ranges=args.b_finger_ranges,
         finger_ranges=args.finger_ranges,
         b_preshape=args.b_preshape,
+        b_arm_tracking=args.b_arm_tracking,
+        arm_tracking=args.arm_tracking,
         exclude_failed=args.exclude_failed,
         self_check=args.self_check,
     )

@@ -64,6 +64,15 @@ PUSH_TOLERANCE_M = 0.02
 KNOCKED_OVER_DEG = 30.0
 MAX_OPENING_M = 0.079
 OTHER_ARM = {"right": "left", "left": "right"}
+#: The scene's ``arm_tracking`` ``"corrected"`` (:data:`clients.baxter_sim.scene.ARM_TRACKINGS`): every this many
+#: steps of a move's settle, the commanded target is moved by the grip site's remaining error (an outer, integral
+#: loop around robosuite's OSC, which has none and settles short of targets across the table:
+#: ``reports/studies/arm_tracking/``).
+CORRECT_EVERY_STEPS = 15
+#: A corrected move settles for at least this many steps (it stops early once within a quarter of the tolerance).
+CORRECTED_SETTLE_STEPS = 75
+#: The correction's bound (metres, each axis of the command's offset from the target).
+MAX_CORRECTION_M = 0.10
 
 
 @dataclass
@@ -189,20 +198,41 @@ def grasp_target(scene, position_base: NDArray[np.float64], closing_base: NDArra
     return arm, position, nearest_symmetric(closing[:2], current)
 
 
-def _move(scene, arm, position, rotation, steps: int, settle: int, watch=None) -> float:
+def _move(scene, arm, position, rotation, steps: int, settle: int, watch=None, correct: str = "none") -> float:
     """Interpolate the ``arm``'s target to ``position`` over ``steps`` control steps, then hold up to ``settle``
-    more until within tolerance; calls ``watch()`` after each step; returns the final position error (metres)."""
+    more until within tolerance; calls ``watch()`` after each step; returns the final position error (metres).
+
+    With the scene's ``arm_tracking`` ``"corrected"``, the command is the target plus the arm's offset
+    (``scene.tracking_offsets``, carried from move to move), and ``correct`` says how the settle updates it:
+    ``"full"`` by the whole error (the pre-grasp, in free air), ``"lateral"`` by its horizontal part only (the
+    descent, where the fingers may land on something: pushing down harder would press into it), ``"carry"`` not at
+    all (the lift and the rise after it, whose settles stay as short as they are), ``"none"`` not at all, the offset
+    dropped (the moves back to the park, which need no precision). Otherwise (``"osc"``) the command is the target,
+    and ``correct`` is ignored."""
+    corrected = getattr(scene, "arm_tracking", "osc") == "corrected"
+    offset = scene.tracking_offsets[arm] if corrected else np.zeros(3)
     start, _ = scene.eef_pose(arm)
-    start_target = scene.targets[arm][0]
+    start_target = scene.targets[arm][0] - offset
+    if corrected and correct == "none":
+        offset = scene.tracking_offsets[arm] = np.zeros(3)
     origin = start_target if np.linalg.norm(start_target - start) < REACH_TOLERANCE_M else start
     for k in range(1, steps + 1):
-        scene.targets[arm] = (origin + (position - origin) * (k / steps), rotation)
+        scene.targets[arm] = (origin + (position - origin) * (k / steps) + offset, rotation)
         scene.step()
         if watch is not None:
             watch()
-    for _ in range(settle):
-        if np.linalg.norm(scene.eef_pose(arm)[0] - position) < REACH_TOLERANCE_M / 4:
+    updating = corrected and correct in ("full", "lateral")
+    if updating:
+        settle = max(settle, CORRECTED_SETTLE_STEPS)
+    for count in range(1, settle + 1):
+        error = position - scene.eef_pose(arm)[0]
+        if np.linalg.norm(error) < REACH_TOLERANCE_M / 4:
             break
+        if updating and count % CORRECT_EVERY_STEPS == 0:
+            step = error if correct == "full" else np.array([error[0], error[1], 0.0])
+            offset = np.clip(offset + step, -MAX_CORRECTION_M, MAX_CORRECTION_M)
+            scene.tracking_offsets[arm] = offset
+            scene.targets[arm] = (position + offset, rotation)
         scene.step()
         if watch is not None:
             watch()
@@ -233,7 +263,9 @@ def execute(scene, pose_base, opening_m: float, preshape_m: float | None = None)
             scene.gripper_action[arm] = -1.0
         else:
             scene.preshape(arm, preshape_m)
-        error = _move(scene, arm, position + np.array([0.0, 0.0, PRE_GRASP_M]), rotation, steps=30, settle=30)
+        error = _move(
+            scene, arm, position + np.array([0.0, 0.0, PRE_GRASP_M]), rotation, steps=30, settle=30, correct="full"
+        )
         if error <= REACH_TOLERANCE_M:
             outcome = _grasp_from_above(scene, arm, position, rotation, before)
             if misses:
@@ -262,7 +294,7 @@ def _grasp_from_above(scene, arm: str, position, rotation, before: _Before) -> O
         if env.check_contact(gripper, table_geoms):
             touched_table.append(True)
 
-    error = _move(scene, arm, position, rotation, steps=20, settle=60, watch=watch)
+    error = _move(scene, arm, position, rotation, steps=20, settle=60, watch=watch, correct="lateral")
     outcome.reach_error_m = float(error)
     aimed = before.aimed
     pushed = float(np.linalg.norm((_positions(scene, before)[aimed] - before.positions[aimed])[:2]))
@@ -284,7 +316,9 @@ def _grasp_from_above(scene, arm: str, position, rotation, before: _Before) -> O
     scene.hold(int(CLOSE_STEPS))
     held = [between_fingers(env, gripper, model) for model in before.models]
     outcome.grasped_after_close = any(held)
-    _move(scene, arm, position + np.array([0.0, 0.0, LIFT_M]), rotation, steps=int(LIFT_STEPS), settle=10)
+    _move(
+        scene, arm, position + np.array([0.0, 0.0, LIFT_M]), rotation, steps=int(LIFT_STEPS), settle=10, correct="carry"
+    )
     scene.hold(20)
     rises = _positions(scene, before)[:, 2] - before.positions[:, 2]
     between = [between_fingers(env, gripper, model) for model in before.models]
@@ -331,5 +365,5 @@ def retreat(scene) -> None:
             continue
         rotation = scene.targets[arm][1]
         above = np.array([position[0], position[1], max(position[2], RETREAT_Z)])
-        _move(scene, arm, above, rotation, steps=15, settle=10)
+        _move(scene, arm, above, rotation, steps=15, settle=10, correct="carry")
         _move(scene, arm, park_position, park_rotation, steps=30, settle=30)

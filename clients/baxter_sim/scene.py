@@ -210,6 +210,15 @@ DEFAULT_FINGER_RANGES = "joints"
 #: The pads' span (metres between their inner faces; closed, open) under each ranging, as the self-check measures
 #: it (``clients/baxter_sim/selfcheck.py``; a test holds the robot client's gripper JSON to it).
 PAD_SPAN_M = {"robosuite": (0.0134, 0.0596), "joints": (0.0144, 0.0786)}
+#: How an arm follows its target: ``osc``, robosuite's operational-space controller alone (it has no integral
+#: action: its null-space posture and the arm's load leave a steady error that grows across the table, so a grasp
+#: there lands off its target or stalls short of its pre-grasp, the simulator of every run reported before
+#: ``reports/studies/arm_tracking/``), or ``corrected``, with an outer loop that moves the command by the grip site's
+#: remaining error while a move settles (:func:`clients.baxter_sim.grasping._move`), as a position-controlled arm
+#: reaches its target.
+ARM_TRACKINGS = ("osc", "corrected")
+#: The scene's tracking unless told.
+DEFAULT_ARM_TRACKING = "osc"
 
 
 class BaxterScene:
@@ -231,6 +240,7 @@ class BaxterScene:
         width: int = IMAGE_WIDTH,
         height: int = IMAGE_HEIGHT,
         finger_ranges: str = DEFAULT_FINGER_RANGES,
+        arm_tracking: str = DEFAULT_ARM_TRACKING,
     ) -> None:
         from robosuite.controllers import load_composite_controller_config
 
@@ -239,6 +249,10 @@ class BaxterScene:
         if finger_ranges not in FINGER_RANGES:
             raise ValueError(f"finger_ranges must be one of {FINGER_RANGES}, got {finger_ranges!r}")
         self.finger_ranges = finger_ranges
+        if arm_tracking not in ARM_TRACKINGS:
+            raise ValueError(f"arm_tracking must be one of {ARM_TRACKINGS}, got {arm_tracking!r}")
+        #: How the arms follow their targets (:data:`ARM_TRACKINGS`); a study may switch it between grasps.
+        self.arm_tracking = arm_tracking
 
         config = load_composite_controller_config(robot="Baxter")
         for arm in ("right", "left"):
@@ -311,6 +325,8 @@ class BaxterScene:
             robot.composite_controller.part_controllers[arm].update_initial_joints(ready)
         self.targets = {arm: self.eef_pose(arm) for arm in ("right", "left")}
         self.parked = dict(self.targets)
+        #: Each arm's command offset from its target (metres, world), kept by a ``corrected`` tracking.
+        self.tracking_offsets = {arm: np.zeros(3) for arm in ("right", "left")}
         self.gripper_action = {"right": -1.0, "left": -1.0}
         self.hold(10)  # the object settles on the table
         self.last_capture: Capture | None = None

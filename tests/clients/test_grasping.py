@@ -7,6 +7,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from clients.baxter_sim import grasping
 from clients.baxter_sim.grasping import (
@@ -44,8 +45,10 @@ class FakeScene:
     """Each arm's grip site moves straight to its target, clamped to ``reach_z[arm]`` from above: an arm with a
     floor higher than the pre-grasp stalls there. A closed gripper within 3 cm of the object holds it."""
 
-    def __init__(self, reach_z: dict[str, float]) -> None:
+    def __init__(self, reach_z: dict[str, float], lag_m: np.ndarray | None = None) -> None:
         self.reach_z = reach_z
+        #: How far (world metres) each grip site settles short of its target: a controller's steady error.
+        self.lag_m = np.zeros(3) if lag_m is None else np.asarray(lag_m, dtype=float)
         rest = {"right": np.array([0.0, -0.5, 1.1]), "left": np.array([0.0, 0.5, 1.1])}
         self.sites = {arm: position.copy() for arm, position in rest.items()}
         self.targets = {arm: (position.copy(), np.eye(3)) for arm, position in rest.items()}
@@ -73,7 +76,8 @@ class FakeScene:
     def step(self) -> None:
         self.env.timestep += 1
         for arm, (target, _) in self.targets.items():
-            self.sites[arm] = np.array([target[0], target[1], max(target[2], self.reach_z[arm])])
+            site = target - self.lag_m
+            self.sites[arm] = np.array([site[0], site[1], max(site[2], self.reach_z[arm])])
             self.visits.append((arm, self.sites[arm].copy()))
             near = np.linalg.norm(self.sites[arm][:2] - self.object_world[:2]) < 0.03
             if self.gripper_action[arm] > 0 and near and self.sites[arm][2] < OBJECT_WORLD[2] + 0.05:
@@ -132,3 +136,42 @@ def test_unreachable_when_neither_arm_reaches(monkeypatch) -> None:
     assert outcome.cause == "unreachable"
     assert outcome.detail == "the left arm's pre-grasp missed by 4.0 cm; the right arm's pre-grasp missed by 4.0 cm"
     assert outcome.arm == "left"
+
+
+#: A steady error past the reach tolerance (2 cm): the grip site settles 2 cm short in x and 1.5 cm in z.
+LAG_M = np.array([0.02, 0.0, 0.015])
+
+
+def test_a_steady_error_past_the_tolerance_leaves_both_arms_short_of_the_pre_grasp(monkeypatch) -> None:
+    patched(monkeypatch)
+    outcome = execute(FakeScene({"right": 0.0, "left": 0.0}, lag_m=LAG_M), pose(), 0.05)
+    assert outcome.cause == "unreachable"
+    assert outcome.detail == "the left arm's pre-grasp missed by 2.5 cm; the right arm's pre-grasp missed by 2.5 cm"
+
+
+def test_a_corrected_tracking_feeds_the_error_back_and_reaches(monkeypatch) -> None:
+    """``arm_tracking`` "corrected": the pre-grasp's settle moves the command by the whole error, the descent's
+    sideways only (so the grasp ends the z lag short of its depth, less than the tolerance), the lift carries the
+    offset, and the move back to the park drops it."""
+    patched(monkeypatch)
+    scene = FakeScene({"right": 0.0, "left": 0.0}, lag_m=LAG_M)
+    scene.arm_tracking = "corrected"
+    scene.tracking_offsets = {"right": np.zeros(3), "left": np.zeros(3)}
+    outcome = execute(scene, pose(), 0.05)
+    assert outcome.cause == "success", outcome.detail
+    assert outcome.arm == "left"
+    # The descent kept the pre-grasp's z offset and corrected x: the grasp's own error is what is left of the lag.
+    assert outcome.reach_error_m < grasping.REACH_TOLERANCE_M / 4
+    assert np.allclose(scene.tracking_offsets["left"], LAG_M)
+    assert np.allclose(scene.tracking_offsets["right"], 0.0)  # the right arm never moved
+    grasping._move(scene, "left", scene.rest["left"], np.eye(3), steps=5, settle=0)  # back to the park
+    assert np.allclose(scene.tracking_offsets["left"], 0.0)
+    assert np.allclose(scene.sites["left"], scene.rest["left"] - LAG_M)
+
+
+def test_the_osc_tracking_ignores_the_correction_asked_for(monkeypatch) -> None:
+    scene = FakeScene({"right": 0.0, "left": 0.0}, lag_m=LAG_M)
+    target = np.array([0.05, 0.3, 1.0])
+    error = grasping._move(scene, "left", target, np.eye(3), steps=5, settle=40, correct="full")
+    assert error == pytest.approx(np.linalg.norm(LAG_M))
+    assert np.allclose(scene.targets["left"][0], target)
