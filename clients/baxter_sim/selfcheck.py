@@ -1,7 +1,8 @@
 """What the tests check in the sim's venv: ``python -m clients.baxter_sim.selfcheck --seed N`` prints one JSON
 object with the camera's facts (the object's world position projected into the frame against its segmentation
-mask, the table's depth, the base frame) and one grasp executed at the object's true pose (no service: it tests
-the execution, not the detector)."""
+mask, the table's depth, the base frame), one grasp executed at the object's true pose (no service: it tests
+the execution, not the detector), the fingers' spans, and how near each arm tracking brings the idle arm to a
+target across the table."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, FINGER_RANGES, TABLE_TOP_Z, BaxterScene
+from clients.baxter_sim.scene import ARM_TRACKINGS, DEFAULT_FINGER_RANGES, FINGER_RANGES, TABLE_TOP_Z, BaxterScene
 
 
 def project(scene: BaxterScene, capture, point_world) -> tuple[float, float]:
@@ -51,6 +52,27 @@ def pad_span_m(scene: BaxterScene, arm: str, action: float, steps: int = 60) -> 
 
 #: The width (metres) the self-check drives the idle gripper's fingers to.
 PRESHAPE_CHECK_M = 0.04
+#: A target (world metres) across the table near its midline, where robosuite's OSC alone settles short of it by
+#: more than the execution's reach tolerance (``studies/arm_tracking_probe.py``).
+FAR_TARGET_WORLD = np.array([0.12, 0.0, 0.98])
+
+
+def far_reach_errors_m(scene: BaxterScene, arm: str) -> dict[str, float]:
+    """How far (metres) ``arm``'s grip site ends from :data:`FAR_TARGET_WORLD` under each tracking
+    (:data:`~clients.baxter_sim.scene.ARM_TRACKINGS`), moved there as a pre-grasp is, pointing down, and back to
+    its park after each; the scene's own tracking is restored."""
+    from clients.baxter_sim.grasping import _move, nearest_symmetric
+
+    own = scene.arm_tracking
+    park_position, park_rotation = scene.parked[arm]
+    errors = {}
+    for tracking in ARM_TRACKINGS:
+        scene.arm_tracking = tracking
+        rotation = nearest_symmetric(np.array([1.0, 0.0]), scene.eef_pose(arm)[1])
+        errors[tracking] = _move(scene, arm, FAR_TARGET_WORLD, rotation, steps=30, settle=30, correct="full")
+        _move(scene, arm, park_position, park_rotation, steps=30, settle=30)
+    scene.arm_tracking = own
+    return errors
 
 
 def check(seed: int, finger_ranges: str = DEFAULT_FINGER_RANGES) -> dict[str, object]:
@@ -88,6 +110,7 @@ def check(seed: int, finger_ranges: str = DEFAULT_FINGER_RANGES) -> dict[str, ob
         scene.preshape(idle, PRESHAPE_CHECK_M)
         scene.hold(60)
         preshaped = {"asked": PRESHAPE_CHECK_M, "span": pad_span_m(scene, idle, 0.0, steps=0)}
+        far_reach = far_reach_errors_m(scene, idle)
         return {
             "seed": seed,
             "kind": scene.object_spec.kind,
@@ -105,6 +128,7 @@ def check(seed: int, finger_ranges: str = DEFAULT_FINGER_RANGES) -> dict[str, ob
             "pad_span_m": span,
             "pad_span_switched_m": switched,
             "pad_span_preshaped_m": preshaped,
+            "far_reach_error_m": far_reach,
             "build_s": built_s,
             "grasp_s": time.perf_counter() - grasp_start,
         }

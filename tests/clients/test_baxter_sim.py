@@ -102,6 +102,15 @@ def test_the_fingers_go_to_a_width_they_are_given(selfcheck: dict) -> None:
     assert selfcheck["pad_span_m"]["closed"] + 0.01 < preshaped["span"] < selfcheck["pad_span_m"]["open"] - 0.01
 
 
+def test_the_corrected_tracking_reaches_a_target_robosuites_controller_alone_stops_short_of(selfcheck: dict) -> None:
+    """``--arm-tracking corrected`` (``reports/studies/arm_tracking/``): across the table near its midline the OSC
+    alone settles more than a centimetre short of a pre-grasp; with the outer loop the grip site ends within the
+    settle's stop (5 mm)."""
+    errors = selfcheck["far_reach_error_m"]
+    assert errors["osc"] > 0.01
+    assert errors["corrected"] < 0.005
+
+
 def test_fingers_as_robosuite_ranges_them_span_what_the_client_says() -> None:
     """``--finger-ranges robosuite`` (the default model's tries were made so): each finger's actuator has the other
     finger's control range, the pads open less than Baxter's electric gripper does (``SIM_GRIPPER``, not the
