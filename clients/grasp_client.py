@@ -196,14 +196,16 @@ class GraspClient:
         roi: Sequence[int] | None = None,
         exclude: Sequence[Sequence[float]] | None = None,
         separate_touching: bool = False,
+        avoid: Sequence[Sequence[float]] | None = None,
     ) -> GraspResult:
         """The best grasp for one frame: ``rgb`` uint8 (H, W, 3); ``depth_m`` camera z in metres (H, W), NaN or 0
         where unknown; ``intrinsics`` (fx, fy, cx, cy) pixels; ``camera_to_base`` the 4 × 4 transform from the camera
         optical frame to the robot's base; ``gripper`` a preset name or ``{max_opening_m, plate_width_m, …}``;
         ``exclude`` rectangles ``(x, y, angle_rad, opening_px, jaw_px)`` the service must not answer again (grasps
         already tried: :attr:`Grasp.rectangle`); ``separate_touching`` asks the service to split objects that touch
-        (a cluttered table). Raises :class:`NoGraspFound` when the service sees nothing to grasp
-        (or nothing but excluded grasps)."""
+        (a cluttered table); ``avoid`` discs ``(x, y, radius_px)`` whose grasps the service answers only when
+        nothing executable lies outside them (the answer's ``avoid`` says which it did). Raises
+        :class:`NoGraspFound` when the service sees nothing to grasp (or nothing but excluded grasps)."""
         files = {"rgb": ("rgb.png", _png(rgb), "image/png")}
         data: dict[str, str] = {"top_k": str(top_k), "depth_kind": "z"}
         if depth_m is not None:
@@ -220,6 +222,8 @@ class GraspClient:
             data["exclude"] = json.dumps([[float(v) for v in rectangle] for rectangle in exclude])
         if separate_touching:
             data["separate_touching"] = "true"
+        if avoid:
+            data["avoid"] = json.dumps([[float(v) for v in disc] for disc in avoid])
         optional = {"max_objects": max_objects, "angle_step_deg": angle_step_deg, "approach": approach}
         data.update({k: str(v) for k, v in optional.items() if v is not None})
         start = time.perf_counter()

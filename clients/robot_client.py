@@ -179,10 +179,11 @@ def ask(
     exclude: Sequence[Sequence[float]] | None = None,
     separate_touching: bool = False,
     gripper: str = GRIPPER,
+    avoid: Sequence[Sequence[float]] | None = None,
 ) -> GraspResult:
     """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most), ``exclude`` (rectangles not
-    to answer again) and ``separate_touching`` (split objects that touch) are sent only when given; ``gripper``: a
-    preset name or the JSON the service reads (``--gripper``)."""
+    to answer again), ``separate_touching`` (split objects that touch) and ``avoid`` (discs to grasp last) are sent
+    only when given; ``gripper``: a preset name or the JSON the service reads (``--gripper``)."""
     rgb, depth_m, intrinsics, camera_to_base = capture
     return client.grasp(
         rgb,
@@ -194,6 +195,7 @@ def ask(
         max_objects=max_objects,
         exclude=exclude,
         separate_touching=separate_touching,
+        avoid=avoid,
     )
 
 
@@ -209,16 +211,17 @@ def poll(
     exclude: Sequence[Sequence[float]] | None = None,
     separate_touching: bool = False,
     gripper: str = GRIPPER,
+    avoid: Sequence[Sequence[float]] | None = None,
 ) -> tuple[GraspResult | None, Any, int, list[str]]:
     """Ask the service about ``capture`` until it gives a usable grasp or ``policy``'s polls run out, capturing
     anew before each later poll; returns ``(result or None, the capture it answered, polls, why each poll
-    waited)``. ``exclude``, ``separate_touching`` and ``gripper``: as :func:`ask` sends them."""
+    waited)``. ``exclude``, ``separate_touching``, ``gripper`` and ``avoid``: as :func:`ask` sends them."""
     waits: list[str] = []
     polls = 0
     for attempt in range(policy.polls):
         polls = attempt + 1
         try:
-            answer = ask(client, capture, top_k, max_objects, exclude, separate_touching, gripper)
+            answer = ask(client, capture, top_k, max_objects, exclude, separate_touching, gripper, avoid)
         except ServiceUnavailable as error:
             waits.append(f"service unavailable ({error})")
         except NoGraspFound:
@@ -534,6 +537,13 @@ def main(argv: list[str] | None = None) -> int:
         "before reports/studies/baxter_span_paired/)",
     )
     parser.add_argument(
+        "--avoid-failed",
+        action="store_true",
+        help="on a table of several objects, also send a disc around each of the table's failed grasps as avoid "
+        "(the gripper's half opening wide), so that the service answers the other objects first "
+        "(reports/studies/avoid_failed/)",
+    )
+    parser.add_argument(
         "--arm-tracking",
         choices=ARM_TRACKINGS,
         default=DEFAULT_ARM_TRACKING,
@@ -581,6 +591,7 @@ def main(argv: list[str] | None = None) -> int:
                     top_k=top_k,
                     separate_touching=separate,
                     exclude_failed=args.exclude_failed,
+                    avoid_failed=args.avoid_failed,
                     gripper=args.gripper,
                 )
             else:
@@ -613,6 +624,7 @@ def main(argv: list[str] | None = None) -> int:
         "poll_policy": policy.__dict__,
         "separate_touching": separate,
         "exclude_failed": args.exclude_failed,
+        "avoid_failed": args.avoid_failed,
     }
     if clutter:
         n = args.objects_per_scene

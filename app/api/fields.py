@@ -168,3 +168,50 @@ def parse_exclude(text: str | None, shape: tuple[int, int]) -> NDArray[np.float6
         if not (0 < opening <= diagonal and 0 < jaw <= diagonal):
             raise RequestFieldError(f"exclude: rectangle {k}'s sizes must be in (0, {diagonal:.0f}] px")
     return rectangles
+
+
+#: The most discs ``avoid`` takes, and its longest text, characters.
+MAX_AVOIDED = 50
+MAX_AVOID_TEXT = 50 * MAX_AVOIDED
+
+
+def parse_avoid(text: str | None, shape: tuple[int, int]) -> NDArray[np.float64] | None:
+    """Discs whose grasps are answered last (places a robot failed at), (n, 3): ``x, y, radius_px`` (frame pixels),
+    comma- or space-separated in groups of three or a JSON list of three-number lists; at most :data:`MAX_AVOIDED`;
+    each centre inside an image of ``shape``, each radius positive and at most its diagonal."""
+    if text is None or not text.strip():
+        return None
+    text = text.strip()
+    if len(text) > MAX_AVOID_TEXT:
+        raise RequestFieldError(f"avoid: {len(text)} characters; at most {MAX_AVOID_TEXT}")
+    if text.startswith("["):
+        try:
+            rows = json.loads(
+                text,
+                parse_float=lambda t: _token(t, "avoid"),
+                parse_int=lambda t: _token(t, "avoid"),
+                parse_constant=lambda t: _token(t, "avoid"),
+            )
+        except (ValueError, RecursionError) as error:
+            if isinstance(error, RequestFieldError):
+                raise
+            raise RequestFieldError(f"avoid: cannot read {text[:80]!r} as JSON numbers") from None
+        nested = isinstance(rows, list) and all(isinstance(row, list) for row in rows)
+        if not nested or not all(len(row) == 3 and all(isinstance(v, float) for v in row) for row in rows):
+            raise RequestFieldError("avoid: a JSON list here must hold lists of three numbers")
+        values = [v for row in rows for v in row]
+    else:
+        values = [_token(t, "avoid") for t in re.split(r"[,\s]+", text) if t]
+    if not values or len(values) % 3:
+        raise RequestFieldError(f"avoid: needs groups of three numbers (x, y, radius_px), got {len(values)}")
+    discs = np.reshape(np.asarray(values, dtype=np.float64), (-1, 3))
+    if len(discs) > MAX_AVOIDED:
+        raise RequestFieldError(f"avoid: {len(discs)} discs; at most {MAX_AVOIDED}")
+    h, w = shape
+    diagonal = float(np.hypot(h, w))
+    for k, (x, y, radius) in enumerate(discs):
+        if not (0 <= x <= w and 0 <= y <= h):
+            raise RequestFieldError(f"avoid: disc {k}'s centre ({x:g}, {y:g}) lies outside the {w}x{h} image")
+        if not 0 < radius <= diagonal:
+            raise RequestFieldError(f"avoid: disc {k}'s radius must be in (0, {diagonal:.0f}] px")
+    return discs

@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from app.core.detection import TouchingSplit
+from app.core.detection import AvoidOutcome, TouchingSplit
 from app.store import MODEL_NAME_PATTERN
 
 
@@ -252,6 +252,12 @@ class GraspResponse(BaseModel):
         "past_reach and past_reach_unused the same, for a best grasp whose object reached past the edge "
         "checks' reach on both sides (GRASP_SPLIT_WHEN_PAST_REACH).",
         examples=["none"],
+    )
+    avoid: AvoidOutcome | None = Field(
+        default=None,
+        description="What the request's avoid discs did: null when it sent none; applied (no grasp centred in "
+        "them was answered); dropped (nothing executable lay outside them: the answer is the one without them).",
+        examples=[None],
     )
     objects: list[ObjectOut] = Field(
         default_factory=list, description="Every object searched (at most max_objects), the primary first."

@@ -25,6 +25,8 @@ from app.core.sizes import SizePlan
 
 #: Why the detector split a detection's objects where they touch on its own (see :attr:`Detection.touching_split`).
 SplitReason = Literal["fallback", "past_reach"]
+#: What a request's ``avoid`` discs did (see :attr:`Detection.avoid`).
+AvoidOutcome = Literal["applied", "dropped"]
 #: Whether a detection's objects were split where they touch (see :attr:`Detection.touching_split`).
 TouchingSplit = Literal["none", "requested", "fallback", "fallback_unused", "past_reach", "past_reach_unused"]
 
@@ -159,6 +161,9 @@ class Detection:
             but split nothing or found nothing executable either, and the unsplit answer stands; ``"past_reach"``
             and ``"past_reach_unused"`` the same, for a best grasp whose object reached past the edge checks' reach
             on both sides (``DetectorConfig.split_when_past_reach``).
+        avoid: what the request's ``avoid`` discs did (:meth:`app.core.detector.GraspDetector.detect`): ``None``
+            when it sent none; ``"applied"``: no grasp centred in them was answered; ``"dropped"``: nothing
+            executable lay outside them, and the answer is the one without them.
     """
 
     grasps: tuple[Grasp, ...]
@@ -172,6 +177,7 @@ class Detection:
     sizes: SizePlan | None = None
     objects: tuple[DetectedObject, ...] = field(default=())
     touching_split: TouchingSplit = "none"
+    avoid: AvoidOutcome | None = None
 
     def __post_init__(self) -> None:
         _check_ranked(self.grasps)

@@ -30,6 +30,12 @@ the same grasp as one of them by the rectangle metric (:data:`app.core.metrics.C
 30°, IoU ≥ 0.25, frame pixels) is never returned, so that asking again about an unchanged scene does not answer the
 grasp that just failed. An object none of whose candidates is left is passed over.
 
+**Avoided discs** (``avoid``: places a robot wants grasped last, e.g. around the grasps it failed at on a cluttered
+table, so that it tries the other objects first): candidates centred inside a disc (frame pixels) are dropped as
+excluded ones are, and the search is run again without the discs when that leaves nothing, or nothing a gripper
+can execute; ``Detection.avoid`` says which answer stands. A preference, not a veto: the last object on a table is
+answered even where the robot failed before.
+
 **Touching objects, split when nothing else is executable** (``DetectorConfig.split_when_all_vetoed``): objects
 that touch are one blob to the foreground, and two of them together are often wider than the gripper opens, or
 hold a finger's volume. When a gripper's checks veto every candidate of every object searched, the blobs are split where
@@ -276,14 +282,17 @@ class GraspDetector:
         depth_cues: DepthCues | None = None,
         exclude: NDArray[np.float64] | None = None,
         separate_touching: bool = False,
+        avoid: NDArray[np.float64] | None = None,
     ) -> Detection:
         """The ranked grasps of ``frame``; ``mask`` / ``roi`` restrict the search to where the object is known to
         be; ``gripper`` sets the searched sizes (:mod:`app.core.sizes`); at most ``max_objects`` objects are searched
         (default: the config's); ``depth_cues``: the frame's, from :meth:`depth_cues`, when found already;
         ``exclude`` (n, 5) rectangles (x, y, angle_rad, opening_px, jaw_px; frame pixels) not to answer again (see
         the module docstring); ``separate_touching``: split objects that touch where the depth jumps
-        (:mod:`app.core.touching`). Raises :class:`app.errors.NoObjectFound` when there is no foreground, no candidate
-        fits the primary object, or every candidate left matches an excluded rectangle, and
+        (:mod:`app.core.touching`); ``avoid`` (n, 3) discs (x, y, radius_px; frame pixels) whose candidates are
+        answered only when nothing executable lies outside them (see the module docstring). Raises
+        :class:`app.errors.NoObjectFound` when there is no foreground, no candidate fits the primary object, or
+        every candidate left matches an excluded rectangle, and
         :class:`app.errors.TimeBudgetExceeded` when ``deadline`` passes before the primary object's grasps are
         ranked; once they are, a spent budget only leaves the secondary objects out."""
         return self.detect_with_candidates(
@@ -298,6 +307,7 @@ class GraspDetector:
             depth_cues=depth_cues,
             exclude=exclude,
             separate_touching=separate_touching,
+            avoid=avoid,
         )[0]
 
     def detect_with_candidates(
@@ -314,9 +324,53 @@ class GraspDetector:
         depth_cues: DepthCues | None = None,
         exclude: NDArray[np.float64] | None = None,
         separate_touching: bool = False,
+        avoid: NDArray[np.float64] | None = None,
     ) -> tuple[Detection, Candidates]:
         """:meth:`detect`, and the first step's candidates it ranked for the chosen object (frame pixels; for
         recall@K, without a second search)."""
+        asked = {
+            "mask": mask,
+            "roi": roi,
+            "top_k": top_k,
+            "search": search,
+            "gripper": gripper,
+            "max_objects": max_objects,
+            "deadline": deadline,
+            "depth_cues": depth_cues,
+            "exclude": exclude,
+            "separate_touching": separate_touching,
+        }
+        if avoid is None or len(avoid) == 0:
+            return self._detect_with_candidates(frame, **asked)
+        try:
+            detection, candidates = self._detect_with_candidates(
+                frame, **asked, avoiding=np.asarray(avoid, dtype=np.float64)
+            )
+            if not all(found.all_vetoed for found in detection.objects):
+                return replace(detection, avoid="applied"), candidates
+        except NoObjectFound:
+            pass
+        detection, candidates = self._detect_with_candidates(frame, **asked)
+        return replace(detection, avoid="dropped"), candidates
+
+    def _detect_with_candidates(
+        self,
+        frame: RGBDFrame,
+        *,
+        mask: NDArray[np.bool_] | None,
+        roi: Region | None,
+        top_k: int,
+        search: SearchConfig | None,
+        gripper: Gripper | None,
+        max_objects: int | None,
+        deadline: Deadline,
+        depth_cues: DepthCues | None,
+        exclude: NDArray[np.float64] | None,
+        separate_touching: bool,
+        avoiding: NDArray[np.float64] | None = None,
+    ) -> tuple[Detection, Candidates]:
+        """:meth:`detect_with_candidates` once, the candidates centred in an ``avoiding`` disc dropped as excluded
+        ones are."""
         if top_k < 1:
             raise ValueError(f"top_k must be at least 1, got {top_k}")
         limit = self.config.max_objects if max_objects is None else max_objects
@@ -329,7 +383,9 @@ class GraspDetector:
         timings = {"foreground": time.perf_counter() - start}
         excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
         reranker = self.config.answer_ranker if gripper is not None else None
-        search_objects = _ObjectSearch(self, frame, limit, top_k, search, gripper, timings, deadline, excluded)
+        search_objects = _ObjectSearch(
+            self, frame, limit, top_k, search, gripper, timings, deadline, excluded, avoiding
+        )
         results = search_objects(foreground)
         touching: TouchingSplit = "requested" if separate_touching else "none"
         reason = None if separate_touching or gripper is None else self._split_reason(results, gripper)
@@ -449,10 +505,11 @@ class GraspDetector:
         timings: dict[str, float],
         deadline: Deadline,
         exclude: NDArray[np.float64] | None = None,
+        avoiding: NDArray[np.float64] | None = None,
     ) -> tuple[DetectedObject, Candidates]:
         """Search object ``label`` of ``foreground`` in its own canonical view; stage times add to ``timings``;
-        candidates matching an ``exclude`` rectangle (frame pixels) are dropped (:class:`_AllExcluded` when none is
-        left)."""
+        candidates matching an ``exclude`` rectangle, or centred in an ``avoiding`` disc (x, y, radius_px), frame
+        pixels, are dropped (:class:`_AllExcluded` when none is left)."""
         deadline.check("the first step")
         mark = time.perf_counter()
         target = foreground.for_object(label)
@@ -489,6 +546,11 @@ class GraspDetector:
             order = order[~CORNELL_METRIC.match_matrix(params[order], exclude).any(axis=1)]
             if order.size == 0:
                 raise _AllExcluded(f"every candidate of object {label} matches an excluded rectangle")
+        if avoiding is not None:
+            offsets = params[order, None, :2] - avoiding[None, :, :2]
+            order = order[(np.hypot(offsets[..., 0], offsets[..., 1]) > avoiding[None, :, 2]).all(axis=1)]
+            if order.size == 0:
+                raise _AllExcluded(f"every candidate of object {label} lies in an avoided disc")
         timings["step2"] = timings.get("step2", 0.0) + time.perf_counter() - mark
         mark = time.perf_counter()
         staged = self.config.execution_ranking and checker.metric and gripper is not None
@@ -688,6 +750,7 @@ class _ObjectSearch:
     timings: dict[str, float]
     deadline: Deadline
     exclude: NDArray[np.float64] | None
+    avoiding: NDArray[np.float64] | None = None
 
     def __call__(self, foreground: Foreground) -> list[tuple[DetectedObject, Candidates]]:
         """Each object's result, the primary first; raises :class:`NoObjectFound` when the primary object has no
@@ -709,6 +772,7 @@ class _ObjectSearch:
                         self.timings,
                         self.deadline,
                         self.exclude,
+                        self.avoiding,
                     )
                 )
             except _AllExcluded:

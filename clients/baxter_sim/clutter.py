@@ -11,7 +11,10 @@ no object is left on it or :data:`ATTEMPTS_PER_OBJECT` × N attempts are used, a
    just failed: the robot knows what it tried, the service is stateless), and with ``separate_touching`` the
    service splits the objects that touch (:mod:`app.core.touching`; off by default: it did not clear its study's
    bar, ``reports/studies/clutter_retry/``, nor with the service's ``GRASP_UNSEEN_VETO``,
-   ``reports/studies/unseen_veto/``). No usable answer after the polls is a ``no_detection`` attempt;
+   ``reports/studies/unseen_veto/``); with ``avoid_failed`` (off by default, ``reports/studies/avoid_failed/``)
+   its ``avoid`` holds a disc around each of those grasps' centres, half the gripper's widest opening in radius,
+   so that the service answers another object first and comes back to the failed one when nothing else is
+   executable. No usable answer after the polls is a ``no_detection`` attempt;
 2. execute the service's best pose (``pose_base``) and judge which object, if any, was lifted and held
    (:mod:`clients.baxter_sim.grasping`: a neighbour pushed or knocked over on the way down is a ``collision``);
 3. an object lifted and held is **teleported off the table** once judged (the scene's ``put_aside``), not carried;
@@ -31,6 +34,7 @@ attempt's frame with the executed rectangle, and the table as the last attempt l
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from collections import Counter
@@ -49,6 +53,8 @@ from clients.robot_client import GRIPPER, PollPolicy, draw_grasp, poll, rss_mb, 
 
 #: Attempts a table is given per object on it.
 ATTEMPTS_PER_OBJECT = 2
+#: The widest opening (metres) of Baxter's electric gripper, for a request that names a preset.
+BAXTER_WIDEST_M = 0.0786
 #: The mosaic's tiles (pixels: half the head camera's frame) and how many a row holds.
 TILE_WIDTH, TILE_HEIGHT, TILES_PER_ROW = 320, 240, 4
 #: Two objects this close (metres, between collision geoms) at the table's reset touch or nearly touch.
@@ -76,7 +82,9 @@ class Attempt:
     the one lifted, else the one aimed at, and ``kind`` its kind; ``removed`` the objects put aside after it;
     ``excluded`` how many rectangles (earlier failures) the request told the service not to answer; ``checks`` the
     service's checks of the grasp executed (the API's ``checks``, ``vetoed`` included; empty without an answer);
-    ``touching_split`` the answer's (whether the service split touching objects for it; ``None`` without one)."""
+    ``touching_split`` the answer's (whether the service split touching objects for it; ``None`` without one);
+    ``avoided`` how many discs (around earlier failures) the request sent as ``avoid``, and ``avoid`` what the
+    answer says they did (``None`` when none were sent or there was no answer)."""
 
     number: int
     on_table: int
@@ -93,6 +101,8 @@ class Attempt:
     excluded: int = 0
     checks: dict[str, Any] = field(default_factory=dict)
     touching_split: str | None = None
+    avoided: int = 0
+    avoid: str | None = None
 
     def line(self) -> str:
         what = "-" if self.object is None else f"{self.object} {self.kind}"
@@ -150,6 +160,7 @@ def clear_table(
     exclude_failed: bool = True,
     gripper: str = GRIPPER,
     before_grasp: Callable[[int, Any, Any, list], None] | None = None,
+    avoid_failed: bool = False,
 ) -> Table:
     """Reset to ``seed`` and try until the table is empty or ``max_attempts`` (default :data:`ATTEMPTS_PER_OBJECT`
     per object) are used; see the module's docstring. ``out``: where the table's PNG goes; ``separate_touching``
@@ -157,7 +168,7 @@ def clear_table(
     ``before_grasp(number, capture, result, excluded)``: called at each attempt once the service has answered
     (``result`` ``None`` without a usable answer; ``excluded`` the rectangles the request sent as ``exclude``),
     before anything is executed (``studies/paired_states.py`` tries another
-    service's grasp on the same table state there)."""
+    service's grasp on the same table state there); ``avoid_failed``: see the module's docstring."""
     start = time.perf_counter()
     scene.reset(seed)
     specs = list(scene.object_specs)
@@ -165,6 +176,7 @@ def clear_table(
     table.gaps_m = [round(float(gap), 4) for gap in scene.neighbour_gaps_m()]
     tiles: list[NDArray[np.uint8]] = []
     failed: list[tuple[float, float, float, float, float]] = []  # the rectangles of this table's failed attempts
+    avoided: list[tuple[float, float, float]] = []  # with avoid_failed: a disc around each of them
     for number in range(1, (max_attempts or ATTEMPTS_PER_OBJECT * len(specs)) + 1):
         left = scene.on_table()
         if not left:
@@ -181,16 +193,20 @@ def clear_table(
             exclude=excluding or None,
             separate_touching=separate_touching,
             gripper=gripper,
+            avoid=list(avoided) or None,
         )
         if before_grasp is not None:
             before_grasp(number, capture, result, excluding)
-        attempt = Attempt(number=number, on_table=len(left), polls=polls, waits=waits, excluded=len(excluding))
+        attempt = Attempt(
+            number=number, on_table=len(left), polls=polls, waits=waits, excluded=len(excluding), avoided=len(avoided)
+        )
         corners = None
         if result is not None:
             chosen = select(capture, result, "service")
             corners = result.best.executed.corners
             attempt.checks = dict(result.best.checks or {})
             attempt.touching_split = result.raw.get("touching_split")
+            attempt.avoid = result.raw.get("avoid")
             attempt.latency_ms, attempt.probability, attempt.opening_m = (
                 result.latency_ms,
                 chosen.probability,
@@ -207,6 +223,8 @@ def clear_table(
                 table.removed += attempt.removed
             else:
                 failed.append(result.best.rectangle)
+                if avoid_failed:
+                    avoided.append(avoid_disc(capture, result.best.executed, half_opening_m(gripper)))
             scene.park()
         table.attempts.append(attempt)
         if out is not None:
@@ -219,6 +237,30 @@ def clear_table(
         write_mosaic(out / f"table_{seed:04d}.png", tiles)
     table.rss_mb = rss_mb()
     return table
+
+
+def half_opening_m(gripper: str) -> float:
+    """Half the widest opening (metres) of ``gripper`` (the JSON the requests send), or of Baxter's electric
+    gripper when it names a preset."""
+    text = gripper.strip()
+    widest = json.loads(text)["max_opening_m"] if text.startswith("{") else BAXTER_WIDEST_M
+    return 0.5 * float(widest)
+
+
+def avoid_disc(capture: Any, grasp: Any, radius_m: float) -> tuple[float, float, float]:
+    """The disc (x, y, radius_px; frame pixels) of ``radius_m`` around ``grasp``'s centre (a rectangle with ``x``,
+    ``y``), the radius in pixels at the depth there (the median of the valid depths within 3 pixels, else of the
+    frame's), through ``capture``'s intrinsics."""
+    _, depth_m, intrinsics, _ = capture
+    depth = np.asarray(depth_m, dtype=np.float64)
+    h, w = depth.shape
+    c, r = round(float(grasp.x)), round(float(grasp.y))
+    patch = depth[max(0, r - 3) : min(h, r + 4), max(0, c - 3) : min(w, c + 4)]
+    valid = patch[np.isfinite(patch) & (patch > 0)]
+    if valid.size == 0:
+        valid = depth[np.isfinite(depth) & (depth > 0)]
+    fx = float(intrinsics[0])
+    return float(grasp.x), float(grasp.y), fx * radius_m / float(np.median(valid))
 
 
 def _tile(rgb: NDArray[np.uint8], corners: NDArray[np.float64] | None, label: str) -> NDArray[np.uint8]:
@@ -255,6 +297,7 @@ def run_tables(
     separate_touching: bool = False,
     exclude_failed: bool = True,
     gripper: str = GRIPPER,
+    avoid_failed: bool = False,
 ) -> list[Table]:
     """One table per seed, with a log line per table and per attempt."""
     tables: list[Table] = []
@@ -271,6 +314,7 @@ def run_tables(
                 separate_touching=separate_touching,
                 exclude_failed=exclude_failed,
                 gripper=gripper,
+                avoid_failed=avoid_failed,
             )
             tables.append(table)
             tqdm.write(table.line())

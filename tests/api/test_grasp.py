@@ -176,6 +176,22 @@ def test_an_excluded_grasp_is_not_answered_again(client: TestClient, scene) -> N
         assert [best[k] for k in ("x", "y", "angle_rad")] != tried[:3]
 
 
+def test_an_avoided_disc_moves_the_answer_out_of_it_and_says_so(client: TestClient, scene) -> None:
+    first = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "top_k": "3"}).json()
+    assert first["avoid"] is None
+    x, y = first["best"]["x"], first["best"]["y"]
+    for text in (f"{x},{y},5", f"[[{x},{y},5]]"):  # three numbers, or a JSON list of lists
+        response = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "avoid": text})
+        assert response.status_code == 200, response.text
+        body = response.json()
+        assert body["avoid"] == "applied"
+        assert np.hypot(body["best"]["x"] - x, body["best"]["y"] - y) > 5
+    everywhere = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "avoid": "320,240,800"})
+    assert everywhere.status_code == 200, everywhere.text
+    assert everywhere.json()["avoid"] == "dropped"
+    assert everywhere.json()["best"]["x"] == x and everywhere.json()["best"]["y"] == y
+
+
 def test_the_depth_cues_are_found_on_the_depth_thread_when_the_foreground_is_automatic(
     client: TestClient, scene, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -216,6 +232,12 @@ def test_the_depth_cues_are_found_on_the_depth_thread_when_the_foreground_is_aut
         (lambda f, d: d.update(exclude="320,240,0,0,10"), 422, "invalid_field"),  # no opening
         (lambda f, d: d.update(exclude="320,240,0,nan,10"), 422, "invalid_field"),
         (lambda f, d: d.update(exclude=",".join(["320,240,0,40,10"] * 51)), 422, "invalid_field"),  # over 50
+        (lambda f, d: d.update(avoid="320,240"), 422, "invalid_field"),  # not three numbers a disc
+        (lambda f, d: d.update(avoid="[[320,240,5],[1,2]]"), 422, "invalid_field"),
+        (lambda f, d: d.update(avoid="900,240,5"), 422, "invalid_field"),  # its centre off the image
+        (lambda f, d: d.update(avoid="320,240,0"), 422, "invalid_field"),  # no radius
+        (lambda f, d: d.update(avoid="320,240,inf"), 422, "invalid_field"),
+        (lambda f, d: d.update(avoid=",".join(["320,240,5"] * 51)), 422, "invalid_field"),  # over 50
         (lambda f, d: d.update(top_k="0"), 422, "invalid_request"),
         (lambda f, d: f.pop("rgb"), 422, "invalid_request"),
     ],

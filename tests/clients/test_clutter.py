@@ -269,6 +269,37 @@ def test_a_new_table_starts_with_nothing_excluded_and_without_the_option_nothing
     assert [_excluded(r) for r in seen] == [None, None, None] and [a.excluded for a in table.attempts] == [0, 0, 0]
 
 
+def _avoided(request) -> list | None:
+    """The ``avoid`` form field a request sent (JSON), or ``None`` when it sent none."""
+    marker = b'name="avoid"\r\n\r\n'
+    if marker not in request.content:
+        return None
+    return json.loads(request.content.split(marker, 1)[1].split(b"\r\n", 1)[0])
+
+
+def test_with_avoid_failed_each_failure_adds_a_disc_of_the_grippers_half_opening_to_the_later_requests() -> None:
+    """``avoid_failed``: after each failed attempt the later requests of the table send a disc around the failed
+    grasp's centre, the gripper's half opening (``--gripper``'s JSON) at the depth there in pixels through fx: the
+    fake frame's 0.8 m and fx 60; the attempt records how many it sent and what the answer says they did."""
+    avoided = {**answer(0.7), "avoid": "applied"}
+    client, seen = service([(200, answer(0.6)), (200, avoided), (200, avoided)])
+    scene = FakeTable(("can", "box"), [failure("slip", 0), success(1), success(0)])
+    gripper = json.dumps({"max_opening_m": 0.08, "plate_width_m": 0.008})
+    table = clear_table(scene, client, 1000, PollPolicy(polls=1), sleep=lambda _: None, gripper=gripper,
+                        avoid_failed=True)  # fmt: skip
+    sent = [_avoided(r) for r in seen]
+    assert sent[0] is None
+    assert sent[1] == sent[2] == [[320.0, 240.0, pytest.approx(60 * 0.04 / 0.8)]]
+    assert [a.avoided for a in table.attempts] == [0, 1, 1]
+    assert [a.avoid for a in table.attempts] == [None, "applied", "applied"]
+    assert table.cleared
+    # Without it (the default) no request sends a disc.
+    client, seen = service([(200, answer())])
+    clear_table(FakeTable(("can", "box"), [failure("miss", 0), success(0), success(1)]), client, 1000,
+                PollPolicy(polls=1), sleep=lambda _: None)  # fmt: skip
+    assert [_avoided(r) for r in seen] == [None, None, None]
+
+
 def test_a_table_asks_the_service_to_separate_touching_objects_only_when_told_to() -> None:
     field = b'name="separate_touching"\r\n\r\ntrue'
     client, seen = service([(200, answer())])

@@ -241,6 +241,30 @@ def test_excluded_rectangles_are_never_answered(model, held_out) -> None:
         detector.detect(frame, top_k=3, exclude=candidates.params)
 
 
+def test_grasps_in_an_avoided_disc_are_answered_only_when_nothing_lies_outside(model, held_out) -> None:
+    """``avoid``: a disc around the best grasp's centre leaves every answered grasp centred outside it, in the
+    order the ranking gave those; a disc over the whole frame leaves nothing outside, so the answer is the one
+    without it, and says so."""
+    detector = GraspDetector(model)
+    frame = held_out[2].frame
+    found = detector.detect(frame, top_k=5)
+    assert found.avoid is None
+    radius = 6.0
+    disc = np.array([[found.best.rectangle.x, found.best.rectangle.y, radius]])
+    avoided = detector.detect(frame, top_k=5, avoid=disc)
+    assert avoided.avoid == "applied"
+    centres = np.array([[g.rectangle.x, g.rectangle.y] for g in avoided.grasps])
+    assert (np.hypot(*(centres - disc[0, :2]).T) > radius).all()
+    outside = [
+        g.rectangle for g in found.grasps if np.hypot(g.rectangle.x - disc[0, 0], g.rectangle.y - disc[0, 1]) > radius
+    ]
+    assert [g.rectangle for g in avoided.grasps][: len(outside)] == outside
+    h, w = frame.shape
+    everywhere = detector.detect(frame, top_k=5, avoid=np.array([[w / 2, h / 2, float(np.hypot(h, w))]]))
+    assert everywhere.avoid == "dropped"
+    assert everywhere.grasps == found.grasps
+
+
 def test_roi_restricts_the_search(model, held_out) -> None:
     sample = held_out[1]
     ys, xs = np.nonzero(sample.mask)

@@ -14,7 +14,7 @@ from fastapi import APIRouter, File, Form, Request, UploadFile
 from fastapi.responses import Response
 
 from app.api.deps import MetricsDep, ServiceStateDep, SettingsDep
-from app.api.fields import parse_exclude, parse_intrinsics, parse_roi, parse_transform
+from app.api.fields import parse_avoid, parse_exclude, parse_intrinsics, parse_roi, parse_transform
 from app.api.schemas import (
     ChecksOut,
     ErrorResponse,
@@ -263,6 +263,15 @@ def grasp(
             "left out; 422 (no_object_found) when none is left."
         ),
     ] = None,
+    avoid: Annotated[
+        str | None,
+        Form(
+            description="Discs whose grasps are answered last, e.g. around the grasps a robot failed at on a "
+            "cluttered table, so that it tries the other objects first: groups of x,y,radius_px (frame pixels), or "
+            "a JSON list of such lists; at most 50. Candidates centred inside one are left out unless nothing "
+            "executable lies outside them; the answer's avoid says which."
+        ),
+    ] = None,
     separate_touching: Annotated[
         bool,
         Form(
@@ -325,6 +334,7 @@ def grasp(
     transform = parse_transform(camera_to_base)
     chosen_gripper = parse_gripper(gripper)
     excluded = parse_exclude(exclude, frame.shape)
+    avoided = parse_avoid(avoid, frame.shape)
     decode_ms = (time.perf_counter() - start) * 1e3
 
     search = SearchConfig(angle_step_deg=angle_step_deg, per_opening=settings.search_per_opening)
@@ -341,6 +351,7 @@ def grasp(
             depth_cues=cues,
             exclude=excluded,
             separate_touching=separate_touching,
+            avoid=avoided,
         )
     except TimeBudgetExceeded:
         metrics.rejected.labels(reason="time_budget").inc()
@@ -388,6 +399,7 @@ def grasp(
         ),
         candidates=detection.candidates,
         touching_split=detection.touching_split,
+        avoid=detection.avoid,
         objects=objects,
         scale=scale_out,
         sizes=sizes_out,
