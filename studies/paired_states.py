@@ -2,8 +2,8 @@
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
         (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --b-finger-ranges RANGES |
-         --b-preshape CLEARANCE_M | --self-check) [--b-gripper JSON] [--finger-ranges RANGES] [--no-exclude-failed]
-        --out OUT.json SEED …
+         --b-preshape CLEARANCE_M | --b-arm-tracking TRACKING | --self-check) [--b-gripper JSON]
+        [--finger-ranges RANGES] [--arm-tracking TRACKING] [--no-exclude-failed] --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
 The clearing loop is arm A's, the service with this process's settings (the defaults), exactly as
@@ -22,7 +22,9 @@ is the defaults' service told the gripper those ranges span (:func:`clients.robo
 ``--b-gripper`` says otherwise), and its grasp is executed with the fingers' actuators ranged so
 (:meth:`~clients.baxter_sim.scene.BaxterScene.fingers_use`, A's ranges back after the restore); with
 ``--b-preshape``, B's grasp is A's answer, executed with the fingers standing its ``checks.width_m`` and that
-clearance a side apart on the way down instead of fully open (:func:`clients.robot_client.preshape_width_m`); its
+clearance a side apart on the way down instead of fully open (:func:`clients.robot_client.preshape_width_m`); with
+``--b-arm-tracking``, B is the defaults' service and its grasp is executed with the arms following their targets
+so (the scene's ``arm_tracking``, A's back after the restore; ``--arm-tracking`` sets A's); its
 grasp is executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the
 table goes on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the
 table carries into the other's figure. Where both arms answer the same grasp (the same pose and opening) with the
