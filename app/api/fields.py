@@ -125,6 +125,48 @@ MAX_EXCLUDED = 50
 MAX_EXCLUDE_TEXT = 80 * MAX_EXCLUDED
 
 
+#: How the field errors name a group's size.
+NUMBER_WORDS = {3: "three", 5: "five"}
+
+
+def _number_groups(text: str, name: str, size: int, max_text: int, meaning: str) -> NDArray[np.float64]:
+    """The field ``name``'s ``text`` as (n, ``size``) numbers: comma- or space-separated in groups of ``size``, or a
+    JSON list of ``size``-number lists; at most ``max_text`` characters. ``meaning`` names a group's numbers."""
+    if len(text) > max_text:
+        raise RequestFieldError(f"{name}: {len(text)} characters; at most {max_text}")
+    if text.startswith("["):
+        try:
+            rows = json.loads(
+                text,
+                parse_float=lambda t: _token(t, name),
+                parse_int=lambda t: _token(t, name),
+                parse_constant=lambda t: _token(t, name),
+            )
+        except (ValueError, RecursionError) as error:
+            if isinstance(error, RequestFieldError):
+                raise
+            raise RequestFieldError(f"{name}: cannot read {text[:80]!r} as JSON numbers") from None
+        nested = isinstance(rows, list) and all(isinstance(row, list) for row in rows)
+        if not nested or not all(len(row) == size and all(isinstance(v, float) for v in row) for row in rows):
+            raise RequestFieldError(f"{name}: a JSON list here must hold lists of {NUMBER_WORDS[size]} numbers")
+        values = [v for row in rows for v in row]
+    else:
+        values = [_token(t, name) for t in re.split(r"[,\s]+", text) if t]
+    if not values or len(values) % size:
+        raise RequestFieldError(f"{name}: needs groups of {NUMBER_WORDS[size]} numbers ({meaning}), got {len(values)}")
+    return np.reshape(np.asarray(values, dtype=np.float64), (-1, size))
+
+
+def _centres_inside(centres: NDArray[np.float64], shape: tuple[int, int], name: str, noun: str) -> float:
+    """Check that each (x, y) of ``centres`` (frame pixels) lies inside an image of ``shape``; returns its diagonal
+    (pixels), the longest size a field may give."""
+    h, w = shape
+    for k, (x, y) in enumerate(centres):
+        if not (0 <= x <= w and 0 <= y <= h):
+            raise RequestFieldError(f"{name}: {noun} {k}'s centre ({x:g}, {y:g}) lies outside the {w}x{h} image")
+    return float(np.hypot(h, w))
+
+
 def parse_exclude(text: str | None, shape: tuple[int, int]) -> NDArray[np.float64] | None:
     """Rectangles not to answer again (grasps already tried), (n, 5): five numbers each, ``x, y, angle_rad,
     opening_px, jaw_px`` (frame pixels, radians, as the answer's rectangles), either comma- or space-separated in
@@ -132,39 +174,11 @@ def parse_exclude(text: str | None, shape: tuple[int, int]) -> NDArray[np.float6
     ``shape``, each size positive and at most its diagonal."""
     if text is None or not text.strip():
         return None
-    text = text.strip()
-    if len(text) > MAX_EXCLUDE_TEXT:
-        raise RequestFieldError(f"exclude: {len(text)} characters; at most {MAX_EXCLUDE_TEXT}")
-    if text.startswith("["):
-        try:
-            rows = json.loads(
-                text,
-                parse_float=lambda t: _token(t, "exclude"),
-                parse_int=lambda t: _token(t, "exclude"),
-                parse_constant=lambda t: _token(t, "exclude"),
-            )
-        except (ValueError, RecursionError) as error:
-            if isinstance(error, RequestFieldError):
-                raise
-            raise RequestFieldError(f"exclude: cannot read {text[:80]!r} as JSON numbers") from None
-        nested = isinstance(rows, list) and all(isinstance(row, list) for row in rows)
-        if not nested or not all(len(row) == 5 and all(isinstance(v, float) for v in row) for row in rows):
-            raise RequestFieldError("exclude: a JSON list here must hold lists of five numbers")
-        values = [v for row in rows for v in row]
-    else:
-        values = [_token(t, "exclude") for t in re.split(r"[,\s]+", text) if t]
-    if not values or len(values) % 5:
-        raise RequestFieldError(
-            f"exclude: needs groups of five numbers (x, y, angle_rad, opening_px, jaw_px), got {len(values)}"
-        )
-    rectangles = np.reshape(np.asarray(values, dtype=np.float64), (-1, 5))
+    rectangles = _number_groups(text.strip(), "exclude", 5, MAX_EXCLUDE_TEXT, "x, y, angle_rad, opening_px, jaw_px")
     if len(rectangles) > MAX_EXCLUDED:
         raise RequestFieldError(f"exclude: {len(rectangles)} rectangles; at most {MAX_EXCLUDED}")
-    h, w = shape
-    diagonal = float(np.hypot(h, w))
-    for k, (x, y, _, opening, jaw) in enumerate(rectangles):
-        if not (0 <= x <= w and 0 <= y <= h):
-            raise RequestFieldError(f"exclude: rectangle {k}'s centre ({x:g}, {y:g}) lies outside the {w}x{h} image")
+    diagonal = _centres_inside(rectangles[:, :2], shape, "exclude", "rectangle")
+    for k, (_, _, _, opening, jaw) in enumerate(rectangles):
         if not (0 < opening <= diagonal and 0 < jaw <= diagonal):
             raise RequestFieldError(f"exclude: rectangle {k}'s sizes must be in (0, {diagonal:.0f}] px")
     return rectangles
@@ -181,37 +195,11 @@ def parse_avoid(text: str | None, shape: tuple[int, int]) -> NDArray[np.float64]
     each centre inside an image of ``shape``, each radius positive and at most its diagonal."""
     if text is None or not text.strip():
         return None
-    text = text.strip()
-    if len(text) > MAX_AVOID_TEXT:
-        raise RequestFieldError(f"avoid: {len(text)} characters; at most {MAX_AVOID_TEXT}")
-    if text.startswith("["):
-        try:
-            rows = json.loads(
-                text,
-                parse_float=lambda t: _token(t, "avoid"),
-                parse_int=lambda t: _token(t, "avoid"),
-                parse_constant=lambda t: _token(t, "avoid"),
-            )
-        except (ValueError, RecursionError) as error:
-            if isinstance(error, RequestFieldError):
-                raise
-            raise RequestFieldError(f"avoid: cannot read {text[:80]!r} as JSON numbers") from None
-        nested = isinstance(rows, list) and all(isinstance(row, list) for row in rows)
-        if not nested or not all(len(row) == 3 and all(isinstance(v, float) for v in row) for row in rows):
-            raise RequestFieldError("avoid: a JSON list here must hold lists of three numbers")
-        values = [v for row in rows for v in row]
-    else:
-        values = [_token(t, "avoid") for t in re.split(r"[,\s]+", text) if t]
-    if not values or len(values) % 3:
-        raise RequestFieldError(f"avoid: needs groups of three numbers (x, y, radius_px), got {len(values)}")
-    discs = np.reshape(np.asarray(values, dtype=np.float64), (-1, 3))
+    discs = _number_groups(text.strip(), "avoid", 3, MAX_AVOID_TEXT, "x, y, radius_px")
     if len(discs) > MAX_AVOIDED:
         raise RequestFieldError(f"avoid: {len(discs)} discs; at most {MAX_AVOIDED}")
-    h, w = shape
-    diagonal = float(np.hypot(h, w))
-    for k, (x, y, radius) in enumerate(discs):
-        if not (0 <= x <= w and 0 <= y <= h):
-            raise RequestFieldError(f"avoid: disc {k}'s centre ({x:g}, {y:g}) lies outside the {w}x{h} image")
+    diagonal = _centres_inside(discs[:, :2], shape, "avoid", "disc")
+    for k, radius in enumerate(discs[:, 2]):
         if not 0 < radius <= diagonal:
             raise RequestFieldError(f"avoid: disc {k}'s radius must be in (0, {diagonal:.0f}] px")
     return discs

@@ -229,9 +229,9 @@ def test_the_flag_refuses_what_a_table_cannot_take(argv, message, capsys) -> Non
     assert message in capsys.readouterr().err
 
 
-def _excluded(request) -> list | None:
-    """The ``exclude`` form field a request sent (JSON), or ``None`` when it sent none."""
-    marker = b'name="exclude"\r\n\r\n'
+def _excluded(request, name: str = "exclude") -> list | None:
+    """The ``exclude`` form field (or the field ``name``) a request sent (JSON), or ``None`` when it sent none."""
+    marker = f'name="{name}"\r\n\r\n'.encode()
     if marker not in request.content:
         return None
     return json.loads(request.content.split(marker, 1)[1].split(b"\r\n", 1)[0])
@@ -271,10 +271,7 @@ def test_a_new_table_starts_with_nothing_excluded_and_without_the_option_nothing
 
 def _avoided(request) -> list | None:
     """The ``avoid`` form field a request sent (JSON), or ``None`` when it sent none."""
-    marker = b'name="avoid"\r\n\r\n'
-    if marker not in request.content:
-        return None
-    return json.loads(request.content.split(marker, 1)[1].split(b"\r\n", 1)[0])
+    return _excluded(request, "avoid")
 
 
 def test_with_avoid_failed_each_failure_adds_a_disc_of_the_grippers_half_opening_to_the_later_requests() -> None:
