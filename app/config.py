@@ -132,6 +132,13 @@ class Settings(BaseSettings):
         "across its closing axis (touching neighbours seen as one blob), split the objects where they touch and "
         "search again, as split_when_all_vetoed does (touching_split: past_reach).",
     )
+    piece_centres: bool = Field(
+        default=False,
+        description="With a gripper and intrinsics, cut the searched object's blob where its depth jumps or folds "
+        "(app/core/touching.py) and measure each grasp's centre_offset_m from the top of the piece under its "
+        "centre, not the whole blob's (touching objects seen as one). Off until its study "
+        "(reports/studies/piece_centres/).",
+    )
     square_to_outline: bool = Field(
         default=False,
         description="With a gripper and intrinsics, square each executable candidate to the object's outline "

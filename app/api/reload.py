@@ -48,6 +48,7 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
         execution_ranking=settings.execution_ranking,
         split_when_all_vetoed=settings.split_when_all_vetoed,
         split_when_past_reach=settings.split_when_past_reach,
+        piece_centres=settings.piece_centres,
         square_to_outline=settings.square_to_outline,
         checks=CheckConfig(
             finger_volume_veto=settings.finger_volume_veto,

@@ -108,7 +108,9 @@ class DetectorConfig:
     with a gripper, when every candidate of every object searched is vetoed, split the objects where they touch
     (:mod:`app.core.touching`) and search again (see :meth:`GraspDetector._split_and_search`);
     ``split_when_past_reach``: the same when the best grasp's object reaches past the edge checks' reach on both
-    sides (see :meth:`GraspDetector._split_reason`); ``square_to_outline``: with a gripper and metres, square each
+    sides (see :meth:`GraspDetector._split_reason`); ``piece_centres``: with a gripper and metres, measure each
+    candidate's centre offset from the top of the piece of its object's blob under its centre, the blob cut where
+    touching objects meet (:func:`object_pieces`); ``square_to_outline``: with a gripper and metres, square each
     executable candidate to the object's outline before the execution stage orders them (:mod:`app.core.squaring`;
     off by default until its study, ``reports/studies/square_to_outline/``); ``answer_ranker``: with a gripper, let
     this re-ranker (:mod:`app.core.answer_ranking`) re-order the first answers the execution stage ordered
@@ -127,6 +129,7 @@ class DetectorConfig:
     execution_ranking: bool = True
     split_when_all_vetoed: bool = True
     split_when_past_reach: bool = False
+    piece_centres: bool = False
     square_to_outline: bool = False
     answer_ranker: AnswerRanker | None = None
 
@@ -484,14 +487,18 @@ class GraspDetector:
         return Candidates(params, candidates.scores, candidates.evaluated), forest, score
 
     def ranking_shape(
-        self, frame: RGBDFrame, foreground: Foreground, gripper: Gripper | None = None
+        self,
+        frame: RGBDFrame,
+        foreground: Foreground,
+        gripper: Gripper | None = None,
+        pieces: NDArray[np.int32] | None = None,
     ) -> tuple[ObjectShape, ObjectShape, GraspChecker]:
         """``(outline, shape, checker)`` of ``foreground``'s primary object: its :class:`ObjectShape`, the same
         centred on its top where depth places it (what the ranking's geometry is measured from), and the
-        :class:`GraspChecker` of its grasps."""
+        :class:`GraspChecker` of its grasps (with ``pieces``, see :class:`GraspChecker`)."""
         outline = ObjectShape.of(foreground.mask)
         _ = outline.outline_normals  # (found once, for the ranking's profiles and the checks alike)
-        checker = GraspChecker(frame, outline, foreground.objects, gripper, self.config.checks)
+        checker = GraspChecker(frame, outline, foreground.objects, gripper, self.config.checks, pieces)
         return outline, outline.centred_at(checker.top_centre_px()), checker
 
     def _detect_object(
@@ -526,10 +533,13 @@ class GraspDetector:
         if self.config.nudge.top:
             candidates, forest, score = self._nudged(view.frame, maps, candidates, forest, score, plan.sizes_px)
         ranker = self.model.geometric_ranker if self.config.geometric_ranking else None
+        metric = frame.depth_m is not None and frame.intrinsics is not None
+        pieces = object_pieces(target, frame) if self.config.piece_centres and gripper and metric else None
         if ranker is None:  # (the profiles and the object's top are the second stage's inputs alone)
-            checker = GraspChecker(frame, ObjectShape.of(target.mask), target.objects, gripper, self.config.checks)
+            shape = ObjectShape.of(target.mask)
+            checker = GraspChecker(frame, shape, target.objects, gripper, self.config.checks, pieces)
         else:
-            _, shape, checker = self.ranking_shape(frame, target, gripper)
+            _, shape, checker = self.ranking_shape(frame, target, gripper, pieces)
             frame_params = candidates.params if view.identity else view.to_frame(candidates.params)
             score = ranker.score(score, strip_profiles(shape, frame_params).features)
         probability = score if self.calibration is None else self.calibration(score)
@@ -733,6 +743,23 @@ def _chosen(results: list[tuple[DetectedObject, Candidates]]) -> int:
 
 class _AllExcluded(NoObjectFound):
     """Every candidate of one object matches an excluded rectangle: that object is passed over."""
+
+
+def object_pieces(target: Foreground, frame: RGBDFrame) -> NDArray[np.int32] | None:
+    """The primary object of ``target`` cut where its depth jumps or folds (:func:`app.core.touching.separate_touching`,
+    as touching objects seen as one blob are cut): a label map (H, W) of its pieces, 1 … P, 0 off the object;
+    ``None`` when it does not split."""
+    split = split_touching(target, frame)
+    if split is target or split.labels is None:
+        return None
+    inside = np.where(target.mask, split.labels, 0)
+    labels = np.unique(inside[inside > 0])
+    if labels.size < 2:
+        return None
+    pieces = np.zeros(inside.shape, np.int32)
+    for k, label in enumerate(labels, start=1):
+        pieces[inside == label] = k
+    return pieces
 
 
 @dataclass

@@ -216,6 +216,10 @@ class _Scene:
     object_depth_m: float
     cloud: ObjectCloud | None = None
     own: ObjectCloud | None = None
+    #: With the object's pieces (:class:`GraspChecker`'s ``pieces``): the label map (H, W; 0 off the object), and
+    #: each piece's top centroid (``piece_tops[k - 1]`` for label k; ``None`` where it has no depth).
+    pieces: NDArray[np.int32] | None = None
+    piece_tops: tuple[NDArray[np.float64] | None, ...] = ()
 
     def points(self, flat: NDArray[np.integer]) -> NDArray[np.float64]:
         """(..., 3) camera-frame points (metres) of the pixels at flat indices ``flat`` (NaN without depth or
@@ -272,9 +276,11 @@ def _scene(
     config: CheckConfig,
     cloud_pad_px: int | None = None,
     own_points: bool = False,
+    pieces: NDArray[np.int32] | None = None,
 ) -> _Scene:
     """The object's :class:`_Scene`; its cloud holds the object pixels within ``cloud_pad_px`` of its box (none
-    when ``None``), and with ``own_points`` its own cloud the object's pixels."""
+    when ``None``), with ``own_points`` its own cloud the object's pixels, and with ``pieces`` (a label map of the
+    object's pieces) each piece's top centroid."""
     plane = _support_plane(frame, objects, shape, pad_px)
     flat = np.flatnonzero(shape.mask.ravel())
     own = camera_points(frame, flat[:: max(1, flat.size // PLANE_SAMPLES)])
@@ -287,16 +293,55 @@ def _scene(
     else:
         up, origin = plane
         approach = "support_normal"
-    centroid = None
-    if own.shape[0]:
-        heights = own @ up - origin
-        top = own[heights >= np.percentile(heights, 99) - config.top_band_m]
-        centroid = top.mean(axis=0)
+    centroid = _top_centroid(own, up, origin, config.top_band_m)
+    piece_tops: tuple[NDArray[np.float64] | None, ...] = ()
+    if pieces is not None:
+        piece_tops = tuple(
+            _top_centroid(_sampled_points(frame, pieces == k), up, origin, config.top_band_m)
+            for k in range(1, int(pieces.max()) + 1)
+        )
     cloud = None
     if cloud_pad_px is not None:
         cloud = ObjectCloud.around(_window_points(frame, objects | shape.mask, shape, cloud_pad_px), up, origin)
     own_cloud = ObjectCloud.around(_window_points(frame, shape.mask, shape, 0), up, origin) if own_points else None
-    return _Scene(frame, up, origin, approach, centroid, depth, cloud, own_cloud)
+    return _Scene(frame, up, origin, approach, centroid, depth, cloud, own_cloud, pieces, piece_tops)
+
+
+def _tops_under(scene: _Scene, centre_px: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """(m, 3) the top centroid each grasp's centre offset is measured from: that of the piece under its centre
+    pixel ``centre_px`` (m, 2), where the scene has pieces and that piece a top, else the object's; ``None`` when
+    the object has no top."""
+    if scene.top_centroid is None:
+        return None
+    tops = np.repeat(scene.top_centroid[None, :], len(centre_px), axis=0)
+    if scene.pieces is None or not scene.piece_tops:
+        return tops
+    h, w = scene.pieces.shape
+    cols = np.clip(np.round(np.nan_to_num(centre_px[:, 0], nan=-1.0)).astype(int), 0, w - 1)
+    rows = np.clip(np.round(np.nan_to_num(centre_px[:, 1], nan=-1.0)).astype(int), 0, h - 1)
+    for i, label in enumerate(scene.pieces[rows, cols]):
+        top = scene.piece_tops[label - 1] if label > 0 else None
+        if top is not None:
+            tops[i] = top
+    return tops
+
+
+def _sampled_points(frame: RGBDFrame, mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """(N, 3) camera-frame points of at most ~:data:`PLANE_SAMPLES` of ``mask``'s pixels with depth."""
+    flat = np.flatnonzero(mask.ravel())
+    points = camera_points(frame, flat[:: max(1, flat.size // PLANE_SAMPLES)])
+    return points[np.isfinite(points).all(axis=1)]
+
+
+def _top_centroid(
+    points: NDArray[np.float64], up: NDArray[np.float64], origin: float, band_m: float
+) -> NDArray[np.float64] | None:
+    """The centroid of the ``points`` within ``band_m`` of their highest above the plane ``(up, origin)`` (the
+    99th percentile), or ``None`` without points."""
+    if not points.shape[0]:
+        return None
+    heights = points @ up - origin
+    return points[heights >= np.percentile(heights, 99) - band_m].mean(axis=0)
 
 
 def _window_points(
@@ -389,8 +434,9 @@ def _check_many(
     centre = origin + middle[:, None] * axis + across_middle[:, None] * across_axis + lift[:, None] * scene.up
     centre_px = np.stack([k.fx * centre[:, 0] / centre[:, 2] + k.cx, k.fy * centre[:, 1] / centre[:, 2] + k.cy], 1)
     offset = None
-    if scene.top_centroid is not None:
-        lateral = centre - scene.top_centroid
+    tops = _tops_under(scene, centre_px)
+    if tops is not None:
+        lateral = centre - tops
         lateral -= (lateral @ scene.up)[:, None] * scene.up
         offset = np.linalg.norm(lateral, axis=1)
     clearance = neighbour = volume = edge = unseen = fraction = hand = None
@@ -555,8 +601,12 @@ class GraspChecker:
         objects: NDArray[np.bool_],
         gripper: Gripper | None,
         config: CheckConfig | None = None,
+        pieces: NDArray[np.int32] | None = None,
     ) -> None:
         self.frame, self.shape, self.gripper = frame, shape, gripper
+        #: The object's pieces where it was cut at its depth jumps (a label map, 0 off the object; ``None``: one
+        #: piece): each grasp's ``centre_offset_m`` is measured from the top of the piece under its centre.
+        self.pieces = pieces
         self.config = config or CheckConfig()
         self.objects = objects
         self.neighbours = objects & ~shape.mask
@@ -625,7 +675,9 @@ class GraspChecker:
             wanted = self.gripper is not None and self.config.finger_volume
             cloud_pad = math.ceil(CLOUD_PAD_REACHES * self._reach_px) if wanted else None
             own = self.gripper is not None and self.config.edge_margin
-            self._scene = _scene(frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad, own)
+            self._scene = _scene(
+                frame, self.shape, self.objects, PLANE_PAD_PX, self.config, cloud_pad, own, self.pieces
+            )
         return self._scene
 
     def profiles(self, params: NDArray[np.float64]) -> StripProfiles:

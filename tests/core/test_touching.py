@@ -164,3 +164,48 @@ def test_past_the_reach_with_nothing_split_the_answer_stands(monkeypatch: pytest
     assert after.touching_split == "past_reach_unused"
     assert [g.rectangle for g in after.grasps] == [g.rectangle for g in before.grasps]
     assert [g.check for g in after.grasps] == [g.check for g in before.grasps]
+
+
+def test_with_pieces_a_grasp_on_the_shorter_of_two_touching_boxes_is_centred_on_its_own_top() -> None:
+    """``GRASP_PIECE_CENTRES`` (``object_pieces``): the blob of two touching boxes (8 and 4 cm high) has one top,
+    the taller box's, so a grasp through the middle of the shorter box reads ~4 cm off centre; measured from the
+    top of its own piece it reads within 5 mm. A lone box does not split, and its offsets stay as they were."""
+    from app.core.detector import object_pieces
+    from app.core.grasp_checks import GraspChecker
+    from app.core.strip_profile import ObjectShape
+
+    frame, truth = box_scene(PAIR)
+    joined = find_foreground(frame)
+    pieces = object_pieces(joined, frame)
+    assert pieces is not None and pieces.max() == 2
+    rows, cols = np.nonzero(truth == 2)
+    grasp = np.array([[cols.mean(), rows.mean(), np.pi / 2, 60.0, 15.0]])  # across the shorter box's 5 cm side
+    gripper = Gripper.preset("rethink_electric")
+    shape = ObjectShape.of(joined.mask)
+    whole = GraspChecker(frame, shape, joined.objects, gripper).check(grasp).checks[0]
+    own = GraspChecker(frame, shape, joined.objects, gripper, pieces=pieces).check(grasp).checks[0]
+    assert whole.centre_offset_m == pytest.approx(0.042, abs=0.006)
+    assert own.centre_offset_m < 0.005
+    assert own.width_m == whole.width_m and own.clearance_m == whole.clearance_m  # nothing else changes
+    lone_frame, _ = box_scene([Box((0.0, 0.0), (0.05, 0.04), 0.06)])
+    assert object_pieces(find_foreground(lone_frame), lone_frame) is None
+
+
+def test_the_detector_measures_offsets_on_pieces_only_when_configured() -> None:
+    """With ``piece_centres`` the detector hands the blob's pieces to its checker: on the touching pair the same
+    rectangles read other offsets (from their piece's top, not the blob's); on a lone box nothing changes."""
+    frame, _ = box_scene(PAIR)
+    gripper = Gripper.preset("rethink_electric")
+    model = make_grasp_model(3, n_trees=8)
+    plain, pieced = (
+        GraspDetector(model, DetectorConfig(piece_centres=on)).detect(frame, gripper=gripper, top_k=5)
+        for on in (False, True)
+    )
+    offsets = {g.rectangle: g.check.centre_offset_m for g in plain.grasps if g.check is not None}
+    shared = [(offsets[g.rectangle], g.check.centre_offset_m) for g in pieced.grasps if g.rectangle in offsets]
+    assert shared and any(abs(a - b) > 1e-4 for a, b in shared)
+    lone, _ = box_scene([Box((0.0, 0.0), (0.05, 0.04), 0.06)])
+    same = [
+        GraspDetector(model, DetectorConfig(piece_centres=on)).detect(lone, gripper=gripper) for on in (False, True)
+    ]
+    assert same[0].grasps == same[1].grasps
