@@ -193,9 +193,10 @@ test: sim-venv
 # fingerprint), published as the next version of `grasp-forest` in $(MODEL_STORE). Another processor's BLAS
 # kernels may train another model (README, Models). The service's settings adopted after v0009's tries were made
 # stay off while collecting (MODEL_COLLECT_ENV), as they were then: the fingers' volume veto
-# (GRASP_FINGER_VOLUME_VETO, app/core/finger_volume.py), the across-offset veto (GRASP_ACROSS_OFFSET_VETO) and the
-# split fallback (GRASP_SPLIT_WHEN_ALL_VETOED), each on by default; with any of them the service offers other
-# candidates, so the tries, and the model trained on them, would differ.
+# (GRASP_FINGER_VOLUME_VETO, app/core/finger_volume.py), the across-offset veto (GRASP_ACROSS_OFFSET_VETO), the
+# split fallback (GRASP_SPLIT_WHEN_ALL_VETOED) and the centre offsets measured on pieces (GRASP_PIECE_CENTRES), each
+# on by default; with any of them the service offers other candidates, so the tries, and the model trained on them,
+# would differ.
 .PHONY: model
 MODEL_DATA ?= ../shared/data
 MODEL_BUILD ?= build/model
@@ -205,7 +206,7 @@ MODEL_DATASETS = --dataset $(MODEL_DATA)/cornell --dataset $(MODEL_DATA)/jacquar
 SIM_SPREAD_SEEDS ?= 2200 2260
 SIM_SPREAD_EPISODES ?= 60
 SIM_SPREAD_TRIES ?= 4
-MODEL_COLLECT_ENV = GRASP_FINGER_VOLUME_VETO=false GRASP_ACROSS_OFFSET_VETO=false GRASP_SPLIT_WHEN_ALL_VETOED=false
+MODEL_COLLECT_ENV = GRASP_FINGER_VOLUME_VETO=false GRASP_ACROSS_OFFSET_VETO=false GRASP_SPLIT_WHEN_ALL_VETOED=false GRASP_PIECE_CENTRES=false
 model: $(BIN)/.installed $(SIM_VENV)/.installed
 	rm -rf $(MODEL_BUILD)
 	$(BIN)/python -m app.training $(MODEL_DATASETS) --store $(MODEL_BUILD)/store --name grasp-forest-base \

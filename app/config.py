@@ -133,11 +133,11 @@ class Settings(BaseSettings):
         "search again, as split_when_all_vetoed does (touching_split: past_reach).",
     )
     piece_centres: bool = Field(
-        default=False,
+        default=True,
         description="With a gripper and intrinsics, cut the searched object's blob where its depth jumps or folds "
         "(app/core/touching.py) and measure each grasp's centre_offset_m from the top of the piece under its "
-        "centre, not the whole blob's (touching objects seen as one). Off until its study "
-        "(reports/studies/piece_centres/).",
+        "centre, not the whole blob's (touching objects seen as one; the default since its study, "
+        "reports/studies/piece_centres/). False: from the blob's top, as before.",
     )
     square_to_outline: bool = Field(
         default=False,

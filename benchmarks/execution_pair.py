@@ -14,7 +14,7 @@ squared to the object's outline (:mod:`app.core.squaring`; off by default, so "o
 with it on and "off" the default); ``answer_reranker``: the first answers re-ordered by the committed re-ranker
 (:mod:`app.core.answer_ranking`, ``reports/studies/state_candidates/reranker.json``; off by default, likewise);
 ``piece_centres``: each candidate's centre offset measured from its piece of the blob (``DetectorConfig.piece_centres``:
-the blob cut where its depth jumps, on every request with a gripper and metres; off by default, likewise). Per
+the blob cut where its depth jumps, on every request with a gripper and metres; on by default). Per
 Cornell frame (with intrinsics, as a user
 sending ``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of
 5, the two detectors alternate (which goes first flips every round), so both meet the same moments of a machine
@@ -51,7 +51,7 @@ SWITCHES = {
     "split_fallback": DetectorConfig(split_when_all_vetoed=False),
     "square_to_outline": DetectorConfig(),
     "answer_reranker": DetectorConfig(),
-    "piece_centres": DetectorConfig(),
+    "piece_centres": DetectorConfig(piece_centres=False),
 }
 #: The re-ranker the ``answer_reranker`` switch turns on.
 RERANKER = Path(__file__).resolve().parents[1] / "reports" / "studies" / "state_candidates" / "reranker.json"
@@ -59,7 +59,6 @@ RERANKER = Path(__file__).resolve().parents[1] / "reports" / "studies" / "state_
 ON = {
     "square_to_outline": lambda: DetectorConfig(square_to_outline=True),
     "answer_reranker": lambda: DetectorConfig(answer_ranker=AnswerRanker.load(RERANKER)),
-    "piece_centres": lambda: DetectorConfig(piece_centres=True),
 }
 
 

@@ -81,7 +81,8 @@ def test_make_models_collection_settings_name_real_switches_and_turn_them_off(mo
     makefile = (Path(__file__).resolve().parents[1] / "Makefile").read_text()
     (line,) = [row for row in makefile.splitlines() if row.startswith("MODEL_COLLECT_ENV =")]
     assignments = dict(item.split("=", 1) for item in line.split("=", 1)[1].split())
-    assert {"GRASP_FINGER_VOLUME_VETO", "GRASP_ACROSS_OFFSET_VETO", "GRASP_SPLIT_WHEN_ALL_VETOED"} <= set(assignments)
+    adopted_since = {"GRASP_FINGER_VOLUME_VETO", "GRASP_ACROSS_OFFSET_VETO", "GRASP_SPLIT_WHEN_ALL_VETOED"}
+    assert adopted_since | {"GRASP_PIECE_CENTRES"} <= set(assignments)
     for name in assignments:
         monkeypatch.delenv(name, raising=False)  # (the defaults, whatever this shell has set)
     for name, value in assignments.items():

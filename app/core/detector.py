@@ -110,9 +110,10 @@ class DetectorConfig:
     ``split_when_past_reach``: the same when the best grasp's object reaches past the edge checks' reach on both
     sides (see :meth:`GraspDetector._split_reason`); ``piece_centres``: with a gripper and metres, measure each
     candidate's centre offset from the top of the piece of its object's blob under its centre, the blob cut where
-    touching objects meet (:func:`object_pieces`); ``square_to_outline``: with a gripper and metres, square each
-    executable candidate to the object's outline before the execution stage orders them (:mod:`app.core.squaring`;
-    off by default until its study, ``reports/studies/square_to_outline/``); ``answer_ranker``: with a gripper, let
+    touching objects meet (:func:`object_pieces`; on by default since ``reports/studies/piece_centres/``);
+    ``square_to_outline``: with a gripper and metres, square each executable candidate to the object's outline
+    before the execution stage orders them (:mod:`app.core.squaring`; off by default until its study,
+    ``reports/studies/square_to_outline/``); ``answer_ranker``: with a gripper, let
     this re-ranker (:mod:`app.core.answer_ranking`) re-order the first answers the execution stage ordered
     (``None``: off)."""
 
@@ -129,7 +130,7 @@ class DetectorConfig:
     execution_ranking: bool = True
     split_when_all_vetoed: bool = True
     split_when_past_reach: bool = False
-    piece_centres: bool = False
+    piece_centres: bool = True
     square_to_outline: bool = False
     answer_ranker: AnswerRanker | None = None
 
@@ -513,10 +514,12 @@ class GraspDetector:
         deadline: Deadline,
         exclude: NDArray[np.float64] | None = None,
         avoiding: NDArray[np.float64] | None = None,
+        split: Foreground | None = None,
     ) -> tuple[DetectedObject, Candidates]:
         """Search object ``label`` of ``foreground`` in its own canonical view; stage times add to ``timings``;
         candidates matching an ``exclude`` rectangle, or centred in an ``avoiding`` disc (x, y, radius_px), frame
-        pixels, are dropped (:class:`_AllExcluded` when none is left)."""
+        pixels, are dropped (:class:`_AllExcluded` when none is left); ``split``: ``foreground`` cut where touching
+        objects meet, when found already (``piece_centres``)."""
         deadline.check("the first step")
         mark = time.perf_counter()
         target = foreground.for_object(label)
@@ -534,7 +537,9 @@ class GraspDetector:
             candidates, forest, score = self._nudged(view.frame, maps, candidates, forest, score, plan.sizes_px)
         ranker = self.model.geometric_ranker if self.config.geometric_ranking else None
         metric = frame.depth_m is not None and frame.intrinsics is not None
-        pieces = object_pieces(target, frame) if self.config.piece_centres and gripper and metric else None
+        pieces = None
+        if self.config.piece_centres and gripper is not None and metric:
+            pieces = object_pieces(target, frame, split)
         if ranker is None:  # (the profiles and the object's top are the second stage's inputs alone)
             shape = ObjectShape.of(target.mask)
             checker = GraspChecker(frame, shape, target.objects, gripper, self.config.checks, pieces)
@@ -745,20 +750,23 @@ class _AllExcluded(NoObjectFound):
     """Every candidate of one object matches an excluded rectangle: that object is passed over."""
 
 
-def object_pieces(target: Foreground, frame: RGBDFrame) -> NDArray[np.int32] | None:
+def object_pieces(target: Foreground, frame: RGBDFrame, split: Foreground | None = None) -> NDArray[np.int32] | None:
     """The primary object of ``target`` cut where its depth jumps or folds (:func:`app.core.touching.separate_touching`,
     as touching objects seen as one blob are cut): a label map (H, W) of its pieces, 1 … P, 0 off the object;
-    ``None`` when it does not split."""
-    split = split_touching(target, frame)
-    if split is target or split.labels is None:
+    ``None`` when it does not split. ``split``: ``target``'s foreground so cut already (every object of it is cut
+    at once, so a search of several objects cuts them once)."""
+    split = split_touching(target, frame) if split is None else split
+    if split.labels is None or split.labels is target.labels:
         return None
-    inside = np.where(target.mask, split.labels, 0)
+    x, y, width, height = cv2.boundingRect(target.mask.view(np.uint8))
+    box = (slice(y, y + height), slice(x, x + width))  # (the object's box: the frame's other pixels are 0)
+    inside = np.where(target.mask[box], split.labels[box], 0)
     labels = np.unique(inside[inside > 0])
     if labels.size < 2:
         return None
-    pieces = np.zeros(inside.shape, np.int32)
-    for k, label in enumerate(labels, start=1):
-        pieces[inside == label] = k
+    pieces = np.zeros(target.mask.shape, np.int32)
+    pieces[box] = np.searchsorted(labels, inside) + 1
+    pieces[box][inside == 0] = 0
     return pieces
 
 
@@ -782,6 +790,10 @@ class _ObjectSearch:
     def __call__(self, foreground: Foreground) -> list[tuple[DetectedObject, Candidates]]:
         """Each object's result, the primary first; raises :class:`NoObjectFound` when the primary object has no
         candidate or every candidate of every object is excluded."""
+        frame, config = self.frame, self.detector.config
+        metric = frame.depth_m is not None and frame.intrinsics is not None
+        # With piece_centres, every object of the foreground is cut at once, for all their searches.
+        split = split_touching(foreground, frame) if config.piece_centres and self.gripper and metric else None
         results: list[tuple[DetectedObject, Candidates]] = []
         passed_over = 0  # objects whose every candidate was excluded
         for label in range(1, min(foreground.n_objects, self.limit) + 1):
@@ -800,6 +812,7 @@ class _ObjectSearch:
                         self.deadline,
                         self.exclude,
                         self.avoiding,
+                        split,
                     )
                 )
             except _AllExcluded:

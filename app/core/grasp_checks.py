@@ -296,9 +296,11 @@ def _scene(
     centroid = _top_centroid(own, up, origin, config.top_band_m)
     piece_tops: tuple[NDArray[np.float64] | None, ...] = ()
     if pieces is not None:
+        flat = np.flatnonzero(pieces.ravel())
+        labels = pieces.ravel()[flat]
         piece_tops = tuple(
-            _top_centroid(_sampled_points(frame, pieces == k), up, origin, config.top_band_m)
-            for k in range(1, int(pieces.max()) + 1)
+            _top_centroid(_sampled_points(frame, flat[labels == k]), up, origin, config.top_band_m)
+            for k in range(1, int(labels.max()) + 1)
         )
     cloud = None
     if cloud_pad_px is not None:
@@ -326,9 +328,9 @@ def _tops_under(scene: _Scene, centre_px: NDArray[np.float64]) -> NDArray[np.flo
     return tops
 
 
-def _sampled_points(frame: RGBDFrame, mask: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """(N, 3) camera-frame points of at most ~:data:`PLANE_SAMPLES` of ``mask``'s pixels with depth."""
-    flat = np.flatnonzero(mask.ravel())
+def _sampled_points(frame: RGBDFrame, flat: NDArray[np.integer]) -> NDArray[np.float64]:
+    """(N, 3) camera-frame points of at most ~:data:`PLANE_SAMPLES` of the pixels at ascending flat indices
+    ``flat`` with depth (every k-th, as the object's own top samples its mask)."""
     points = camera_points(frame, flat[:: max(1, flat.size // PLANE_SAMPLES)])
     return points[np.isfinite(points).all(axis=1)]
 

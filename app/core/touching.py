@@ -93,6 +93,12 @@ def jumps(depth_m: NDArray[np.floating], jump_fraction: float, stand_out: float 
     return edge
 
 
+def _dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The dot products of the 3-vectors along ``a``'s and ``b``'s last axis, summed in ``np.sum``'s order (x, then
+    y, then z) by hand: the reduction over an axis of three is several times slower than three products."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def concave_creases(points: NDArray[np.float64], crease_deg: float, span_px: int = 2) -> NDArray[np.bool_]:
     """(H, W) whether each pixel lies on a **concave** crease: its surface normal and a 4-neighbour's (normals from
     the points ``span_px`` either side, facing the camera) differ by more than ``crease_deg`` and the surface folds
@@ -103,10 +109,13 @@ def concave_creases(points: NDArray[np.float64], crease_deg: float, span_px: int
     dy = np.full(points.shape, np.nan)
     dx[:, k:-k] = points[:, 2 * k :] - points[:, : -2 * k]
     dy[k:-k, :] = points[2 * k :, :] - points[: -2 * k, :]
-    normals = np.cross(dx, dy)
+    normals = np.empty(points.shape)  # dx × dy, as np.cross computes it, component by component
+    normals[..., 0] = dx[..., 1] * dy[..., 2] - dx[..., 2] * dy[..., 1]
+    normals[..., 1] = dx[..., 2] * dy[..., 0] - dx[..., 0] * dy[..., 2]
+    normals[..., 2] = dx[..., 0] * dy[..., 1] - dx[..., 1] * dy[..., 0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
-        normals *= -np.sign(np.sum(normals * points, axis=-1, keepdims=True))  # towards the camera (n · p < 0)
+        normals /= np.sqrt(_dot(normals, normals))[..., None]
+        normals *= -np.sign(_dot(normals, points))[..., None]  # towards the camera (n · p < 0)
     limit = np.cos(np.radians(crease_deg))
     crease = np.zeros(points.shape[:2], dtype=bool)
     with np.errstate(invalid="ignore"):
@@ -116,7 +125,7 @@ def concave_creases(points: NDArray[np.float64], crease_deg: float, span_px: int
             head[axis], tail[axis] = slice(None, -1), slice(1, None)
             n_p, n_q = normals[tuple(head)], normals[tuple(tail)]
             p, q = points[tuple(head)], points[tuple(tail)]
-            folded = (np.sum(n_p * n_q, axis=-1) < limit) & (np.sum((n_p - n_q) * (p - q), axis=-1) < 0)
+            folded = (_dot(n_p, n_q) < limit) & (_dot(n_p - n_q, p - q) < 0)
             crease[tuple(head)] |= folded
             crease[tuple(tail)] |= folded
     return crease

@@ -158,9 +158,11 @@ def test_past_the_reach_with_nothing_split_the_answer_stands(monkeypatch: pytest
 
     frame, _ = box_scene(ROW_OF_THREE)
     model = make_grasp_model(3, n_trees=8)
-    before = GraspDetector(model).detect(frame, gripper=SIX_CM, top_k=3)
+    # (Without piece_centres, which cuts the blob with the same splitter to measure the centre offsets.)
+    before = GraspDetector(model, DetectorConfig(piece_centres=False)).detect(frame, gripper=SIX_CM, top_k=3)
     monkeypatch.setattr(detector_module, "split_touching", lambda foreground, frame: foreground)
-    after = GraspDetector(model, DetectorConfig(split_when_past_reach=True)).detect(frame, gripper=SIX_CM, top_k=3)
+    config = DetectorConfig(split_when_past_reach=True, piece_centres=False)
+    after = GraspDetector(model, config).detect(frame, gripper=SIX_CM, top_k=3)
     assert after.touching_split == "past_reach_unused"
     assert [g.rectangle for g in after.grasps] == [g.rectangle for g in before.grasps]
     assert [g.check for g in after.grasps] == [g.check for g in before.grasps]
@@ -209,3 +211,32 @@ def test_the_detector_measures_offsets_on_pieces_only_when_configured() -> None:
         GraspDetector(model, DetectorConfig(piece_centres=on)).detect(lone, gripper=gripper) for on in (False, True)
     ]
     assert same[0].grasps == same[1].grasps
+
+
+def test_the_creases_found_by_hand_are_those_of_numpys_cross_and_sums() -> None:
+    """``concave_creases`` computes its cross and dot products component by component, for speed: bit for bit
+    what ``np.cross`` and ``np.sum`` over the last axis give, NaNs (no depth) included."""
+    from app.core.touching import concave_creases
+
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(60, 80, 3)) * 0.02 + np.array([0.0, 0.0, 0.7])
+    points[rng.random((60, 80)) < 0.05] = np.nan
+    k = 2
+    dx, dy = np.full(points.shape, np.nan), np.full(points.shape, np.nan)
+    dx[:, k:-k] = points[:, 2 * k :] - points[:, : -2 * k]
+    dy[k:-k, :] = points[2 * k :, :] - points[: -2 * k, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normals = np.cross(dx, dy)
+        normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+        normals *= -np.sign(np.sum(normals * points, axis=-1, keepdims=True))
+        limit = np.cos(np.radians(50.0))
+        expected = np.zeros(points.shape[:2], dtype=bool)
+        for n_p, n_q, p, q, head, tail in (
+            (normals[:-1], normals[1:], points[:-1], points[1:], np.s_[:-1], np.s_[1:]),
+            (normals[:, :-1], normals[:, 1:], points[:, :-1], points[:, 1:], np.s_[:, :-1], np.s_[:, 1:]),
+        ):
+            folded = (np.sum(n_p * n_q, axis=-1) < limit) & (np.sum((n_p - n_q) * (p - q), axis=-1) < 0)
+            expected[head] |= folded
+            expected[tail] |= folded
+    found = concave_creases(points, 50.0)
+    assert found.any() and np.array_equal(found, expected)
