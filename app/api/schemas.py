@@ -93,7 +93,10 @@ class ChecksOut(BaseModel):
         examples=[6.0],
     )
     centre_offset_m: float | None = Field(
-        description="Lateral distance from the grasp's centre to the centroid of the object's top.", examples=[0.011]
+        description="Lateral distance from the grasp's centre to the centroid of the object's top: with a gripper and "
+        "intrinsics, the top of the piece under the grasp's centre, the object's blob cut where touching objects "
+        "meet (GRASP_PIECE_CENTRES).",
+        examples=[0.011],
     )
     edge_margin_m: float | None = Field(
         description="How far inside the object's edge, across the closing axis, the plates' nearer side closes: "

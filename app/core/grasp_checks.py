@@ -37,7 +37,8 @@ For each candidate, from its samples' camera-frame points (metres):
   (:mod:`app.core.unseen_volume`: what the volume check cannot see, it cannot find; 0 with no other object);
 * ``centre_offset_m`` — the lateral distance from the grasp's centre to the centroid of the object's top (its
   points within ``top_band_m`` of its highest: seen obliquely, a tall object's side would pull a plain mean off the
-  middle);
+  middle); given the object's ``pieces`` (touching objects seen as one blob, cut apart), the top of the piece under
+  the grasp's centre;
 * ``antipodal_deg`` — the outline normals' angle at the contacts (:mod:`app.core.strip_profile`; the image's
   outline of the object, which from above is the sides the pads meet);
 * ``edge_margin_m`` — how far inside the object's edge, across the closing axis, the plates' nearer side is
