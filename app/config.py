@@ -139,6 +139,12 @@ class Settings(BaseSettings):
         "centre, not the whole blob's (touching objects seen as one; the default since its study, "
         "reports/studies/piece_centres/). False: from the blob's top, as before.",
     )
+    piece_edges: bool = Field(
+        default=False,
+        description="With GRASP_PIECE_CENTRES, also measure edge_margin_m and across_offset_fraction (and so the "
+        "across-offset veto) on the points of the piece under each grasp's centre, not the whole blob's. Off until "
+        "its study (reports/studies/piece_edges/).",
+    )
     square_to_outline: bool = Field(
         default=False,
         description="With a gripper and intrinsics, square each executable candidate to the object's outline "

@@ -56,6 +56,7 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
             across_offset_veto=settings.across_offset_veto,
             friction_cone_veto=settings.friction_cone_veto,
             hand_veto=settings.hand_veto,
+            piece_edges=settings.piece_edges,
         ),
     )
     detector = GraspDetector(stored.model, config)

@@ -133,7 +133,10 @@ class CheckConfig:
     ``friction_cone_veto``: veto a grasp whose ``antipodal_deg`` exceeds ``friction_cone_deg`` (atan 0.95, the
     simulated objects' friction, by default; not adopted, ``reports/studies/friction_cone_paired/``);
     ``hand_veto``: veto a grasp whose ``hand_clearance_m`` is below zero (reported either way, with a gripper that
-    gives its hand; off until ``reports/studies/hand_volume_paired/``)."""
+    gives its hand; off until ``reports/studies/hand_volume_paired/``);
+    ``piece_edges``: given the object's pieces (:class:`GraspChecker`), measure ``edge_margin_m`` and
+    ``across_offset_fraction`` (and so the across-offset veto) on the points of the piece under the grasp's centre,
+    not the whole blob's (off until ``reports/studies/piece_edges/``)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -153,6 +156,7 @@ class CheckConfig:
     friction_cone_veto: bool = False
     friction_cone_deg: float = FRICTION_CONE_DEG
     hand_veto: bool = False
+    piece_edges: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.across_offset_limit <= 1:
@@ -221,6 +225,8 @@ class _Scene:
     #: each piece's top centroid (``piece_tops[k - 1]`` for label k; ``None`` where it has no depth).
     pieces: NDArray[np.int32] | None = None
     piece_tops: tuple[NDArray[np.float64] | None, ...] = ()
+    #: With ``CheckConfig.piece_edges``: each piece's own cloud (``piece_owns[k - 1]`` for label k).
+    piece_owns: tuple[ObjectCloud, ...] = ()
 
     def points(self, flat: NDArray[np.integer]) -> NDArray[np.float64]:
         """(..., 3) camera-frame points (metres) of the pixels at flat indices ``flat`` (NaN without depth or
@@ -307,7 +313,13 @@ def _scene(
     if cloud_pad_px is not None:
         cloud = ObjectCloud.around(_window_points(frame, objects | shape.mask, shape, cloud_pad_px), up, origin)
     own_cloud = ObjectCloud.around(_window_points(frame, shape.mask, shape, 0), up, origin) if own_points else None
-    return _Scene(frame, up, origin, approach, centroid, depth, cloud, own_cloud, pieces, piece_tops)
+    piece_owns: tuple[ObjectCloud, ...] = ()
+    if pieces is not None and own_points and config.piece_edges:
+        piece_owns = tuple(
+            ObjectCloud.around(_window_points(frame, pieces == k, shape, 0), up, origin)
+            for k in range(1, len(piece_tops) + 1)
+        )
+    return _Scene(frame, up, origin, approach, centroid, depth, cloud, own_cloud, pieces, piece_tops, piece_owns)
 
 
 def _tops_under(scene: _Scene, centre_px: NDArray[np.float64]) -> NDArray[np.float64] | None:
@@ -319,14 +331,20 @@ def _tops_under(scene: _Scene, centre_px: NDArray[np.float64]) -> NDArray[np.flo
     tops = np.repeat(scene.top_centroid[None, :], len(centre_px), axis=0)
     if scene.pieces is None or not scene.piece_tops:
         return tops
-    h, w = scene.pieces.shape
-    cols = np.clip(np.round(np.nan_to_num(centre_px[:, 0], nan=-1.0)).astype(int), 0, w - 1)
-    rows = np.clip(np.round(np.nan_to_num(centre_px[:, 1], nan=-1.0)).astype(int), 0, h - 1)
-    for i, label in enumerate(scene.pieces[rows, cols]):
+    for i, label in enumerate(_pieces_under(scene.pieces, centre_px)):
         top = scene.piece_tops[label - 1] if label > 0 else None
         if top is not None:
             tops[i] = top
     return tops
+
+
+def _pieces_under(pieces: NDArray[np.int32], centre_px: NDArray[np.float64]) -> NDArray[np.int32]:
+    """(m,) the piece label (0: none) under each grasp's centre pixel ``centre_px`` (m, 2; NaN or outside: clipped
+    to the frame)."""
+    h, w = pieces.shape
+    cols = np.clip(np.round(np.nan_to_num(centre_px[:, 0], nan=-1.0)).astype(int), 0, w - 1)
+    rows = np.clip(np.round(np.nan_to_num(centre_px[:, 1], nan=-1.0)).astype(int), 0, h - 1)
+    return pieces[rows, cols]
 
 
 def _sampled_points(frame: RGBDFrame, flat: NDArray[np.integer]) -> NDArray[np.float64]:
@@ -447,6 +465,13 @@ def _check_many(
         depth_m = min(config.grasp_depth_m, finger)
         plate_m = gripper.plate_width_m
         high, low = across_extents(scene.own, centre, axis, width, plate_m, depth_m, config.tip_clearance_m)
+        if scene.piece_owns and scene.pieces is not None:
+            labels = _pieces_under(scene.pieces, centre_px)
+            for k in np.unique(labels[labels > 0]):
+                on = labels == k
+                high[on], low[on] = across_extents(
+                    scene.piece_owns[k - 1], centre[on], axis[on], width[on], plate_m, depth_m, config.tip_clearance_m
+                )
         edge = np.where(has_slab, edge_margins(high, low, plate_m), np.nan)
         fraction = np.where(has_slab, across_offset_fractions(high, low), np.nan)
     if gripper is not None:

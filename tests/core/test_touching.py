@@ -240,3 +240,26 @@ def test_the_creases_found_by_hand_are_those_of_numpys_cross_and_sums() -> None:
             expected[tail] |= folded
     found = concave_creases(points, 50.0)
     assert found.any() and np.array_equal(found, expected)
+
+
+def test_with_piece_edges_the_across_offset_is_measured_on_the_grasps_own_piece() -> None:
+    """``CheckConfig.piece_edges``: through the middle of the shorter of two touching boxes, closing along its 5 cm
+    side, the blob reaches across the closing axis over both boxes, so the grasp reads about half-way to the blob's
+    end; measured on its own piece's points it reads near the middle."""
+    from app.core.detector import object_pieces
+    from app.core.grasp_checks import CheckConfig, GraspChecker
+    from app.core.strip_profile import ObjectShape
+
+    frame, truth = box_scene(PAIR)
+    joined = find_foreground(frame)
+    pieces = object_pieces(joined, frame)
+    rows, cols = np.nonzero(truth == 2)
+    grasp = np.array([[cols.mean(), rows.mean(), np.pi / 2, 60.0, 15.0]])
+    gripper = Gripper.preset("rethink_electric")
+    shape = ObjectShape.of(joined.mask)
+    whole = GraspChecker(frame, shape, joined.objects, gripper, pieces=pieces).check(grasp).checks[0]
+    config = CheckConfig(piece_edges=True)
+    own = GraspChecker(frame, shape, joined.objects, gripper, config, pieces).check(grasp).checks[0]
+    assert whole.across_offset_fraction is not None and whole.across_offset_fraction > 0.3
+    assert own.across_offset_fraction is not None and own.across_offset_fraction < 0.15
+    assert own.centre_offset_m == whole.centre_offset_m and own.width_m == whole.width_m
