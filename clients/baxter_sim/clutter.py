@@ -48,13 +48,12 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from clients.baxter_sim.scene import DEFAULT_FINGER_RANGES, PAD_SPAN_M
 from clients.grasp_client import GraspClient
 from clients.robot_client import GRIPPER, PollPolicy, draw_grasp, poll, rss_mb, rss_summary, select, wilson_interval
 
 #: Attempts a table is given per object on it.
 ATTEMPTS_PER_OBJECT = 2
-#: The widest opening (metres) of Baxter's electric gripper, for a request that names a preset.
-BAXTER_WIDEST_M = 0.0786
 #: The mosaic's tiles (pixels: half the head camera's frame) and how many a row holds.
 TILE_WIDTH, TILE_HEIGHT, TILES_PER_ROW = 320, 240, 4
 #: Two objects this close (metres, between collision geoms) at the table's reset touch or nearly touch.
@@ -241,9 +240,9 @@ def clear_table(
 
 def half_opening_m(gripper: str) -> float:
     """Half the widest opening (metres) of ``gripper`` (the JSON the requests send), or of Baxter's electric
-    gripper when it names a preset."""
+    gripper when it names a preset (the simulated fingers' span under the scene's default ranges)."""
     text = gripper.strip()
-    widest = json.loads(text)["max_opening_m"] if text.startswith("{") else BAXTER_WIDEST_M
+    widest = json.loads(text)["max_opening_m"] if text.startswith("{") else PAD_SPAN_M[DEFAULT_FINGER_RANGES][1]
     return 0.5 * float(widest)
 
 
