@@ -145,6 +145,12 @@ class Settings(BaseSettings):
         "across-offset veto) on the points of the piece under each grasp's centre, not the whole blob's. Off until "
         "its study (reports/studies/piece_edges/).",
     )
+    piece_profiles: bool = Field(
+        default=False,
+        description="With GRASP_PIECE_CENTRES, sample each grasp's pad band on the piece under its centre, not the "
+        "whole blob: its re-centring, width, top and antipodal_deg are that piece's, and the other pieces stay "
+        "obstacles. Off until its study (reports/studies/piece_profiles/).",
+    )
     square_to_outline: bool = Field(
         default=False,
         description="With a gripper and intrinsics, square each executable candidate to the object's outline "

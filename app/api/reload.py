@@ -57,6 +57,7 @@ def load_service_state(settings: Settings, version: str | None = None) -> Servic
             friction_cone_veto=settings.friction_cone_veto,
             hand_veto=settings.hand_veto,
             piece_edges=settings.piece_edges,
+            piece_profiles=settings.piece_profiles,
         ),
     )
     detector = GraspDetector(stored.model, config)

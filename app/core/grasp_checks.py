@@ -81,7 +81,7 @@ from app.core.gripper import Gripper
 from app.core.hand_volume import HandGeometry, hand_clearance
 from app.core.plate_edge import across_extents, across_offset_fractions, edge_margins
 from app.core.rgbd import RGBDFrame
-from app.core.strip_profile import ObjectShape, StripProfiles, strip_profiles
+from app.core.strip_profile import ObjectShape, StripProfiles, columns_along, join_profiles, strip_profiles
 from app.core.unseen_volume import DepthView, unseen_shares
 
 #: Samples of the support in a candidate's band needed to take its height there rather than the plane's.
@@ -136,7 +136,10 @@ class CheckConfig:
     gives its hand; off until ``reports/studies/hand_volume_paired/``);
     ``piece_edges``: given the object's pieces (:class:`GraspChecker`), measure ``edge_margin_m`` and
     ``across_offset_fraction`` (and so the across-offset veto) on the points of the piece under the grasp's centre,
-    not the whole blob's (off until ``reports/studies/piece_edges/``)."""
+    not the whole blob's (off until ``reports/studies/piece_edges/``); ``piece_profiles``: given the object's pieces,
+    sample each candidate's pad band on the piece under its centre, not the whole blob: its run, so its re-centring,
+    width, top and contacts' outline normals are that piece's (every other piece stays an obstacle; off until
+    ``reports/studies/piece_profiles/``)."""
 
     grasp_depth_m: float = 0.025
     tip_clearance_m: float = 0.005
@@ -157,6 +160,7 @@ class CheckConfig:
     friction_cone_deg: float = FRICTION_CONE_DEG
     hand_veto: bool = False
     piece_edges: bool = False
+    piece_profiles: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.across_offset_limit <= 1:
@@ -671,6 +675,7 @@ class GraspChecker:
             self.skipped.setdefault("unseen_share", "the fingers' unseen share is turned off")
         self._scene: _Scene | None = None
         self._reach_px = 0.0
+        self._piece_shapes: dict[int, ObjectShape] = {}
 
     def top_centre_px(self) -> NDArray[np.float64] | None:
         """The pixel (x, y) of the object's top centroid (see the module docstring), ``None`` without depth and
@@ -713,7 +718,25 @@ class GraspChecker:
         (with metres only: their reach is the gripper's)."""
         params = np.asarray(params, dtype=np.float64).reshape(-1, 5)
         self._prepare()
-        return strip_profiles(self.shape, params, np.maximum(params[:, 3], self._reach_px), self.objects)
+        reach = np.maximum(params[:, 3], self._reach_px)
+        if self.pieces is None or not self.config.piece_profiles:
+            return strip_profiles(self.shape, params, reach, self.objects)
+        # CheckConfig.piece_profiles: each rectangle sampled on the piece under its centre (the blob where none is).
+        n_along = columns_along(reach)
+        labels = _pieces_under(self.pieces, params[:, :2])
+        parts = []
+        for label in np.unique(labels):
+            rows = np.flatnonzero(labels == label)
+            shape = self.shape if label == 0 else self._piece_shape(int(label))
+            parts.append((rows, strip_profiles(shape, params[rows], reach[rows], self.objects, n_along)))
+        return join_profiles(parts, len(params))
+
+    def _piece_shape(self, label: int) -> ObjectShape:
+        """The shape of piece ``label`` of :attr:`pieces` (made once)."""
+        if label not in self._piece_shapes:
+            assert self.pieces is not None
+            self._piece_shapes[label] = ObjectShape.of(self.pieces == label)
+        return self._piece_shapes[label]
 
     def check(self, params: NDArray[np.float64]) -> GraspChecks:
         """The checks of rectangles ``params`` (m, 5), frame pixels, already re-centred on the object

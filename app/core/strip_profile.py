@@ -30,7 +30,7 @@ The checks in metres build on the same samples (:mod:`app.core.grasp_checks`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 import cv2
@@ -194,21 +194,54 @@ def _outline_normals(mask: NDArray[np.bool_]) -> tuple[NDArray[np.float32], NDAr
     return -cv2.Sobel(blurred, cv2.CV_32F, 1, 0, ksize=3), -cv2.Sobel(blurred, cv2.CV_32F, 0, 1, ksize=3)
 
 
+def columns_along(reach_px: NDArray[np.float64]) -> int:
+    """The columns along the axis for rectangles reaching ``reach_px`` (n,) pixels each way: about one a pixel of
+    the longest band, within :data:`MIN_ALONG`..:data:`MAX_ALONG`, odd (a column at the centre)."""
+    n_along = int(np.clip(math.ceil(2 * float(np.max(reach_px, initial=1.0))) + 1, MIN_ALONG, MAX_ALONG))
+    return n_along + 1 - n_along % 2
+
+
+def join_profiles(parts: list[tuple[NDArray[np.intp], StripProfiles]], n: int) -> StripProfiles:
+    """One :class:`StripProfiles` of ``n`` rows from ``parts``: (rows, profiles of those rows), the rows of all the
+    parts together each of 0..n−1 once, every part sampled with the same ``n_along``."""
+    first = parts[0][1]
+    joined = {}
+    for name in (field.name for field in fields(StripProfiles)):
+        template = getattr(first, name)
+        out = np.empty((n, *template.shape[1:]), dtype=template.dtype)
+        covered = np.zeros(n, dtype=bool)
+        for rows, part in parts:
+            values = getattr(part, name)
+            if values.shape[1:] != template.shape[1:]:
+                raise ValueError(f"{name}: parts sampled differently ({values.shape[1:]} against {template.shape[1:]})")
+            out[rows] = values
+            covered[rows] = True
+        if not covered.all():
+            raise ValueError(f"the parts cover {int(covered.sum())} of {n} rows")
+        joined[name] = out
+    return StripProfiles(**joined)
+
+
 def strip_profiles(
     shape: ObjectShape,
     params: NDArray[np.float64],
     reach_px: NDArray[np.float64] | None = None,
     objects: NDArray[np.bool_] | None = None,
+    n_along: int | None = None,
 ) -> StripProfiles:
     """The pad-band profiles of ``params`` (n, 5) over the object ``shape`` (frame pixels); ``reach_px`` (n,): how
     far along the axis to look from each centre (default, and at least, the rectangle's opening); ``objects``:
-    every object's pixels, for :attr:`StripProfiles.on_any`."""
+    every object's pixels, for :attr:`StripProfiles.on_any`; ``n_along``: the columns along the axis (odd; default
+    :func:`columns_along` of the reach), for profiles of several shapes to be joined row by row
+    (:func:`join_profiles`)."""
     params = np.asarray(params, dtype=np.float64).reshape(-1, 5)
     n = params.shape[0]
     h, w = shape.mask.shape
     reach = params[:, 3].copy() if reach_px is None else np.maximum(np.asarray(reach_px, np.float64), params[:, 3])
-    n_along = int(np.clip(math.ceil(2 * float(reach.max(initial=1.0))) + 1, MIN_ALONG, MAX_ALONG))
-    n_along += 1 - n_along % 2  # odd: a column at the centre
+    if n_along is None:
+        n_along = columns_along(reach)
+    elif n_along < 3 or n_along % 2 == 0:
+        raise ValueError(f"n_along must be odd and at least 3, got {n_along}")
     unit = np.linspace(-1.0, 1.0, n_along)
     along = reach[:, None] * unit[None, :]
     across = params[:, 4:5] * np.linspace(-0.5, 0.5, N_ACROSS)[None, :]

@@ -364,3 +364,14 @@ def test_an_all_vetoed_answer_splits_touching_objects_unless_the_operator_turns_
     assert split["touching_split"] == "fallback" and len(split["objects"]) == 2
     assert all(g["checks"]["vetoed"] is None for g in split["grasps"])
     assert requested["touching_split"] == "requested"
+
+
+def test_piece_profiles_are_off_by_default_and_an_operator_can_turn_them_on(
+    served_store: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``GRASP_PIECE_PROFILES`` (off until its study) reaches the detector's checks from the environment."""
+    with TestClient(create_app(Settings(model_store_dir=served_store))) as served:
+        assert served.app.state.service.detector.config.checks.piece_profiles is False
+    monkeypatch.setenv("GRASP_PIECE_PROFILES", "true")
+    with TestClient(create_app(Settings(model_store_dir=served_store))) as served:
+        assert served.app.state.service.detector.config.checks.piece_profiles is True

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.core.geometric_ranking import GeometricRanker, fit_geometric_ranker, log_odds
-from app.core.strip_profile import FEATURE_NAMES, ObjectShape, strip_profiles
+from app.core.strip_profile import FEATURE_NAMES, ObjectShape, columns_along, join_profiles, strip_profiles
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +37,28 @@ def test_contacts_square_on_two_sides_are_antipodal_and_across_a_corner_are_not(
     square, corner = _profile(box, (160, 130, 0.0, 70, 16), (160, 130, math.pi / 4, 90, 16)).antipodal_deg
     assert square < 5
     assert corner == pytest.approx(45, abs=8)
+
+
+def test_profiles_of_parts_joined_row_by_row_are_the_profile_of_all_rows(box) -> None:
+    """``join_profiles``: rows sampled in two parts with one ``n_along`` are, field for field, the rows sampled at
+    once; parts sampled with other columns, or rows left out, are refused."""
+    params = np.array([[160, 130, 0.0, 70, 16], [170, 130, 0.3, 50, 16], [159.5, 129.5, 1.2, 90, 16]], np.float64)
+    reach = params[:, 3] * 1.5
+    whole = strip_profiles(box, params, reach)
+    n_along = columns_along(reach)
+    odd, even = np.array([1]), np.array([0, 2])
+    parts = [(rows, strip_profiles(box, params[rows], reach[rows], n_along=n_along)) for rows in (odd, even)]
+    joined = join_profiles(parts, 3)
+    for name in ("pixels", "on_object", "run", "span_px", "shift_px", "antipodal_deg", "features"):
+        assert np.array_equal(getattr(joined, name), getattr(whole, name), equal_nan=name != "pixels")
+    alone = strip_profiles(box, params[odd], reach[odd])  # its own, shorter band: other columns
+    assert alone.pixels.shape[2] != n_along
+    with pytest.raises(ValueError, match="sampled differently"):
+        join_profiles([parts[1], (odd, alone)], 3)
+    with pytest.raises(ValueError, match="cover 2 of 3"):
+        join_profiles(parts[1:], 3)
+    with pytest.raises(ValueError, match="n_along must be odd"):
+        strip_profiles(box, params, reach, n_along=40)
 
 
 def test_a_rectangle_beside_the_object_has_no_run(box) -> None:

@@ -263,3 +263,32 @@ def test_with_piece_edges_the_across_offset_is_measured_on_the_grasps_own_piece(
     assert whole.across_offset_fraction is not None and whole.across_offset_fraction > 0.3
     assert own.across_offset_fraction is not None and own.across_offset_fraction < 0.15
     assert own.centre_offset_m == whole.centre_offset_m and own.width_m == whole.width_m
+
+
+def test_with_piece_profiles_a_grasp_stays_on_its_own_piece_and_meets_the_taller_neighbour() -> None:
+    """``CheckConfig.piece_profiles``: closing along the pair (x) through the middle of the shorter box, the blob's
+    run spans both boxes and its top is the taller one's, so the blob's checks move the grasp onto the taller box and
+    pass it; sampled on its own piece, the grasp stays on the shorter box, and a finger going down between the two
+    meets the taller one: vetoed. Closing across the pair (y), both read the same."""
+    from app.core.detector import object_pieces
+    from app.core.grasp_checks import CheckConfig, GraspChecker
+    from app.core.strip_profile import ObjectShape
+
+    frame, truth = box_scene(PAIR)
+    joined = find_foreground(frame)
+    pieces = object_pieces(joined, frame)
+    gripper = Gripper.preset("rethink_electric")
+    shape = ObjectShape.of(joined.mask)
+    centres = {box: np.nonzero(truth == box)[1].mean() for box in (1, 2)}  # the boxes' middle columns
+    rows, cols = np.nonzero(truth == 2)
+    along, across = (np.array([[cols.mean(), rows.mean(), angle, 60.0, 15.0]]) for angle in (0.0, np.pi / 2))
+    checkers = [
+        GraspChecker(frame, shape, joined.objects, gripper, CheckConfig(piece_profiles=on), pieces) for on in (0, 1)
+    ]
+    blob, own = (checker.check(along).checks[0] for checker in checkers)
+    assert abs(blob.recentred[0] - centres[1]) < 2 and blob.vetoed is None  # moved onto the taller box
+    assert abs(own.recentred[0] - centres[2]) < 2
+    assert own.clearance_m is not None and own.clearance_m < 0 and own.vetoed is not None
+    assert own.vetoed.startswith("a finger meets")
+    assert own.width_m == pytest.approx(0.04, abs=0.003)  # the shorter box's own 4 cm
+    assert checkers[0].check(across).checks == checkers[1].check(across).checks
