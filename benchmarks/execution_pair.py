@@ -3,7 +3,7 @@
 Run with ``python -m benchmarks.execution_pair [--switch SWITCH] [--store DIR] [--runs N]`` (writes
 ``reports/bench_runs/execution_pair.json`` unless ``--out`` says otherwise); ``SWITCH`` is one of
 ``stage|finger_volume|edge_margin|unseen|across_offset|split_fallback|square_to_outline|answer_reranker|``
-``piece_centres``.
+``piece_centres|piece_profiles``.
 ``stage`` (the default): the execution stage (:mod:`app.core.execution_ranking`; the store's active model must have
 one); ``finger_volume``: the fingers' volumes checked in 3-D (:mod:`app.core.finger_volume`); ``edge_margin``: the
 plates' edge margin (:mod:`app.core.plate_edge`); ``unseen``: the fingers' unseen share
@@ -14,7 +14,8 @@ squared to the object's outline (:mod:`app.core.squaring`; off by default, so "o
 with it on and "off" the default); ``answer_reranker``: the first answers re-ordered by the committed re-ranker
 (:mod:`app.core.answer_ranking`, ``reports/studies/state_candidates/reranker.json``; off by default, likewise);
 ``piece_centres``: each candidate's centre offset measured from its piece of the blob (``DetectorConfig.piece_centres``:
-the blob cut where its depth jumps, on every request with a gripper and metres; on by default). Per
+the blob cut where its depth jumps, on every request with a gripper and metres; on by default); ``piece_profiles``:
+each candidate's pad band sampled on its piece (``CheckConfig.piece_profiles``; off by default, likewise). Per
 Cornell frame (with intrinsics, as a user
 sending ``intrinsics=kinect_v1`` would) and the ``rethink_electric`` gripper, at the service's default ``top_k`` of
 5, the two detectors alternate (which goes first flips every round), so both meet the same moments of a machine
@@ -52,6 +53,7 @@ SWITCHES = {
     "square_to_outline": DetectorConfig(),
     "answer_reranker": DetectorConfig(),
     "piece_centres": DetectorConfig(piece_centres=False),
+    "piece_profiles": DetectorConfig(),
 }
 #: The re-ranker the ``answer_reranker`` switch turns on.
 RERANKER = Path(__file__).resolve().parents[1] / "reports" / "studies" / "state_candidates" / "reranker.json"
@@ -59,6 +61,7 @@ RERANKER = Path(__file__).resolve().parents[1] / "reports" / "studies" / "state_
 ON = {
     "square_to_outline": lambda: DetectorConfig(square_to_outline=True),
     "answer_reranker": lambda: DetectorConfig(answer_ranker=AnswerRanker.load(RERANKER)),
+    "piece_profiles": lambda: DetectorConfig(checks=CheckConfig(piece_profiles=True)),
 }
 
 

@@ -33,9 +33,9 @@ every object's spec), and its object id ``table-SSSS``. These are execution tria
 the clutter's frames are not the forest's data.
 
 Sample ids must not meet Cornell's (``pcd0100``–``pcd1034`` in the full dataset), so seeds start at
-:data:`MIN_SEED`; this also keeps the evaluation seeds (0–29) and the robot side's tuning seeds (1000–1099) out of
-every collection. A folder is resumable: a seed whose sidecar exists is skipped, and the index files are rewritten
-after each seed (so two runs on disjoint seeds may share a folder).
+:data:`MIN_SEED`; this also keeps the evaluation seeds (0–29) and the robot side's tuning seeds (1000–1199;
+1100–1199 from 2026-12-25) out of every collection. A folder is resumable: a seed whose sidecar exists is
+skipped, and the index files are rewritten after each seed (so two runs on disjoint seeds may share a folder).
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ from clients.grasp_selection import TableView, as_drawn
 from clients.robot_client import GRIPPER, sim_gripper
 
 #: Seeds below this would name samples as Cornell's own (pcd0100–pcd1034) and include the tuning seeds.
-MIN_SEED = 1100
+MIN_SEED = 1200
 MAX_SEED = 9999  # four digits, as Cornell's sample names have
 #: Rectangles asked for; the tried ones are picked from these.
 ASKED = 20

@@ -4,8 +4,8 @@
 Runs the given seeds as :mod:`clients.robot_client` does (robot selection, top 20), with module constants of the
 robot side replaced for this run only (``--set module.CONSTANT=number``, repeatable), and writes one row per
 seed. Only the tuning seeds :data:`TUNING_SEEDS` are accepted: the seeds that report a result (0–29 and those
-of ``reports/sim/``) and those collected for training (1100–9999) must never choose a constant
-(``reports/sim/tuning/README.md``).
+of ``reports/sim/``) and those collected for training (1200–9999; 1100–1199 became tuning seeds on 2026-12-25,
+never collected) must never choose a constant (``reports/sim/tuning/README.md``).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import importlib
 import json
 from pathlib import Path
 
-TUNING_SEEDS = range(1000, 1100)
+TUNING_SEEDS = range(1000, 1200)
 #: The modules whose constants ``--set`` may replace.
 TUNABLE_MODULES = ("clients.legacy_selection", "clients.baxter_sim.grasping")
 

@@ -129,22 +129,22 @@ def test_fingers_as_robosuite_ranges_them_span_what_the_client_says() -> None:
 
 
 def test_one_collected_seed_reads_back_as_a_labelled_frame(tmp_path: Path) -> None:
-    """The real loop: the service on its default model, the sim trying 2 rectangles of seed 1100, the folder read
+    """The real loop: the service on its default model, the sim trying 2 rectangles of seed 1200, the folder read
     by the training job's Cornell reader with every tried rectangle in ``cpos`` or ``cneg``."""
     if not (REPO / ".venv" / "bin" / "uvicorn").exists():
         pytest.skip("--spawn-service needs the service's venv (.venv)")
     _run_in_sim_venv(
-        "clients.baxter_sim.collect", "--spawn-service", "--seed", "1100", "--episodes", "1", "--tries", "2",
+        "clients.baxter_sim.collect", "--spawn-service", "--seed", "1200", "--episodes", "1", "--tries", "2",
         "--out", str(tmp_path), timeout_s=240,
     )  # fmt: skip
-    trials = json.loads((tmp_path / "pcd1100.json").read_text())["trials"]
+    trials = json.loads((tmp_path / "pcd1200.json").read_text())["trials"]
     assert 1 <= len(trials) <= 2
     assert all(t["cause"] in CAUSES for t in trials)
-    sample = CornellDataset(tmp_path).load("pcd1100")
+    sample = CornellDataset(tmp_path).load("pcd1200")
     assert sample.dataset == "baxter-sim"
     assert (len(sample.positives), len(sample.negatives)) == (
         sum(t["cause"] == "success" for t in trials),
         sum(t["cause"] != "success" for t in trials),
     )
     description = json.loads((tmp_path / "dataset.json").read_text())
-    assert description["name"] == "baxter-sim" and description["seeds"] == [1100]
+    assert description["name"] == "baxter-sim" and description["seeds"] == [1200]

@@ -12,9 +12,9 @@ def test_parses_lists_and_ranges_of_tuning_seeds() -> None:
     assert parse_seeds("1001, 1017,1040-1043") == [1001, 1017, 1040, 1041, 1042, 1043]
 
 
-@pytest.mark.parametrize("text", ["0-29", "1099-1100", "5000", "999"])
+@pytest.mark.parametrize("text", ["0-29", "1199-1200", "5000", "999"])
 def test_refuses_seeds_outside_the_tuning_range(text: str) -> None:
-    with pytest.raises(ValueError, match="tuning seeds must lie in 1000–1099"):
+    with pytest.raises(ValueError, match="tuning seeds must lie in 1000–1199"):
         parse_seeds(text)
 
 
