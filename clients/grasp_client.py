@@ -197,6 +197,7 @@ class GraspClient:
         exclude: Sequence[Sequence[float]] | None = None,
         separate_touching: bool = False,
         avoid: Sequence[Sequence[float]] | None = None,
+        min_probability: float | None = None,
     ) -> GraspResult:
         """The best grasp for one frame: ``rgb`` uint8 (H, W, 3); ``depth_m`` camera z in metres (H, W), NaN or 0
         where unknown; ``intrinsics`` (fx, fy, cx, cy) pixels; ``camera_to_base`` the 4 × 4 transform from the camera
@@ -204,8 +205,9 @@ class GraspClient:
         ``exclude`` rectangles ``(x, y, angle_rad, opening_px, jaw_px)`` the service must not answer again (grasps
         already tried: :attr:`Grasp.rectangle`); ``separate_touching`` asks the service to split objects that touch
         (a cluttered table); ``avoid`` discs ``(x, y, radius_px)`` whose grasps the service answers only when
-        nothing executable lies outside them (the answer's ``avoid`` says which it did). Raises
-        :class:`NoGraspFound` when the service sees nothing to grasp (or nothing but excluded grasps)."""
+        nothing executable lies outside them (the answer's ``avoid`` says which it did); ``min_probability`` a floor
+        the service answers at or above (its best grasp the caller will not refuse). Raises :class:`NoGraspFound`
+        when the service sees nothing to grasp (or nothing but excluded grasps, or none above the floor)."""
         files = {"rgb": ("rgb.png", _png(rgb), "image/png")}
         data: dict[str, str] = {"top_k": str(top_k), "depth_kind": "z"}
         if depth_m is not None:
@@ -224,6 +226,8 @@ class GraspClient:
             data["separate_touching"] = "true"
         if avoid:
             data["avoid"] = json.dumps([[float(v) for v in disc] for disc in avoid])
+        if min_probability:
+            data["min_probability"] = repr(float(min_probability))
         optional = {"max_objects": max_objects, "angle_step_deg": angle_step_deg, "approach": approach}
         data.update({k: str(v) for k, v in optional.items() if v is not None})
         start = time.perf_counter()

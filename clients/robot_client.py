@@ -118,19 +118,30 @@ class PollPolicy:
     """Up to ``polls`` asks per episode; before poll k + 1 a wait of min(``cap_s``, ``base_s`` · 2^k) seconds.
     A grasp whose probability is under ``min_probability`` counts as no answer: its ``probability`` (``floor`` =
     ``"probability"``, the default), or its :attr:`~clients.grasp_results.Grasp.success_probability`
-    (``"execution"``: the service's estimate that this gripper lifts it, where the service gives one)."""
+    (``"execution"``: the service's estimate that this gripper lifts it, where the service gives one).
+    ``send_floor``: with the ``"probability"`` floor, send it with every request as ``min_probability``, so the
+    service answers its best grasp at or above it rather than one this policy refuses (off by default: every run
+    reported before it was made without)."""
 
     polls: int = 4
     base_s: float = 1.0
     cap_s: float = 8.0
     min_probability: float = 0.05
     floor: str = "probability"
+    send_floor: bool = False
 
     def __post_init__(self) -> None:
         if self.polls < 1 or self.base_s < 0 or self.cap_s < 0 or not 0 <= self.min_probability <= 1:
             raise ValueError(f"need polls ≥ 1, non-negative waits and a probability in [0, 1], got {self}")
         if self.floor not in FLOORS:
             raise ValueError(f"floor must be one of {FLOORS}, got {self.floor!r}")
+
+    @property
+    def floor_sent(self) -> float | None:
+        """The ``min_probability`` each request sends (``None``: none; see ``send_floor``)."""
+        if self.send_floor and self.floor == "probability" and self.min_probability > 0:
+            return self.min_probability
+        return None
 
     def probability(self, grasp: Grasp) -> float:
         """What the floor compares: the grasp's ``probability`` or its ``success_probability``."""
@@ -180,10 +191,12 @@ def ask(
     separate_touching: bool = False,
     gripper: str = GRIPPER,
     avoid: Sequence[Sequence[float]] | None = None,
+    min_probability: float | None = None,
 ) -> GraspResult:
     """``POST /grasp`` for one capture; ``max_objects`` (objects searched at most), ``exclude`` (rectangles not
-    to answer again), ``separate_touching`` (split objects that touch) and ``avoid`` (discs to grasp last) are sent
-    only when given; ``gripper``: a preset name or the JSON the service reads (``--gripper``)."""
+    to answer again), ``separate_touching`` (split objects that touch), ``avoid`` (discs to grasp last) and
+    ``min_probability`` (the floor the service answers at or above) are sent only when given; ``gripper``: a preset
+    name or the JSON the service reads (``--gripper``)."""
     rgb, depth_m, intrinsics, camera_to_base = capture
     return client.grasp(
         rgb,
@@ -196,6 +209,7 @@ def ask(
         exclude=exclude,
         separate_touching=separate_touching,
         avoid=avoid,
+        min_probability=min_probability,
     )
 
 
@@ -221,7 +235,9 @@ def poll(
     for attempt in range(policy.polls):
         polls = attempt + 1
         try:
-            answer = ask(client, capture, top_k, max_objects, exclude, separate_touching, gripper, avoid)
+            answer = ask(
+                client, capture, top_k, max_objects, exclude, separate_touching, gripper, avoid, policy.floor_sent
+            )
         except ServiceUnavailable as error:
             waits.append(f"service unavailable ({error})")
         except NoGraspFound:
@@ -491,6 +507,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="the first episode's seed (then seed + 1, …)")
     parser.add_argument("--out", type=Path, default=None, help="folder for summary.json and the PNGs")
     parser.add_argument("--min-probability", type=float, default=PollPolicy.min_probability)
+    parser.add_argument(
+        "--send-floor",
+        action="store_true",
+        help="send --min-probability with every request (min_probability), so the service answers its best grasp "
+        "at or above it (with --floor probability; off by default, reports/studies/floor_sent/)",
+    )
     parser.add_argument("--polls", type=int, default=PollPolicy.polls)
     parser.add_argument("--api-key", default=None)
     parser.add_argument(
@@ -565,7 +587,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("a table of several objects executes the service's own pose: --selection service")
     args.selection = args.selection or "service"
     args.gripper = args.gripper or sim_gripper(args.finger_ranges)
-    policy = PollPolicy(polls=args.polls, min_probability=args.min_probability, floor=args.floor)
+    policy = PollPolicy(
+        polls=args.polls, min_probability=args.min_probability, floor=args.floor, send_floor=args.send_floor
+    )
     seeds = list(range(args.seed, args.seed + args.episodes))
     top_k = args.top_k or (ROBOT_TOP_K if args.selection in ("robot", "legacy") else 1)
 

@@ -2,7 +2,7 @@
 
     MUJOCO_GL=egl PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py
         (--arm-b NAME=VALUE … | --b-separate-touching | --b-rerank RERANKER.json | --b-finger-ranges RANGES |
-         --b-preshape CLEARANCE_M | --b-arm-tracking TRACKING | --self-check) [--b-gripper JSON]
+         --b-preshape CLEARANCE_M | --b-arm-tracking TRACKING | --b-send-floor | --self-check) [--b-gripper JSON]
         [--finger-ranges RANGES] [--arm-tracking TRACKING] [--no-exclude-failed] --out OUT.json SEED …
     PYTHONPATH=. .venv-sim/bin/python studies/paired_states.py --report OUT.json [OUT.json …]
 
@@ -24,7 +24,9 @@ is the defaults' service told the gripper those ranges span (:func:`clients.robo
 ``--b-preshape``, B's grasp is A's answer, executed with the fingers standing its ``checks.width_m`` and that
 clearance a side apart on the way down instead of fully open (:func:`clients.robot_client.preshape_width_m`); with
 ``--b-arm-tracking``, B is the defaults' service and its grasp is executed with the arms following their targets
-so (the scene's ``arm_tracking``, A's back after the restore; ``--arm-tracking`` sets A's); its
+so (the scene's ``arm_tracking``, A's back after the restore; ``--arm-tracking`` sets A's); with
+``--b-send-floor``, B is the defaults' service asked with the loop's probability floor as ``min_probability``
+(:attr:`clients.robot_client.PollPolicy.send_floor`); its
 grasp is executed and judged; the state is restored; then A's grasp is executed, and A's outcome decides how the
 table goes on. So both arms' grasps meet every table state A's loop reached, and nothing either grasp did to the
 table carries into the other's figure. Where both arms answer the same grasp (the same pose and opening) with the
@@ -44,6 +46,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
+import dataclasses
 import json
 import sys
 from dataclasses import dataclass
@@ -138,6 +141,7 @@ def run(
     b_preshape_m: float | None = None,
     exclude_failed: bool = True,
     b_arm_tracking: str | None = None,
+    b_send_floor: bool = False,
 ) -> list[dict[str, Any]]:
     """Each table's states (see the module docstring); ``b`` ``None``: the self-check; ``b_separate_touching``:
     arm B's requests split touching objects; ``b_gripper``: the gripper they send (``gripper`` the loop's);
@@ -146,12 +150,13 @@ def run(
     (``None``: the scene's own, A's); ``b_preshape_m``: B executes A's answer with the fingers pre-shaped, that
     clearance a side (see the module docstring); ``exclude_failed``: the loop's, as
     :func:`clients.baxter_sim.clutter.clear_table` takes it; ``b_arm_tracking``: how the arms follow their targets
-    in B's grasp (``None``: the scene's own, A's)."""
+    in B's grasp (``None``: the scene's own, A's); ``b_send_floor``: B's requests send the loop's floor."""
     widest_m = float(json.loads(gripper)["max_opening_m"])
     b_fingers = scene.finger_ranges if b_finger_ranges is None else b_finger_ranges
     a_tracking = scene.arm_tracking
     b_tracking = a_tracking if b_arm_tracking is None else b_arm_tracking
     policy = PollPolicy()
+    b_policy = dataclasses.replace(policy, send_floor=b_send_floor)
     tables = []
     for seed in seeds:
         states: list[dict[str, Any]] = []
@@ -166,7 +171,7 @@ def run(
                 answer = _reranked(scene, b, capture, policy, result, b_reranker, b_answers, state, b_gripper,
                                    excluded)  # fmt: skip
             else:
-                answer, _, _, _ = poll(scene, b, capture, policy, sleep=lambda _: None, max_objects=OBJECTS,
+                answer, _, _, _ = poll(scene, b, capture, b_policy, sleep=lambda _: None, max_objects=OBJECTS,
                                        gripper=b_gripper, separate_touching=b_separate_touching,
                                        exclude=excluded or None)  # fmt: skip
             chosen_a = None if result is None else select(capture, result, "service")
@@ -273,6 +278,8 @@ def main(argv: list[str]) -> None:
                      "opened to its width and this clearance a side")  # fmt: skip
     arm.add_argument("--b-arm-tracking", choices=ARM_TRACKINGS, help="how the arms follow their targets in arm B's "
                      "grasps")  # fmt: skip
+    arm.add_argument("--b-send-floor", action="store_true", help="arm B: the defaults' service asked with the loop's "
+                     "probability floor as min_probability")  # fmt: skip
     arm.add_argument("--self-check", action="store_true", help="arm B is arm A: the restore must be exact")
     parser.add_argument("--b-answers", type=int, default=5, help="with --b-rerank: answers asked for at most")
     parser.add_argument("--b-gripper", metavar="JSON", help="the gripper arm B's requests send (default: A's, or "
@@ -295,7 +302,7 @@ def main(argv: list[str]) -> None:
         b = None
         reranker = None if args.b_rerank is None else json.loads(args.b_rerank.read_text())
         same_service = (args.b_finger_ranges, args.b_preshape, args.b_arm_tracking)
-        if reranker is not None or any(value is not None for value in same_service):
+        if reranker is not None or args.b_send_floor or any(value is not None for value in same_service):
             b = a  # the defaults' own service: the requests (and the fingers) differ, not the settings
         elif not args.self_check:
             b = GraspClient(stack.enter_context(spawned_service(settings=settings)), timeout=60.0)
@@ -304,7 +311,7 @@ def main(argv: list[str]) -> None:
                                                 arm_tracking=args.arm_tracking))  # fmt: skip
         tables = run(scene, a, b, args.seeds, args.b_separate_touching, args.b_gripper, gripper, reranker,
                      args.b_answers, args.b_finger_ranges, args.b_preshape, args.exclude_failed,
-                     args.b_arm_tracking)  # fmt: skip
+                     args.b_arm_tracking, args.b_send_floor)  # fmt: skip
     lines = report(tables, args.self_check)
     print("\n".join(lines))
     summary = clutter.summarise_tables(
@@ -318,6 +325,7 @@ def main(argv: list[str]) -> None:
         finger_ranges=args.finger_ranges,
         b_preshape=args.b_preshape,
         b_arm_tracking=args.b_arm_tracking,
+        b_send_floor=args.b_send_floor,
         arm_tracking=args.arm_tracking,
         exclude_failed=args.exclude_failed,
         self_check=args.self_check,

@@ -287,6 +287,7 @@ class GraspDetector:
         exclude: NDArray[np.float64] | None = None,
         separate_touching: bool = False,
         avoid: NDArray[np.float64] | None = None,
+        min_probability: float = 0.0,
     ) -> Detection:
         """The ranked grasps of ``frame``; ``mask`` / ``roi`` restrict the search to where the object is known to
         be; ``gripper`` sets the searched sizes (:mod:`app.core.sizes`); at most ``max_objects`` objects are searched
@@ -294,9 +295,11 @@ class GraspDetector:
         ``exclude`` (n, 5) rectangles (x, y, angle_rad, opening_px, jaw_px; frame pixels) not to answer again (see
         the module docstring); ``separate_touching``: split objects that touch where the depth jumps
         (:mod:`app.core.touching`); ``avoid`` (n, 3) discs (x, y, radius_px; frame pixels) whose candidates are
-        answered only when nothing executable lies outside them (see the module docstring). Raises
+        answered only when nothing executable lies outside them (see the module docstring); ``min_probability``:
+        candidates whose calibrated probability is below it are left out, as excluded ones are (a robot's floor:
+        what it answers is the best the robot will execute, not one it refuses). Raises
         :class:`app.errors.NoObjectFound` when there is no foreground, no candidate fits the primary object, or
-        every candidate left matches an excluded rectangle, and
+        every candidate left matches an excluded rectangle or is below ``min_probability``, and
         :class:`app.errors.TimeBudgetExceeded` when ``deadline`` passes before the primary object's grasps are
         ranked; once they are, a spent budget only leaves the secondary objects out."""
         return self.detect_with_candidates(
@@ -312,6 +315,7 @@ class GraspDetector:
             exclude=exclude,
             separate_touching=separate_touching,
             avoid=avoid,
+            min_probability=min_probability,
         )[0]
 
     def detect_with_candidates(
@@ -329,9 +333,12 @@ class GraspDetector:
         exclude: NDArray[np.float64] | None = None,
         separate_touching: bool = False,
         avoid: NDArray[np.float64] | None = None,
+        min_probability: float = 0.0,
     ) -> tuple[Detection, Candidates]:
         """:meth:`detect`, and the first step's candidates it ranked for the chosen object (frame pixels; for
         recall@K, without a second search)."""
+        if not 0.0 <= min_probability < 1.0:
+            raise ValueError(f"min_probability must be in [0, 1), got {min_probability}")
         asked = {
             "mask": mask,
             "roi": roi,
@@ -343,6 +350,7 @@ class GraspDetector:
             "depth_cues": depth_cues,
             "exclude": exclude,
             "separate_touching": separate_touching,
+            "min_probability": min_probability,
         }
         if avoid is None or len(avoid) == 0:
             return self._detect_with_candidates(frame, **asked)
@@ -371,6 +379,7 @@ class GraspDetector:
         depth_cues: DepthCues | None,
         exclude: NDArray[np.float64] | None,
         separate_touching: bool,
+        min_probability: float = 0.0,
         avoiding: NDArray[np.float64] | None = None,
     ) -> tuple[Detection, Candidates]:
         """:meth:`detect_with_candidates` once, the candidates centred in an ``avoiding`` disc dropped as excluded
@@ -388,7 +397,7 @@ class GraspDetector:
         excluded = None if exclude is None or len(exclude) == 0 else np.asarray(exclude, dtype=np.float64)
         reranker = self.config.answer_ranker if gripper is not None else None
         search_objects = _ObjectSearch(
-            self, frame, limit, top_k, search, gripper, timings, deadline, excluded, avoiding
+            self, frame, limit, top_k, search, gripper, timings, deadline, excluded, avoiding, min_probability
         )
         results = search_objects(foreground)
         touching: TouchingSplit = "requested" if separate_touching else "none"
@@ -515,11 +524,12 @@ class GraspDetector:
         exclude: NDArray[np.float64] | None = None,
         avoiding: NDArray[np.float64] | None = None,
         split: Foreground | None = None,
+        min_probability: float = 0.0,
     ) -> tuple[DetectedObject, Candidates]:
         """Search object ``label`` of ``foreground`` in its own canonical view; stage times add to ``timings``;
-        candidates matching an ``exclude`` rectangle, or centred in an ``avoiding`` disc (x, y, radius_px), frame
-        pixels, are dropped (:class:`_AllExcluded` when none is left); ``split``: ``foreground`` cut where touching
-        objects meet, when found already (``piece_centres``)."""
+        candidates matching an ``exclude`` rectangle, centred in an ``avoiding`` disc (x, y, radius_px), frame
+        pixels, or of a probability below ``min_probability`` are dropped (:class:`_AllExcluded` when none is
+        left); ``split``: ``foreground`` cut where touching objects meet, when found already (``piece_centres``)."""
         deadline.check("the first step")
         mark = time.perf_counter()
         target = foreground.for_object(label)
@@ -561,6 +571,10 @@ class GraspDetector:
             order = order[~CORNELL_METRIC.match_matrix(params[order], exclude).any(axis=1)]
             if order.size == 0:
                 raise _AllExcluded(f"every candidate of object {label} matches an excluded rectangle")
+        if min_probability > 0:
+            order = order[probability[order] >= min_probability]
+            if order.size == 0:
+                raise _AllExcluded(f"every candidate of object {label} is below min_probability {min_probability}")
         if avoiding is not None:
             offsets = params[order, None, :2] - avoiding[None, :, :2]
             order = order[(np.hypot(offsets[..., 0], offsets[..., 1]) > avoiding[None, :, 2]).all(axis=1)]
@@ -786,6 +800,7 @@ class _ObjectSearch:
     deadline: Deadline
     exclude: NDArray[np.float64] | None
     avoiding: NDArray[np.float64] | None = None
+    min_probability: float = 0.0
 
     def __call__(self, foreground: Foreground) -> list[tuple[DetectedObject, Candidates]]:
         """Each object's result, the primary first; raises :class:`NoObjectFound` when the primary object has no
@@ -813,6 +828,7 @@ class _ObjectSearch:
                         self.exclude,
                         self.avoiding,
                         split,
+                        self.min_probability,
                     )
                 )
             except _AllExcluded:
@@ -821,8 +837,9 @@ class _ObjectSearch:
                 if label == 1:
                     raise  # the primary object must have a grasp; a secondary one without any is left out
         if not results:
+            below = f" or is below min_probability {self.min_probability}" if self.min_probability > 0 else ""
             raise NoObjectFound(
-                f"every candidate of the {passed_over} object(s) searched matches an excluded rectangle"
+                f"every candidate of the {passed_over} object(s) searched matches an excluded rectangle{below}"
             )
         return results
 

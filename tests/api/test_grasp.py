@@ -176,6 +176,19 @@ def test_an_excluded_grasp_is_not_answered_again(client: TestClient, scene) -> N
         assert [best[k] for k in ("x", "y", "angle_rad")] != tried[:3]
 
 
+def test_a_probability_floor_is_honoured_by_every_grasp_answered(client: TestClient, scene) -> None:
+    """``min_probability``: the answer's grasps all clear it; above every candidate, 422 no_object_found."""
+    first = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "top_k": "5"}).json()
+    floor = sorted(g["probability"] for g in first["grasps"])[len(first["grasps"]) // 2]
+    data = {"intrinsics": INTRINSICS, "top_k": "5", "min_probability": str(floor)}
+    response = client.post("/grasp", files=_files(scene), data=data)
+    assert response.status_code == 200, response.text
+    assert all(g["probability"] >= floor for g in response.json()["grasps"])
+    data["min_probability"] = "0.9999"
+    refused = client.post("/grasp", files=_files(scene), data=data)
+    assert refused.status_code == 422 and refused.json()["code"] == "no_object_found"
+
+
 def test_an_avoided_disc_moves_the_answer_out_of_it_and_says_so(client: TestClient, scene) -> None:
     first = client.post("/grasp", files=_files(scene), data={"intrinsics": INTRINSICS, "top_k": "3"}).json()
     assert first["avoid"] is None
@@ -239,6 +252,8 @@ def test_the_depth_cues_are_found_on_the_depth_thread_when_the_foreground_is_aut
         (lambda f, d: d.update(avoid="320,240,inf"), 422, "invalid_field"),
         (lambda f, d: d.update(avoid=",".join(["320,240,5"] * 51)), 422, "invalid_field"),  # over 50
         (lambda f, d: d.update(top_k="0"), 422, "invalid_request"),
+        (lambda f, d: d.update(min_probability="1"), 422, "invalid_request"),  # a floor nothing can clear
+        (lambda f, d: d.update(min_probability="-0.1"), 422, "invalid_request"),
         (lambda f, d: f.pop("rgb"), 422, "invalid_request"),
     ],
 )

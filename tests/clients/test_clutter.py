@@ -237,6 +237,21 @@ def _excluded(request, name: str = "exclude") -> list | None:
     return json.loads(request.content.split(marker, 1)[1].split(b"\r\n", 1)[0])
 
 
+def test_with_send_floor_every_request_carries_the_probability_floor_and_without_it_none_does() -> None:
+    """``PollPolicy.send_floor``: the loop's probability floor goes with each request as ``min_probability`` (the
+    service then answers its best grasp at or above it); not with the execution floor, nor by default."""
+    for policy, expected in (
+        (PollPolicy(polls=1, send_floor=True), 0.05),
+        (PollPolicy(polls=1, send_floor=True, floor="execution"), None),
+        (PollPolicy(polls=1), None),
+    ):
+        client, seen = service([(200, answer(0.6)), (200, answer(0.7))])
+        scene = FakeTable(("can", "box"), [success(0), success(1)])
+        clear_table(scene, client, 1000, policy, sleep=lambda _: None)
+        assert [_excluded(r, "min_probability") for r in seen] == [expected, expected]
+        assert policy.floor_sent == expected
+
+
 def test_each_failed_attempt_is_excluded_from_the_later_requests_of_its_table() -> None:
     first, second = answer(0.6), answer(0.5)
     second["best"] = {**second["best"], "x": 100.0, "y": 50.0, "angle_rad": 0.5}

@@ -241,6 +241,25 @@ def test_excluded_rectangles_are_never_answered(model, held_out) -> None:
         detector.detect(frame, top_k=3, exclude=candidates.params)
 
 
+def test_a_probability_floor_leaves_out_the_grasps_below_it_and_keeps_the_order_of_the_rest(model, held_out) -> None:
+    """``min_probability``: every grasp answered clears it, the grasps that cleared it before keep their order, a
+    floor over every candidate leaves nothing (``NoObjectFound``), and a floor outside [0, 1) is refused."""
+    detector = GraspDetector(model)
+    frame = held_out[2].frame
+    found = detector.detect(frame, top_k=5)
+    assert detector.detect(frame, top_k=5, min_probability=0.0).grasps == found.grasps
+    floor = float(np.median([g.probability for g in found.grasps]))
+    floored = detector.detect(frame, top_k=5, min_probability=floor)
+    assert floored.grasps and all(g.probability >= floor for g in floored.grasps)
+    kept = [g.rectangle for g in found.grasps if g.probability >= floor]
+    assert [g.rectangle for g in floored.grasps][: len(kept)] == kept
+    with pytest.raises(NoObjectFound, match=r"below min_probability 0\.999"):
+        detector.detect(frame, top_k=5, min_probability=0.999)
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="min_probability must be in"):
+            detector.detect(frame, min_probability=bad)
+
+
 def test_grasps_in_an_avoided_disc_are_answered_only_when_nothing_lies_outside(model, held_out) -> None:
     """``avoid``: a disc around the best grasp's centre leaves every answered grasp centred outside it, in the
     order the ranking gave those; a disc over the whole frame leaves nothing outside, so the answer is the one

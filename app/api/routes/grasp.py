@@ -272,6 +272,17 @@ def grasp(
             "executable lies outside them; the answer's avoid says which."
         ),
     ] = None,
+    min_probability: Annotated[
+        float,
+        Form(
+            ge=0,
+            lt=1,
+            description="A floor on the answer's probability, e.g. the one a robot refuses grasps under: candidates "
+            "below it are left out before the grasps are ranked and checked, so the answer is the best grasp at or "
+            "above it, not one the robot would refuse; 422 (no_object_found) when none is left. 0 (the default): "
+            "no floor.",
+        ),
+    ] = 0.0,
     separate_touching: Annotated[
         bool,
         Form(
@@ -352,6 +363,7 @@ def grasp(
             exclude=excluded,
             separate_touching=separate_touching,
             avoid=avoided,
+            min_probability=min_probability,
         )
     except TimeBudgetExceeded:
         metrics.rejected.labels(reason="time_budget").inc()
