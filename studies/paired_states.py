@@ -10,10 +10,12 @@ The clearing loop is arm A's, the service with this process's settings (the defa
 :func:`clients.baxter_sim.clutter.clear_table` runs it: three objects a table, the default client, at most six
 attempts, the fingers ranged as ``--finger-ranges`` says (the scene's default unless told), the requests sending the
 span they reach. At each attempt, once A has answered and before its grasp is executed, the simulator's whole state
-is saved (MuJoCo's integration state and the scene's own: the arms' targets, the grippers' commands and their
-actuators' state, the objects put aside). Arm B's service, started with the settings ``--arm-b`` names beside the
-same defaults, is asked about the same capture, as the loop asks (its probability floor, and the table's failed
-grasps as ``exclude``, included; with
+is saved (all of MuJoCo's data, what a step left derived included, and the scene's own: the arms' targets, the
+grippers' commands and their actuators' state, the objects put aside; until 2026-12-25's second stop only the
+integration state, recomputed on restore, so a capture right after a restore, where A had no answer, could differ
+from the plain loop's: ``reports/studies/floor_sent/``). Arm B's service, started with the settings ``--arm-b``
+names beside the same defaults, is asked about the same capture, as the loop asks (its probability floor, and the
+table's failed grasps as ``exclude``, included; with
 ``--b-separate-touching``, B is the defaults and its requests ask the service to split objects that touch; with
 ``--b-gripper``, its requests send that gripper instead of the loop's; with ``--b-rerank``, B is the defaults asked
 up to ``--b-answers`` times with its earlier answers as ``exclude``, as ``studies/state_candidates.py`` asks, and
@@ -56,7 +58,6 @@ from typing import Any
 import mujoco
 import numpy as np
 from fit_answer_reranker import answer_record, answer_row, score  # studies/, the script's own folder
-from numpy.typing import NDArray
 from paired_tables import bootstrap_difference  # studies/paired_tables.py, the script's own folder
 
 from clients.baxter_sim import clutter
@@ -72,29 +73,24 @@ from clients.robot_client import GRIPPER, PollPolicy, poll, preshape_width_m, se
 
 OBJECTS = 3
 ATTEMPTS = 6
-#: Everything MuJoCo integrates from: time, positions, velocities, actuators, the solver's warm start, controls,
-#: applied forces, mocap bodies.
-INTEGRATION_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 @dataclass
 class SavedState:
-    """The scene at one instant: MuJoCo's integration state, and what the scene and robosuite keep beside it."""
+    """The scene at one instant: MuJoCo's whole data (its integration state and everything derived from it), and
+    what the scene and robosuite keep beside it."""
 
-    data: NDArray[np.float64]
+    data: Any  # mujoco.MjData
     python: dict[str, Any]
     grippers: dict[str, Any]
     timestep: int
 
     @classmethod
     def of(cls, scene: BaxterScene) -> SavedState:
-        sim = scene.env.sim
-        # What a step leaves derived (body positions: the outcome's "before") lags its integration; forwarded, both
-        # executions from this state read the same. The physics is untouched: a step forwards first anyway.
-        sim.forward()
-        model, live = sim.model._model, sim.data._data
-        data = np.empty(mujoco.mj_stateSize(model, INTEGRATION_STATE))
-        mujoco.mj_getState(model, live, data, INTEGRATION_STATE)
+        # The whole of MuJoCo's data, not only its integration state: what a step leaves derived (body positions,
+        # what a render draws) lags its integration, and a restore that recomputed it (mj_forward) would show the
+        # next capture a scene the plain loop never sees (`reports/studies/floor_sent/`).
+        data = copy.copy(scene.env.sim.data._data)  # MjData's copy: every field (mj_copyData)
         python = copy.deepcopy(
             {
                 "targets": scene.targets,
@@ -107,8 +103,7 @@ class SavedState:
         return cls(data, python, grippers, int(scene.env.timestep))
 
     def restore(self, scene: BaxterScene) -> None:
-        sim = scene.env.sim
-        mujoco.mj_setState(sim.model._model, sim.data._data, self.data, INTEGRATION_STATE)
+        _copy_data_into(scene.env.sim.data._data, self.data)
         scene.targets = copy.deepcopy(self.python["targets"])
         scene.gripper_action = copy.deepcopy(self.python["gripper_action"])
         scene.put_aside_indices = list(self.python["aside"])
@@ -116,7 +111,26 @@ class SavedState:
         for arm, action in self.grippers.items():
             scene.gripper_models[arm].current_action = np.copy(action)
         scene.env.timestep = self.timestep
-        sim.forward()
+
+
+def _copy_data_into(live: Any, saved: Any) -> None:
+    """MuJoCo's data ``saved`` into ``live`` (the simulator's own object, which robosuite holds on to): the full
+    physics state with ``mj_setState``, then every other array of the same shape in place (what a step left
+    derived: poses, what a render draws). Arrays sized by the step's own constraints, where their sizes differ, are
+    left: the next step recomputes them before it reads them."""
+    model = live.model
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, full))
+    mujoco.mj_getState(model, saved, state, full)
+    mujoco.mj_setState(model, live, state, full)
+    for name in dir(saved):
+        if name.startswith("_"):
+            continue
+        value = getattr(saved, name)
+        if isinstance(value, np.ndarray) and value.size:
+            target = getattr(live, name)
+            if isinstance(target, np.ndarray) and target.shape == value.shape and target.flags.writeable:
+                target[...] = value
 
 
 def _same_grasp(a: Any, b: Any) -> bool:

@@ -148,3 +148,15 @@ def test_one_collected_seed_reads_back_as_a_labelled_frame(tmp_path: Path) -> No
     )
     description = json.loads((tmp_path / "dataset.json").read_text())
     assert description["name"] == "baxter-sim" and description["seeds"] == [1200]
+
+
+def test_the_paired_states_restore_gives_the_next_capture_the_scene_it_saved() -> None:
+    """``studies/paired_states.py``'s ``SavedState``: a grasp executed, then the state restored, and the capture
+    after it is the capture before it, pixel for pixel, with every object where it was. Restoring only MuJoCo's
+    integration state and recomputing the rest (as before ``reports/studies/floor_sent/``) differs here: a step
+    leaves the rest one step behind, and a settling object is drawn elsewhere."""
+    done = _run_in_sim_venv("studies.restore_check", "1100")
+    check = json.loads(done.stdout.strip().splitlines()[-1])
+    assert check["cause"] in CAUSES
+    assert check["rgb_pixels_differing"] == 0
+    assert check["depth_max_difference_m"] == 0.0 and check["positions_max_difference_m"] == 0.0
