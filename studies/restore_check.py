@@ -3,18 +3,17 @@
     MUJOCO_GL=egl .venv-sim/bin/python -m studies.restore_check [SEED]
 
 Resets a table of three objects to ``SEED`` (1100 by default, a tuning seed) and captures it. It then saves the
-state and executes a top-down grasp at the first object's body origin, across its x axis (no service: the check is
-of the restore, not of a grasp). It restores the state and captures again. Prints one JSON line: the grasp's
-cause, how many pixels of colour differ between the two captures, the largest depth difference (metres) and the
-largest difference of the objects' body positions (metres). An exact restore prints zeros. The paired-state
-studies' A loop is the plain loop only if it does (``reports/studies/floor_sent/``).
+state and executes a top-down grasp at the first object's own pose (``clients.baxter_sim.selfcheck.true_pose``; no
+service: the check is of the restore, not of a grasp). It restores the state and captures again. Prints one JSON
+line: the grasp's cause, how many pixels of colour differ between the two captures, the largest depth difference
+(metres) and the largest difference of the objects' body positions (metres). An exact restore prints zeros. The
+paired-state studies' A loop is the plain loop only if it does (``reports/studies/floor_sent/``).
 """
 
 from __future__ import annotations
 
 import json
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # paired_states, besid
 from paired_states import OBJECTS, SavedState
 
 from clients.baxter_sim.scene import BaxterScene
+from clients.baxter_sim.selfcheck import true_pose
 
 
 def main(seed: int) -> dict[str, object]:
@@ -30,14 +30,7 @@ def main(seed: int) -> dict[str, object]:
         before = scene.capture()
         positions = scene.object_positions().copy()
         saved = SavedState.of(scene)
-        base_to_world = scene.base_to_world()
-        body = scene.object_body_ids[0]
-        rotation = np.array(scene.env.sim.data.body_xmat[body]).reshape(3, 3)
-        top = positions[0] + np.array([0.0, 0.0, 0.02])
-        pose = types.SimpleNamespace(
-            position_m=base_to_world[:3, :3].T @ (top - base_to_world[:3, 3]),
-            closing_axis=base_to_world[:3, :3].T @ rotation[:, 0],
-        )
+        pose = true_pose(scene)
         outcome = scene.execute(pose, 0.07)
         saved.restore(scene)
         after = scene.capture()
